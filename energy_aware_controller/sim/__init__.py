@@ -1,0 +1,1 @@
+"""MuJoCo plant of the arm (ROS-free)."""
