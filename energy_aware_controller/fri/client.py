@@ -1,0 +1,418 @@
+"""The FRI client core: UDP socket, session/quality tracking, reply in the cycle.
+
+ROS-free; :mod:`energy_aware_controller.nodes.fri_bridge_node` wraps it. One
+thread (:meth:`FriClient.start`) blocks on the socket; for every monitoring
+message it
+
+1. checks the source (a configured remote host/port only), decodes and checks it
+   (:mod:`.wire`), drops duplicates (same sequence counter as the previous one);
+2. if the message is one to answer (``sequenceCounter % receiveMultiplier == 0``;
+   0 or 1 = every message) builds the command for the session state
+   (:mod:`.commands`) from the **latest** torque command handed in with
+   :meth:`set_torque_command` — it never waits for one — and sends it at once;
+3. only then does the slower work: velocity filter, the sample callback (the
+   node publishes ``joint_states`` from it), session/quality change events.
+
+The overlay torque in COMMANDING_ACTIVE / TORQUE mode is::
+
+    τ_FRI = guard(τ_cmd − g(q_measured))   if remove_gravity
+    τ_FRI = guard(τ_cmd)                   otherwise
+
+and zero (ramped by the guard's rate limit) while there is no command younger
+than ``command_timeout_s`` or torques are disabled (:meth:`set_torque_enabled`,
+the bridge's gravity-configuration check). Outside COMMANDING_ACTIVE the guard
+is reset, so every new overlay starts from zero.
+
+Turnaround = time from ``recvfrom`` returning to ``sendto`` returning, kept in a
+1 µs histogram (whole run) for p50/p99.
+"""
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..core.errors import ConfigError, InputError
+from .commands import POSITION_SOURCES, build_command, client_command_mode, session_state
+from .schema import FriSchema, schema_for
+from .torque_guard import TorqueGuard, TorqueGuardConfig
+from .velocity_filter import VelocityFilter
+from .wire import NUMBER_OF_JOINTS, decode_monitoring, encode_command, next_counter
+
+_HISTOGRAM_US = 20_000  # turnarounds above 20 ms land in the last bin
+
+
+@dataclass(frozen=True)
+class FriClientConfig:
+    """Everything the client needs; validated once (units in the names)."""
+
+    torque_limit_nm: tuple[float, ...]
+    fri_version: str = "1.15"
+    bind_host: str = "0.0.0.0"
+    bind_port: int = 30200
+    remote_host: str = ""
+    remote_port: int = 0
+    remove_gravity: bool = True
+    position_source: str = "measured"
+    command_timeout_s: float = 0.05
+    max_torque_rate_nm_per_s: float = 5000.0
+    velocity_cutoff_hz: float = 50.0
+    connection_timeout_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        schema_for(self.fri_version)
+        if not 0 <= int(self.bind_port) <= 65535:
+            raise ConfigError(f"bind_port must be in 0..65535, got {self.bind_port!r}")
+        if not 0 <= int(self.remote_port) <= 65535:
+            raise ConfigError(f"remote_port must be in 0..65535, got {self.remote_port!r}")
+        if self.position_source not in POSITION_SOURCES:
+            raise ConfigError(f"position_source must be one of {POSITION_SOURCES}, got {self.position_source!r}")
+        for name in ("command_timeout_s", "connection_timeout_s"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be finite and > 0, got {value!r}")
+        if len(self.torque_limit_nm) != NUMBER_OF_JOINTS:
+            raise ConfigError(f"torque_limit_nm needs {NUMBER_OF_JOINTS} values, got {self.torque_limit_nm!r}")
+        TorqueGuardConfig(tuple(self.torque_limit_nm), self.max_torque_rate_nm_per_s)
+
+
+@dataclass(frozen=True)
+class RobotSample:
+    """One monitoring message as plain values (what the node publishes)."""
+
+    robot_time_s: float
+    sequence_counter: int
+    position_rad: np.ndarray
+    velocity_rad_per_s: np.ndarray
+    measured_torque_nm: np.ndarray | None
+    external_torque_nm: np.ndarray | None
+    session_state: str
+    quality: str
+    overlay_torque_nm: np.ndarray | None
+    replied: bool
+
+
+@dataclass
+class FriClientCounters:
+    received: int = 0
+    replies_sent: int = 0
+    bad_datagrams: int = 0
+    foreign_datagrams: int = 0
+    duplicates: int = 0
+    send_errors: int = 0
+    internal_errors: int = 0
+    command_timeouts: int = 0
+    commands_received: int = 0
+    commands_rejected: int = 0
+    session_drops: int = 0
+    quality_drops: int = 0
+
+
+@dataclass
+class FriClientStatus:
+    session_state: str = "NO_CONNECTION"
+    quality: str = "NONE"
+    safety_state: str = ""
+    client_command_mode: str = ""
+    send_period_ms: int = 0
+    receive_multiplier: int = 1
+    connected: bool = False
+    command_fresh: bool = False
+    torque_enabled: bool = False
+    torque_disabled_reason: str = "not yet checked"
+    last_error: str = ""
+    counters: FriClientCounters = field(default_factory=FriClientCounters)
+
+
+class TurnaroundHistogram:
+    """Turnaround times in 1 µs bins; exact to 1 µs percentiles over the whole run."""
+
+    def __init__(self) -> None:
+        self.bins = np.zeros(_HISTOGRAM_US + 1, dtype=np.int64)
+        self.count = 0
+        self.max_us = 0.0
+
+    def add(self, ns: int) -> None:
+        us = ns / 1000.0
+        self.bins[min(int(us), _HISTOGRAM_US)] += 1
+        self.count += 1
+        if us > self.max_us:
+            self.max_us = us
+
+    def percentile_us(self, p: float) -> float:
+        """Upper edge of the bin holding the p-th percentile (nan when empty)."""
+        if self.count == 0:
+            return float("nan")
+        rank = int(np.ceil(p / 100.0 * self.count))
+        return float(np.searchsorted(np.cumsum(self.bins), max(rank, 1)) + 1)
+
+
+class FriClient:
+    """See module docstring. ``gravity_nm(q)`` is required when ``remove_gravity``."""
+
+    def __init__(self, config: FriClientConfig,
+                 gravity_nm: Callable[[np.ndarray], np.ndarray] | None = None,
+                 on_sample: Callable[[RobotSample], None] | None = None,
+                 on_event: Callable[[str, str], None] | None = None):
+        if config.remove_gravity and gravity_nm is None:
+            raise ConfigError("remove_gravity is set but no gravity model was given")
+        self.config = config
+        self.schema: FriSchema = schema_for(config.fri_version)
+        self._gravity_nm = gravity_nm
+        self._on_sample = on_sample
+        self._on_event = on_event or (lambda level, text: None)
+        self.guard = TorqueGuard(TorqueGuardConfig(tuple(config.torque_limit_nm), config.max_torque_rate_nm_per_s))
+        self.velocity_filter = VelocityFilter(NUMBER_OF_JOINTS, config.velocity_cutoff_hz)
+        self.turnaround = TurnaroundHistogram()
+        self.status = FriClientStatus()
+        self._states = self.schema.enums["FRISessionState"]
+        self._torque_mode = self.schema.enum_value("ClientCommandMode", "TORQUE")
+        self._active = self._states["COMMANDING_ACTIVE"]
+        self._command: tuple[np.ndarray, float] | None = None
+        self._sequence_counter = 0
+        self._last_robot_counter: int | None = None
+        self._last_state: int | None = None
+        self._last_quality: int | None = None
+        self._last_rx_s = 0.0
+        self._torque_enabled = False
+        self._sock: socket.socket | None = None
+        self._remote: tuple[str, int] | None = None
+        self._thread: threading.Thread | None = None
+        self._running = threading.Event()
+
+    # --- inputs from the ROS side (any thread) ---
+
+    def set_torque_command(self, torque_nm, now_s: float | None = None) -> None:
+        """Hand in the controller's latest command (total joint torque, N m).
+
+        Raises:
+            InputError: wrong length / non-finite (counted; the previous one stays).
+        """
+        try:
+            torque = self.guard.validate(torque_nm)
+        except InputError as exc:
+            self.status.counters.commands_rejected += 1
+            self.status.last_error = str(exc)
+            raise
+        self.status.counters.commands_received += 1
+        self._command = (torque, time.monotonic() if now_s is None else now_s)
+
+    def set_torque_enabled(self, enabled: bool, reason: str = "") -> None:
+        """Allow non-zero overlay torques (the gravity-configuration check passed)."""
+        if enabled != self._torque_enabled:
+            self._on_event("info" if enabled else "warn",
+                           "torque overlay enabled" if enabled else f"torque overlay disabled: {reason}")
+        self._torque_enabled = bool(enabled)
+        self.status.torque_enabled = bool(enabled)
+        self.status.torque_disabled_reason = "" if enabled else reason
+
+    # --- socket thread ---
+
+    def open(self) -> tuple[str, int]:
+        """Bind the socket; returns the bound address (port 0 picks a free one)."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((self.config.bind_host, int(self.config.bind_port)))
+        except OSError as exc:
+            sock.close()
+            raise ConfigError(f"cannot bind UDP {self.config.bind_host}:{self.config.bind_port}: {exc}") from None
+        sock.settimeout(0.1)
+        if self.config.remote_host:
+            try:
+                self._remote = (socket.gethostbyname(self.config.remote_host), int(self.config.remote_port))
+            except OSError as exc:
+                sock.close()
+                raise ConfigError(f"cannot resolve remote_host {self.config.remote_host!r}: {exc}") from None
+        self._sock = sock
+        return sock.getsockname()
+
+    def start(self) -> tuple[str, int]:
+        address = self.open() if self._sock is None else self._sock.getsockname()
+        self._running.set()
+        self._thread = threading.Thread(target=self._loop, name="fri_client", daemon=True)
+        self._thread.start()
+        return address
+
+    def stop(self) -> None:
+        self._running.clear()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+    def _loop(self) -> None:
+        sock = self._sock
+        while self._running.is_set():
+            try:
+                data, address = sock.recvfrom(65535)
+            except socket.timeout:
+                self._check_connection()
+                continue
+            except OSError:
+                if not self._running.is_set():
+                    break
+                self.status.counters.internal_errors += 1
+                time.sleep(0.01)
+                continue
+            t_rx_ns = time.perf_counter_ns()
+            try:
+                self.handle_datagram(data, address, t_rx_ns)
+            except Exception as exc:  # the loop must survive anything a datagram can do
+                self.status.counters.internal_errors += 1
+                self.status.last_error = f"internal error on datagram from {address}: {exc!r}"
+                self._on_event("error", self.status.last_error)
+
+    def _check_connection(self) -> None:
+        if self.status.connected and time.monotonic() - self._last_rx_s > self.config.connection_timeout_s:
+            self.status.connected = False
+            self.status.session_state = "NO_CONNECTION"
+            self._last_state = None
+            self._last_robot_counter = None
+            self.guard.reset()
+            self.velocity_filter.reset()
+            self._on_event("warn", f"no monitoring message for {self.config.connection_timeout_s} s: connection lost")
+
+    # --- one datagram (public for tests and for custom loops) ---
+
+    def handle_datagram(self, data: bytes, address: tuple[str, int], t_rx_ns: int | None = None) -> bytes | None:
+        """Process one datagram; returns the command bytes sent (None if nothing was sent)."""
+        t_rx_ns = time.perf_counter_ns() if t_rx_ns is None else t_rx_ns
+        counters = self.status.counters
+        if self._remote is not None and (address[0] != self._remote[0] or
+                                         (self._remote[1] and address[1] != self._remote[1])):
+            counters.foreign_datagrams += 1
+            return None
+        try:
+            monitoring = decode_monitoring(self.schema, data)
+        except InputError as exc:
+            counters.bad_datagrams += 1
+            self.status.last_error = f"bad datagram from {address[0]}:{address[1]}: {exc}"
+            self._on_event("warn", self.status.last_error)
+            return None
+        counters.received += 1
+        self._last_rx_s = time.monotonic()
+        robot_counter = monitoring.header.sequenceCounter
+        if robot_counter == self._last_robot_counter:
+            counters.duplicates += 1
+            return None
+        self._last_robot_counter = robot_counter
+        if not self.status.connected:
+            self.status.connected = True
+            self._on_event("info", f"monitoring messages from {address[0]}:{address[1]}")
+
+        state = session_state(monitoring)
+        connection = monitoring.connectionInfo
+        multiplier = max(1, connection.receiveMultiplier) if monitoring.HasField("connectionInfo") else 1
+        reply = robot_counter % multiplier == 0
+        overlay = None
+        sent = None
+        if state == self._active and client_command_mode(monitoring) == self._torque_mode:
+            period_s = max(connection.sendPeriod, 1) * multiplier / 1000.0
+            overlay = self.guard.step(self._overlay_target(monitoring), period_s)
+        else:
+            self.guard.reset()
+        if reply:
+            try:
+                command = build_command(self.schema, monitoring, self._sequence_counter, overlay,
+                                        self.config.position_source)
+            except InputError as exc:
+                counters.bad_datagrams += 1
+                self.status.last_error = f"cannot answer monitoring message {robot_counter}: {exc}"
+                self._on_event("warn", self.status.last_error)
+                command = None
+            if command is not None:
+                sent = encode_command(command)
+                destination = (self._remote[0], self._remote[1] or address[1]) if self._remote else address
+                try:
+                    self._sock.sendto(sent, destination)
+                except (OSError, AttributeError) as exc:
+                    counters.send_errors += 1
+                    self.status.last_error = f"send to {destination} failed: {exc}"
+                    sent = None
+                else:
+                    self._sequence_counter = next_counter(self._sequence_counter)
+                    counters.replies_sent += 1
+                    self.turnaround.add(time.perf_counter_ns() - t_rx_ns)
+
+        self._after_reply(monitoring, state, multiplier, overlay, sent is not None)
+        return sent
+
+    def _overlay_target(self, monitoring) -> np.ndarray:
+        zeros = np.zeros(NUMBER_OF_JOINTS)
+        command = self._command
+        fresh = command is not None and time.monotonic() - command[1] <= self.config.command_timeout_s
+        if fresh != self.status.command_fresh:
+            if not fresh:
+                self.status.counters.command_timeouts += 1
+                self._on_event("warn", f"no effort command for {self.config.command_timeout_s} s: "
+                                       "sending zero overlay torque (robot holds against gravity)")
+            else:
+                self._on_event("info", "effort commands arriving")
+            self.status.command_fresh = fresh
+        if not fresh or not self._torque_enabled:
+            return zeros
+        torque = command[0]
+        if self.config.remove_gravity:
+            q = np.asarray(monitoring.monitorData.measuredJointPosition.value, dtype=float)
+            if q.shape != (NUMBER_OF_JOINTS,):
+                return zeros
+            torque = torque - self._gravity_nm(q)
+        return torque
+
+    def _after_reply(self, monitoring, state: int, multiplier: int, overlay, replied: bool) -> None:
+        schema = self.schema
+        status = self.status
+        connection = monitoring.connectionInfo
+        quality = connection.quality if monitoring.HasField("connectionInfo") else 0
+        status.session_state = schema.enum_name("FRISessionState", state)
+        status.quality = schema.enum_name("FRIConnectionQuality", quality)
+        status.send_period_ms = connection.sendPeriod
+        status.receive_multiplier = multiplier
+        if monitoring.HasField("robotInfo"):
+            status.safety_state = schema.enum_name("SafetyState", monitoring.robotInfo.safetyState)
+        status.client_command_mode = schema.enum_name("ClientCommandMode", client_command_mode(monitoring))
+        if self._last_state is not None and state != self._last_state:
+            left_active = self._last_state == self._active
+            level = "warn" if left_active or state == self._states["IDLE"] else "info"
+            if left_active:
+                status.counters.session_drops += 1
+            self._on_event(level, f"session {schema.enum_name('FRISessionState', self._last_state)} -> "
+                                  f"{status.session_state} (quality {status.quality}, safety {status.safety_state})")
+        if self._last_quality is not None and quality < self._last_quality:
+            status.counters.quality_drops += 1
+            self._on_event("warn", f"connection quality dropped "
+                                   f"{schema.enum_name('FRIConnectionQuality', self._last_quality)} -> {status.quality}")
+        self._last_state, self._last_quality = state, quality
+
+        monitor = monitoring.monitorData
+        if not monitor.HasField("measuredJointPosition"):
+            return
+        q = np.asarray(monitor.measuredJointPosition.value, dtype=float)
+        if monitor.HasField("timestamp"):
+            robot_time_s = monitor.timestamp.sec + 1e-9 * monitor.timestamp.nanosec
+        else:
+            robot_time_s = time.monotonic()
+        velocity = self.velocity_filter.update(q, robot_time_s)
+        if self._on_sample is None:
+            return
+        self._on_sample(RobotSample(
+            robot_time_s=robot_time_s,
+            sequence_counter=monitoring.header.sequenceCounter,
+            position_rad=q,
+            velocity_rad_per_s=velocity,
+            measured_torque_nm=(np.asarray(monitor.measuredTorque.value, dtype=float)
+                                if monitor.HasField("measuredTorque") else None),
+            external_torque_nm=(np.asarray(monitor.externalTorque.value, dtype=float)
+                                if monitor.HasField("externalTorque") else None),
+            session_state=status.session_state,
+            quality=status.quality,
+            overlay_torque_nm=overlay,
+            replied=replied,
+        ))
