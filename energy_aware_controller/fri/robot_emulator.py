@@ -204,6 +204,7 @@ class FriRobotEmulator:
         self._thread: threading.Thread | None = None
         self._running = threading.Event()
         self._commanding_enabled = config.auto_start_commanding
+        self.set_impairments(config.loss_probability, config.duplicate_probability, config.delay_s)
         self.reset(config.initial_position_rad)
 
     # --- control from tests / the node ---
@@ -245,6 +246,17 @@ class FriRobotEmulator:
     def set_commanding(self, enabled: bool) -> None:
         """Start (or end) the application's FRI overlay motion."""
         self._commanding_enabled = bool(enabled)
+
+    def set_impairments(self, loss_probability: float, duplicate_probability: float = 0.0,
+                        delay_s: float = 0.0) -> None:
+        """Change packet loss / duplication / delay while running (see module docstring)."""
+        for name, value in (("loss_probability", loss_probability),
+                            ("duplicate_probability", duplicate_probability)):
+            if not 0.0 <= value <= 1.0:
+                raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
+        if not (np.isfinite(delay_s) and delay_s >= 0):
+            raise ConfigError(f"delay_s must be finite and >= 0, got {delay_s!r}")
+        self._loss, self._duplicate, self._delay_s = float(loss_probability), float(duplicate_probability), float(delay_s)
 
     def set_external_torque(self, torque_nm) -> None:
         """Joint torques (N m) applied by "the environment" while the arm is free."""
@@ -329,12 +341,12 @@ class FriRobotEmulator:
     def receive_command(self, data: bytes, now_s: float | None = None) -> None:
         """A datagram from the client (impairments applied here)."""
         counters = self.status.counters
-        if self.config.loss_probability and self._rng.random() < self.config.loss_probability:
+        if self._loss and self._rng.random() < self._loss:
             counters.commands_dropped += 1
             return
         now_s = time.monotonic() if now_s is None else now_s
-        if self.config.delay_s > 0:
-            self._pending.append((now_s + self.config.delay_s, data))
+        if self._delay_s > 0:
+            self._pending.append((now_s + self._delay_s, data))
             return
         self._process_command(data)
 
@@ -567,11 +579,10 @@ class FriRobotEmulator:
         self._answered = False
         self._awaiting_sent_ns = time.perf_counter_ns()
         counters = self.status.counters
-        if self.config.loss_probability and self._rng.random() < self.config.loss_probability:
+        if self._loss and self._rng.random() < self._loss:
             counters.monitoring_dropped += 1
             return
-        copies = 2 if (self.config.duplicate_probability
-                       and self._rng.random() < self.config.duplicate_probability) else 1
+        copies = 2 if self._duplicate and self._rng.random() < self._duplicate else 1
         for _ in range(copies):
             try:
                 self._sock.sendto(payload, self._client)

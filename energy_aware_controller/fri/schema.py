@@ -33,7 +33,7 @@ ones that matter on the client side (exactly 7 joint values).
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping
 
@@ -205,8 +205,8 @@ class FriSchema:
     package: str
     monitoring_message: type
     command_message: type
-    enums: Mapping[str, Mapping[str, int]]
-    file_descriptor: descriptor_pb2.FileDescriptorProto
+    enums: Mapping[str, Mapping[str, int]] = field(repr=False)
+    file_descriptor: descriptor_pb2.FileDescriptorProto = field(repr=False)
 
     @property
     def is_v1(self) -> bool:
