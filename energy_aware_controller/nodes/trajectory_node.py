@@ -1,0 +1,97 @@
+"""Trajectory node: plays a desired-pose trajectory as a stream of ``goal_pose`` messages.
+
+This is also the example of how a node of your own feeds goals to the controller: publish
+``geometry_msgs/PoseStamped`` on ``goal_pose``, ``header.frame_id`` the robot's base frame,
+at a steady rate, from a timer on the node clock (so that ``use_sim_time`` and a simulator
+running faster than real time just work). The trajectory logic itself (YAML loading,
+interpolation) is ROS-free, in ``energy_aware_controller/trajectory``.
+"""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from energy_aware_controller.core.errors import ConfigError
+from energy_aware_controller.trajectory import (PoseTrajectory, load_trajectory,
+                                                named_trajectory_path)
+
+PARAMETERS = {
+    # name: (default, description)
+    "trajectory": ("multi_cartesian_constraints",
+                   "Name of a packaged trajectory, config/trajectories/<name>.yaml."),
+    "trajectory_file": ("", "Path of a trajectory YAML file; when set, 'trajectory' is ignored."),
+    "rate_hz": (100.0, "Publication rate of goal_pose (Hz, > 0), on the node clock."),
+    "frame_id": ("link_0", "header.frame_id of the goals: the robot's base frame."),
+    "loop": (False, "Start over after the last waypoint instead of holding it."),
+}
+
+
+class TrajectoryNode(Node):
+    """Publishes ``goal_pose`` sampled from the trajectory, time zero at the first tick."""
+
+    def __init__(self):
+        super().__init__("trajectory")
+        for name, (default, description) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=description, read_only=True))
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        if not p["rate_hz"] > 0.0:
+            raise ConfigError(f"rate_hz must be > 0, got {p['rate_hz']}")
+        path = p["trajectory_file"] or named_trajectory_path(p["trajectory"])
+        self.trajectory: PoseTrajectory = load_trajectory(path)
+        self.frame_id = p["frame_id"]
+        self.loop = p["loop"]
+        self.start_ns: int | None = None
+        self.holding = False
+        self.publisher = self.create_publisher(PoseStamped, "goal_pose", 10)
+        self.create_timer(1.0 / p["rate_hz"], self.publish_goal)
+        self.get_logger().info(
+            f"playing {str(path)!r} ({self.trajectory.duration_s:g} s, "
+            f"{len(self.trajectory.waypoints)} waypoints) on goal_pose at {p['rate_hz']:g} Hz"
+            + (", looping" if self.loop else ""))
+
+    def publish_goal(self) -> None:
+        now = self.get_clock().now()
+        if now.nanoseconds == 0:
+            return  # simulation time, no /clock received yet
+        if self.start_ns is None:
+            self.start_ns = now.nanoseconds
+        t_s = (now.nanoseconds - self.start_ns) * 1e-9
+        position, orientation = self.trajectory.sample(t_s, loop=self.loop)
+        msg = PoseStamped()
+        msg.header.stamp = now.to_msg()
+        msg.header.frame_id = self.frame_id
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, position)
+        (msg.pose.orientation.x, msg.pose.orientation.y,
+         msg.pose.orientation.z, msg.pose.orientation.w) = map(float, orientation)
+        self.publisher.publish(msg)
+        if not self.loop and not self.holding and t_s >= self.trajectory.duration_s:
+            self.holding = True
+            self.get_logger().info("trajectory finished; holding its last waypoint")
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)  # default handlers: SIGINT and SIGTERM shut the context down
+    node = None
+    try:
+        node = TrajectoryNode()
+        rclpy.spin(node)
+    except ConfigError as exc:
+        rclpy.logging.get_logger("trajectory").error(str(exc))
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
