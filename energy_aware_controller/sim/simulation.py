@@ -234,6 +234,11 @@ class Simulation:
         self._joint_torque_ext_nm = _finite_vector("external joint torques", torque_nm, self.n_joints)
 
     @property
+    def external_wrench_bodies(self) -> tuple[str, ...]:
+        """Names of the bodies that carry an external wrench now."""
+        return tuple(self.body_names[body_id] for body_id in self._wrenches)
+
+    @property
     def external_joint_torques_nm(self) -> np.ndarray:
         return self._joint_torque_ext_nm.copy()
 
@@ -251,7 +256,8 @@ class Simulation:
     # ------------------------------------------------------------------ stepping
     def clamp(self, torque_nm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(clamped torque, bool mask of clamped joints) for a finite torque vector."""
-        clamped_torque = np.clip(torque_nm, self.torque_lower_nm, self.torque_upper_nm)
+        # np.clip costs several times more than this on 7 values
+        clamped_torque = np.minimum(np.maximum(torque_nm, self.torque_lower_nm), self.torque_upper_nm)
         return clamped_torque, clamped_torque != torque_nm
 
     def step(self, torque_nm: Sequence[float] | None = None) -> StepReport:

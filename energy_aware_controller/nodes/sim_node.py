@@ -1,0 +1,527 @@
+"""``sim``: the MuJoCo plant of the arm as a ROS 2 node (headless, optional viewer).
+
+Topics (relative names, so namespaces and remapping work):
+
+* publishes ``joint_states`` (sensor_msgs/JointState; reliable, keep last 10, so both
+  reliable and sensor-data (best-effort) subscribers connect): name, position,
+  velocity, effort = applied joint torque (motor torque; while braked the torque the
+  brakes hold); stamp = sim time. Every ``publish_every_n_steps`` steps.
+* publishes ``/clock`` (rosgraph_msgs/Clock) with every joint state, same time.
+* publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
+  ``diagnostics_period_s`` of wall time: OK; WARN when commands were clamped or
+  refused, lockstep steps timed out, real time was not kept, or the brakes are on
+  waiting for the first command; ERROR while braked because commands stopped.
+* subscribes ``effort_commands`` (std_msgs/Float64MultiArray, best effort so any
+  publisher connects): one torque per joint in ``joint_names`` order. Wrong length or
+  non-finite values: refused (throttled log line naming the problem), the last valid
+  command stays. Beyond the torque limits: clamped, reported in log and diagnostics.
+* subscribes ``external_wrench`` (geometry_msgs/WrenchStamped, reliable):
+  ``header.frame_id`` names the body (link); force and torque in the world frame, the
+  torque about the body origin. Rule: a wrench acts from its arrival until the next
+  message for the same body replaces it; an all-zero wrench clears that body. Wrenches
+  on different bodies add up.
+* subscribes ``external_joint_torques`` (std_msgs/Float64MultiArray, reliable): one
+  torque per joint in ``joint_names`` order, added to the motors' torques from its
+  arrival until the next message replaces it (all zeros clears).
+
+Clock modes (``clock_mode``):
+
+* ``realtime``: steps paced by the wall clock (catching up when late, giving up and
+  reporting it when more than 0.1 s behind).
+* ``lockstep``: after publishing a state the sim waits for a command that arrives after
+  that publish, then immediately takes the next ``publish_every_n_steps`` steps with it
+  and publishes again. With no valid command within ``lockstep_timeout_s`` of wall
+  time it steps with the last valid command (throttled warning). The loop then runs
+  as fast as sim and controller allow, deterministically.
+
+Command timeout and brakes: the arm starts braked (holding ``initial_positions_rad``)
+until the first valid command. When the last valid command is older than
+``command_timeout_s`` of sim time the brakes engage and hold the current position (a
+real arm's reaction to lost commands), logged and reported as ERROR; the next valid
+command releases them.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.task import Future
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from ..core.errors import ConfigError, InputError
+from ..description import resolve_urdf
+from ..sim.mujoco_plant import PlantOptions
+from ..sim.simulation import IIWA7_START_POSE_RAD, Simulation
+
+CLOCK_MODES = ("realtime", "lockstep")
+IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
+_REALTIME_MAX_LAG_S = 0.1
+
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE)
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.BEST_EFFORT)
+EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE)
+
+
+@dataclass(frozen=True)
+class SimNodeConfig:
+    """The node's parameters, validated (see ``_PARAMETERS`` for units and ranges)."""
+
+    robot_description_file: str
+    joint_names: tuple[str, ...]
+    initial_positions_rad: tuple[float, ...]
+    timestep_s: float
+    publish_every_n_steps: int
+    clock_mode: str
+    lockstep_timeout_s: float
+    command_timeout_s: float
+    joint_damping_nms_per_rad: float
+    armature_kgm2: float
+    payload_mass_kg: float
+    payload_com_in_flange_m: tuple[float, float, float]
+    viewer: bool
+    diagnostics_period_s: float
+
+    def __post_init__(self) -> None:
+        if self.clock_mode not in CLOCK_MODES:
+            raise ConfigError(f"clock_mode must be one of {CLOCK_MODES}, got {self.clock_mode!r}")
+        if len(self.initial_positions_rad) != len(self.joint_names):
+            raise ConfigError(
+                f"initial_positions_rad has {len(self.initial_positions_rad)} values "
+                f"for {len(self.joint_names)} joint_names: {list(self.initial_positions_rad)!r}")
+        if not np.all(np.isfinite(self.initial_positions_rad)):
+            raise ConfigError(f"initial_positions_rad must be finite, got {list(self.initial_positions_rad)!r}")
+        period_s = self.publish_every_n_steps * self.timestep_s
+        if self.command_timeout_s <= period_s:
+            raise ConfigError(
+                f"command_timeout_s ({self.command_timeout_s!r} s) must exceed the publish "
+                f"period publish_every_n_steps * timestep_s = {period_s!r} s")
+
+    @property
+    def plant_options(self) -> PlantOptions:
+        return PlantOptions(
+            timestep_s=self.timestep_s,
+            joint_damping_nms_per_rad=self.joint_damping_nms_per_rad,
+            armature_kgm2=self.armature_kgm2,
+            payload_mass_kg=self.payload_mass_kg,
+            payload_com_in_flange_m=self.payload_com_in_flange_m,
+        )
+
+
+# name: (default, description, (min, max) or None)
+_PARAMETERS = {
+    "robot_description_file": (
+        "", "URDF of the arm; '' = the packaged KUKA LBR iiwa 7 R800", None),
+    "joint_names": (
+        list(IIWA7_JOINT_NAMES),
+        "every actuated joint once; order of effort_commands, external_joint_torques, "
+        "initial_positions_rad and joint_states", None),
+    "initial_positions_rad": (
+        list(IIWA7_START_POSE_RAD),
+        "start configuration (rad), one per joint; default: flange at ~(0.42, 0, 0.60) m, "
+        "elbow bent, away from singularities and joint limits", None),
+    "timestep_s": (0.001, "physics step (s)", (0.0001, 0.01)),
+    "publish_every_n_steps": (1, "publish joint_states and /clock every N physics steps", (1, 1000)),
+    "clock_mode": ("realtime", "'realtime' (paced by the wall clock) or 'lockstep' "
+                   "(each publish waits for the answering command)", None),
+    "lockstep_timeout_s": (0.1, "lockstep: wall time to wait for a command before stepping "
+                           "with the last one (s)", (0.001, 60.0)),
+    "command_timeout_s": (0.05, "sim time without a valid command after which the brakes "
+                          "engage and hold the position (s)", (0.001, 60.0)),
+    "joint_damping_nms_per_rad": (0.2, "viscous damping added to every joint (N m s/rad)", (0.0, 100.0)),
+    "armature_kgm2": (0.01, "reflected rotor inertia added to every joint (kg m^2)", (0.0, 10.0)),
+    "payload_mass_kg": (0.0, "tool payload: point mass on the flange (kg)", (0.0, 50.0)),
+    "payload_com_in_flange_m": ([0.0, 0.0, 0.0], "payload centre of mass in the flange frame (m)", None),
+    "viewer": (False, "open the MuJoCo viewer (needs a display; headless when false)", None),
+    "diagnostics_period_s": (0.5, "wall-time period of /diagnostics (s)", (0.1, 1.0)),
+}
+
+
+def _descriptor(description: str, value_range) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=description, read_only=True)
+    if value_range is not None:
+        low, high = value_range
+        if isinstance(low, int) and isinstance(high, int):
+            descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+        else:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+    return descriptor
+
+
+class _Throttle:
+    """At most one log line per key per period; counts what it swallowed."""
+
+    def __init__(self, period_s: float = 1.0):
+        self.period_s = period_s
+        self._last: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+
+    def __call__(self, key: str, log, message: str) -> None:
+        now = time.monotonic()
+        if now - self._last.get(key, -np.inf) < self.period_s:
+            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+            return
+        suppressed = self._suppressed.pop(key, 0)
+        self._last[key] = now
+        log(message + (f" (+{suppressed} more like it)" if suppressed else ""))
+
+
+class SimNode(Node):
+    """The simulated arm over ROS (see module docstring)."""
+
+    def __init__(self):
+        super().__init__("sim")
+        self.config = self._read_parameters()
+        urdf = resolve_urdf(self.config.robot_description_file)
+        self.sim = Simulation.from_urdf(urdf, self.config.plant_options, self.config.joint_names)
+        self.sim.reset(self.config.initial_positions_rad)
+        self.sim.engage_brake()
+        self._n = self.sim.n_joints
+        self._lockstep = self.config.clock_mode == "lockstep"
+        self._steps_per_publish = self.config.publish_every_n_steps
+        self._dt_ns = int(round(self.config.timestep_s * 1e9))
+        self._log = self.get_logger()
+        self._throttle = _Throttle()
+
+        self._step_count = 0
+        self._command_nm = np.zeros(self._n)
+        self._command_step: int | None = None  # step count when the last valid command came
+        self._timeout_steps = int(np.floor(self.config.command_timeout_s / self.config.timestep_s))
+        self._brake_reason = "waiting for the first command"
+        self._waiting_since: float | None = None  # lockstep: wall time of the last publish
+        self._stats = _Stats()
+
+        self._state_msg = JointState()
+        self._state_msg.name = list(self.sim.joint_names)
+        self._clock_msg = Clock()
+        self._state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
+        self._clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(Float64MultiArray, "effort_commands", self._on_command, COMMAND_QOS)
+        self.create_subscription(WrenchStamped, "external_wrench", self._on_wrench, EVENT_QOS)
+        self.create_subscription(Float64MultiArray, "external_joint_torques",
+                                 self._on_joint_torques, EVENT_QOS)
+        self.create_timer(self.config.diagnostics_period_s, self._publish_diagnostics)
+
+        self._viewer = None
+        if self.config.viewer:
+            self._open_viewer()
+        self._wall_start = time.monotonic()
+        self._steps_at_wall_start = 0
+        if self._lockstep:
+            self.create_timer(max(self.config.lockstep_timeout_s / 4.0, 0.001), self._check_lockstep_timeout)
+            self._publish_state()
+        else:
+            self.create_timer(self.config.timestep_s * self._steps_per_publish, self._realtime_tick)
+            self._publish_state()
+        self._log.info(
+            f"simulating {urdf.name} ({self._n} joints {list(self.sim.joint_names)}), "
+            f"{self.config.clock_mode}, dt={self.config.timestep_s} s, publishing every "
+            f"{self._steps_per_publish} step(s); brakes on until the first effort command")
+
+    # ------------------------------------------------------------------ parameters
+    def _read_parameters(self) -> SimNodeConfig:
+        values = {}
+        for name, (default, description, value_range) in _PARAMETERS.items():
+            try:
+                parameter = self.declare_parameter(name, default, _descriptor(description, value_range))
+            except Exception as exc:  # rclpy raises its own types for range/type violations
+                raise ConfigError(f"parameter {name}: {exc}") from exc
+            values[name] = parameter.value
+        try:
+            return SimNodeConfig(
+                robot_description_file=str(values["robot_description_file"]),
+                joint_names=tuple(values["joint_names"]),
+                initial_positions_rad=tuple(float(v) for v in values["initial_positions_rad"]),
+                timestep_s=float(values["timestep_s"]),
+                publish_every_n_steps=int(values["publish_every_n_steps"]),
+                clock_mode=str(values["clock_mode"]),
+                lockstep_timeout_s=float(values["lockstep_timeout_s"]),
+                command_timeout_s=float(values["command_timeout_s"]),
+                joint_damping_nms_per_rad=float(values["joint_damping_nms_per_rad"]),
+                armature_kgm2=float(values["armature_kgm2"]),
+                payload_mass_kg=float(values["payload_mass_kg"]),
+                payload_com_in_flange_m=tuple(float(v) for v in values["payload_com_in_flange_m"]),
+                viewer=bool(values["viewer"]),
+                diagnostics_period_s=float(values["diagnostics_period_s"]),
+            )
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(f"invalid parameters: {exc}") from exc
+
+    # ------------------------------------------------------------------ inputs
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        command = np.asarray(msg.data, dtype=float)
+        if command.shape != (self._n,):
+            self._stats.refused += 1
+            self._stats.last_refusal = f"wrong length {command.size}"
+            self._throttle("command-length", self._log.error,
+                           f"effort_commands refused: {command.size} values, expected {self._n} "
+                           f"(joints {list(self.sim.joint_names)}); keeping the last command")
+            return
+        if not np.isfinite(command).all():
+            self._stats.refused += 1
+            self._stats.last_refusal = "non-finite value"
+            self._throttle("command-finite", self._log.error,
+                           f"effort_commands refused: non-finite value in {command.tolist()}; "
+                           "keeping the last command")
+            return
+        self._command_nm = command
+        self._command_step = self._step_count
+        if self._lockstep and self._waiting_since is not None:
+            self._advance()
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        body = msg.header.frame_id
+        force = (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z)
+        torque = (msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z)
+        try:
+            if not body:
+                raise InputError("header.frame_id is empty: it must name the body to push")
+            self.sim.set_external_wrench(body, force, torque)
+        except InputError as exc:
+            self._throttle("wrench", self._log.error, f"external_wrench refused: {exc}")
+            return
+        self._throttle(f"wrench-ok-{body}", self._log.info,
+                       f"external wrench on {body}: force {force} N, torque {torque} N m (world, at origin)")
+
+    def _on_joint_torques(self, msg: Float64MultiArray) -> None:
+        try:
+            self.sim.set_external_joint_torques(msg.data)
+        except InputError as exc:
+            self._throttle("joint-torques", self._log.error, f"external_joint_torques refused: {exc}")
+            return
+        self._throttle("joint-torques-ok", self._log.info,
+                       f"external joint torques {list(msg.data)} N m")
+
+    # ------------------------------------------------------------------ stepping
+    def _step_once(self) -> None:
+        sim = self.sim
+        stale = (self._command_step is None
+                 or self._step_count - self._command_step >= self._timeout_steps)
+        if stale and not sim.braked:
+            self._brake_reason = (f"no effort command for {self.config.command_timeout_s} s "
+                                  "(command timeout)")
+            self._stats.command_timeouts += 1
+            sim.engage_brake()
+            self._log.error(f"{self._brake_reason}: brakes engaged, holding position")
+        elif not stale and sim.braked:
+            sim.release_brake()
+            self._log.info(f"effort commands received: brakes released (were on: {self._brake_reason})")
+            self._brake_reason = ""
+        report = sim.step(self._command_nm)
+        self._step_count += 1
+        if report.any_clamped and not report.braked:
+            self._stats.clamped_steps += 1
+            joints = [name for name, hit in zip(sim.joint_names, report.clamped) if hit]
+            self._stats.clamped_joints.update(joints)
+            self._throttle("clamped", self._log.warn,
+                           f"effort command clamped to the torque limits on {joints}: "
+                           f"commanded {self._command_nm.round(3).tolist()} N m, "
+                           f"applied {sim.applied_torque_nm.round(3).tolist()} N m")
+
+    def _advance(self) -> None:
+        for _ in range(self._steps_per_publish):
+            self._step_once()
+        self._publish_state()
+
+    def _check_lockstep_timeout(self) -> None:
+        if self._waiting_since is None:
+            return
+        waited_s = time.monotonic() - self._waiting_since
+        if waited_s < self.config.lockstep_timeout_s:
+            return
+        self._stats.lockstep_timeouts += 1
+        self._throttle("lockstep-timeout", self._log.warn,
+                       f"lockstep: no effort command within {self.config.lockstep_timeout_s} s "
+                       f"of the state at sim time {self._sim_time_s():.3f} s; stepping with the last command")
+        self._advance()
+
+    def _realtime_tick(self) -> None:
+        due = int((time.monotonic() - self._wall_start) / self.config.timestep_s)
+        due -= self._step_count - self._steps_at_wall_start
+        if due <= 0:
+            return
+        max_steps = int(_REALTIME_MAX_LAG_S / self.config.timestep_s)
+        if due > max_steps:
+            self._stats.realtime_overruns += 1
+            self._throttle("realtime-lag", self._log.warn,
+                           f"realtime: {due * self.config.timestep_s:.3f} s behind the wall clock; "
+                           "skipping ahead (the machine is too slow for real time)")
+            self._wall_start = time.monotonic()
+            self._steps_at_wall_start = self._step_count
+            due = 1
+        for _ in range(due):
+            self._step_once()
+            if self._step_count % self._steps_per_publish == 0:
+                self._publish_state()
+
+    # ------------------------------------------------------------------ outputs
+    def _sim_time_s(self) -> float:
+        return self._step_count * self._dt_ns * 1e-9
+
+    def _publish_state(self) -> None:
+        time_ns = self._step_count * self._dt_ns
+        stamp = Time(sec=time_ns // 1_000_000_000, nanosec=time_ns % 1_000_000_000)
+        msg = self._state_msg
+        msg.header.stamp = stamp
+        msg.position = self.sim.q_rad.tolist()
+        msg.velocity = self.sim.qd_rad_per_s.tolist()
+        msg.effort = self.sim.applied_torque_nm.tolist()
+        # /clock costs a third of a lockstep tick: only when someone listens
+        if self._clock_pub.get_subscription_count() > 0:
+            self._clock_msg.clock = stamp
+            self._clock_pub.publish(self._clock_msg)
+        self._state_pub.publish(msg)
+        if self._lockstep:
+            self._waiting_since = time.monotonic()
+        if self._viewer is not None:
+            self._sync_viewer()
+
+    def _publish_diagnostics(self) -> None:
+        stats, self._stats = self._stats, _Stats()
+        now = time.monotonic()
+        wall_s = now - stats.wall_start
+        sim_s = self._sim_time_s() - stats.sim_start_s if stats.sim_start_s is not None else 0.0
+        rtf = sim_s / wall_s if wall_s > 0 else 0.0
+        self._stats.sim_start_s = self._sim_time_s()
+        self._stats.wall_start = now
+        problems = []
+        level = DiagnosticStatus.OK
+        if self.sim.braked:
+            problems.append(f"braked: {self._brake_reason}")
+            timed_out = self._command_step is not None
+            level = max(level, DiagnosticStatus.ERROR if timed_out else DiagnosticStatus.WARN)
+        for count, text in ((stats.clamped_steps, f"clamped {stats.clamped_steps} steps on "
+                             f"{sorted(stats.clamped_joints)}"),
+                            (stats.refused, f"refused {stats.refused} commands ({stats.last_refusal})"),
+                            (stats.lockstep_timeouts, f"{stats.lockstep_timeouts} lockstep timeouts"),
+                            (stats.realtime_overruns, "fell behind real time")):
+            if count:
+                problems.append(text)
+                level = max(level, DiagnosticStatus.WARN)
+        if stats.command_timeouts:
+            level = DiagnosticStatus.ERROR
+        command_age = ("never" if self._command_step is None else
+                       f"{(self._step_count - self._command_step) * self._dt_ns * 1e-9:.4f}")
+        values = {
+            "clock_mode": self.config.clock_mode,
+            "sim_time_s": f"{self._sim_time_s():.6f}",
+            "real_time_factor": f"{rtf:.3f}",
+            "braked": str(self.sim.braked),
+            "command_age_s": command_age,
+            "clamped_steps": str(stats.clamped_steps),
+            "clamped_joints": ",".join(sorted(stats.clamped_joints)),
+            "refused_commands": str(stats.refused),
+            "lockstep_timeouts": str(stats.lockstep_timeouts),
+            "command_timeouts": str(stats.command_timeouts),
+            "external_wrench_bodies": ",".join(self.sim.external_wrench_bodies),
+            "external_joint_torques_nm": str(self.sim.external_joint_torques_nm.tolist()),
+        }
+        status = DiagnosticStatus(
+            level=level, name="sim: MuJoCo plant", hardware_id="mujoco",
+            message="; ".join(problems) if problems else "running",
+            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+    # ------------------------------------------------------------------ viewer
+    def _open_viewer(self) -> None:
+        try:
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(self.sim.model, self.sim.data)
+            self._viewer_last_sync = 0.0
+        except Exception as exc:  # no display, no GL: stay headless
+            self._viewer = None
+            self._log.error(f"viewer requested but unavailable ({exc}); running headless")
+
+    def _sync_viewer(self) -> None:
+        now = time.monotonic()
+        if now - self._viewer_last_sync < 1.0 / 30.0:
+            return
+        self._viewer_last_sync = now
+        if not self._viewer.is_running():
+            self._log.info("viewer closed; running headless")
+            self._viewer = None
+            return
+        self._viewer.sync()
+
+    def destroy_node(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+        super().destroy_node()
+
+
+class _Stats:
+    """What happened since the last diagnostics message."""
+
+    def __init__(self):
+        self.wall_start = time.monotonic()
+        self.sim_start_s: float | None = 0.0
+        self.clamped_steps = 0
+        self.clamped_joints: set[str] = set()
+        self.refused = 0
+        self.last_refusal = ""
+        self.lockstep_timeouts = 0
+        self.command_timeouts = 0
+        self.realtime_overruns = 0
+
+
+def spin(node: Node) -> None:
+    """Run ``node`` on rclpy's EventsExecutor until shutdown.
+
+    Measured here: EventsExecutor is about twice as fast as the default executor;
+    its ``spin()`` / ``spin_once()`` without a timeout never run callbacks, and a
+    ``spin_once(timeout)`` loop costs ~0.2 ms per callback, while
+    ``spin_until_future_complete`` with a timeout (on a future nothing completes)
+    dispatches callbacks at full speed: lockstep RTF ~9 against ~2.3.
+    """
+    from rclpy.experimental import EventsExecutor
+
+    executor = EventsExecutor()
+    executor.add_node(node)
+    never_done = Future()
+    while rclpy.ok():
+        executor.spin_until_future_complete(never_done, timeout_sec=0.5)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimNode()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, FileNotFoundError) as exc:
+        rclpy.logging.get_logger("sim").fatal(f"cannot start: {exc}")
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
