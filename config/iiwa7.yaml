@@ -1,0 +1,59 @@
+# Controller defaults for the KUKA LBR iiwa 7 R800: the paper's Table I.
+# ROS 2 parameter file: `ros2 run energy_aware_controller controller --ros-args
+# --params-file config/iiwa7.yaml`; the ROS-free core reads the same file
+# (EnergyAwareController.from_yaml). Nested keys are dotted parameter names.
+/**/controller:
+  ros__parameters:
+    robot_description_file: ""        # empty = packaged urdf/iiwa7.urdf
+    base_frame: link_0
+    ee_frame: link_ee                 # the flange, frame 7 of the paper
+    joint_names: [A1, A2, A3, A4, A5, A6, A7]
+    stiffness:
+      translational_n_per_m: [2000.0]   # K_t = 2000 I3
+      rotational_nm_per_rad: [100.0]    # K_r = 100 I3
+      coupling_n_per_rad: [0.0]         # K_c = 0
+    energy_limit_j: 2.0               # E_max (ISO/TS 15066 range 0.52-2.5 J)
+    power_limit_w: 0.5                # P_max
+    damping_nms_per_rad: [5.0]        # B_init = 5 I7
+    compensate_gravity: true
+    compensate_coriolis: true
+    torque_rate_limit_nm_per_s: 1000.0
+    stiffness_ramp_s: 0.5
+    joint_limits:
+      enabled: true
+      activation_distance_rad: [0.2]  # q_J
+      gain: 0.025                     # Omega
+      saturation_distance_rad: 0.02
+    points:
+      names: [link_2, link_3, link_4, link_5, link_6, link_7, flange]
+      link_2: {link: link_2}
+      link_3: {link: link_3}
+      link_4: {link: link_4}
+      link_5: {link: link_5}
+      link_6: {link: link_6}
+      link_7: {link: link_7}
+      flange: {link: link_ee}
+    walls:
+      names: [C1, C2, C3]
+      C1:                             # x = 0.5 plane, robot stays at x < 0.5
+        corners_m: [0.5, 1.0, 0.0,  0.5, 1.0, 0.9,  0.5, -1.0, 0.0,  0.5, -1.0, 0.9]
+        allowed_direction: [-1.0, 0.0, 0.0]
+        points: [link_2, link_3, link_4, link_5, link_6, link_7, flange]
+        activation_distance_m: 0.05
+        gamma: 2.0
+        repulsive_stiffness_n_per_m: [10.0]
+      C2:                             # z = 0.9 plane, robot stays below
+        # Table I prints the second corner as (0.5, 1, 0.9) again: a typo for (0.5, -1, 0.9)
+        corners_m: [0.5, 1.0, 0.9,  0.5, -1.0, 0.9,  -1.0, -1.0, 0.9,  -1.0, 1.0, 0.9]
+        allowed_direction: [0.0, 0.0, -1.0]
+        points: [link_2, link_3, link_4, link_5, link_6, link_7, flange]
+        activation_distance_m: 0.05
+        gamma: 2.0
+        repulsive_stiffness_n_per_m: [10.0]
+      C3:                             # z = 0.1 plane, robot stays above
+        corners_m: [0.5, 1.0, 0.1,  0.5, -1.0, 0.1,  -1.0, -1.0, 0.1,  -1.0, 1.0, 0.1]
+        allowed_direction: [0.0, 0.0, 1.0]
+        points: [link_2, link_3, link_4, link_5, link_6, link_7, flange]
+        activation_distance_m: 0.05
+        gamma: 2.0
+        repulsive_stiffness_n_per_m: [10.0]

@@ -1,0 +1,35 @@
+"""Damping injection that caps the power of the motion (paper eqs. 13–15).
+
+``P = (τ_Motion − B q̇)ᵀ q̇`` with the (λ-scaled) motion torque and the initial
+damping B. If ``P > P_max`` the damping is scaled by
+``β = (τ_Motionᵀ q̇ − P_max) / (q̇ᵀ B q̇)`` (≥ 1 there), else β = 1, and
+``τ_Damping = β B q̇`` — so the resulting power equals P_max.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# Below this q̇ᵀBq̇ (W) the motion has no power to cap: keeps β finite as q̇ → 0.
+_MIN_DAMPING_POWER_W = 1e-12
+
+
+def motion_power_w(motion_torque_nm: np.ndarray, damping_nms_per_rad: np.ndarray,
+                   dq_rad_per_s: np.ndarray) -> float:
+    """P_motion of eq. (13)."""
+    return float((motion_torque_nm - damping_nms_per_rad @ dq_rad_per_s) @ dq_rad_per_s)
+
+
+def damping_scaling_factor(motion_torque_nm: np.ndarray, damping_nms_per_rad: np.ndarray,
+                           dq_rad_per_s: np.ndarray, max_power_w: float) -> float:
+    """β of eq. (15); 1 when the power is within P_max or q̇ is (numerically) zero."""
+    return damping_scaling_factor_from_powers(float(motion_torque_nm @ dq_rad_per_s),
+                                              float(dq_rad_per_s @ damping_nms_per_rad @ dq_rad_per_s),
+                                              max_power_w)
+
+
+def damping_scaling_factor_from_powers(spring_power_w: float, damping_power_w: float,
+                                       max_power_w: float) -> float:
+    """β of eq. (15) from τ_Motionᵀ q̇ and q̇ᵀ B q̇ (W)."""
+    if damping_power_w < _MIN_DAMPING_POWER_W or spring_power_w - damping_power_w <= max_power_w:
+        return 1.0
+    return max(1.0, (spring_power_w - max_power_w) / damping_power_w)
