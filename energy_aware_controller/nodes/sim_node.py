@@ -42,6 +42,7 @@ command releases them.
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -165,21 +166,42 @@ def _descriptor(description: str, value_range) -> ParameterDescriptor:
 
 
 class _Throttle:
-    """At most one log line per key per period; counts what it swallowed."""
+    """At most one log line per key per period; counts what it swallowed.
+
+    Returns the line to log (or None): the caller logs it itself, because rclpy's
+    logger insists on one severity per call site.
+    """
 
     def __init__(self, period_s: float = 1.0):
         self.period_s = period_s
         self._last: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
 
-    def __call__(self, key: str, log, message: str) -> None:
+    def __call__(self, key: str, message: str) -> str | None:
         now = time.monotonic()
         if now - self._last.get(key, -np.inf) < self.period_s:
             self._suppressed[key] = self._suppressed.get(key, 0) + 1
-            return
+            return None
         suppressed = self._suppressed.pop(key, 0)
         self._last[key] = now
-        log(message + (f" (+{suppressed} more like it)" if suppressed else ""))
+        return message + (f" (+{suppressed} more like it)" if suppressed else "")
+
+
+def _contained(callback):
+    """Log (throttled) instead of raising: no input may take the node down."""
+
+    @functools.wraps(callback)
+    def wrapper(self, *args):
+        try:
+            return callback(self, *args)
+        except Exception as exc:  # noqa: BLE001 - the last line of defence
+            line = self._throttle(f"crash-{callback.__name__}",
+                                  f"{callback.__name__} failed and was skipped: {exc!r}")
+            if line:
+                self._log.error(line)
+        return None
+
+    return wrapper
 
 
 class SimNode(Node):
@@ -267,27 +289,35 @@ class SimNode(Node):
             raise ConfigError(f"invalid parameters: {exc}") from exc
 
     # ------------------------------------------------------------------ inputs
+    @_contained
     def _on_command(self, msg: Float64MultiArray) -> None:
         command = np.asarray(msg.data, dtype=float)
         if command.shape != (self._n,):
             self._stats.refused += 1
             self._stats.last_refusal = f"wrong length {command.size}"
-            self._throttle("command-length", self._log.error,
-                           f"effort_commands refused: {command.size} values, expected {self._n} "
-                           f"(joints {list(self.sim.joint_names)}); keeping the last command")
+            line = self._throttle(
+                "command-length",
+                f"effort_commands refused: {command.size} values, expected {self._n} "
+                f"(joints {list(self.sim.joint_names)}); keeping the last command")
+            if line:
+                self._log.error(line)
             return
         if not np.isfinite(command).all():
             self._stats.refused += 1
             self._stats.last_refusal = "non-finite value"
-            self._throttle("command-finite", self._log.error,
-                           f"effort_commands refused: non-finite value in {command.tolist()}; "
-                           "keeping the last command")
+            line = self._throttle(
+                "command-finite",
+                f"effort_commands refused: non-finite value in {command.tolist()}; "
+                "keeping the last command")
+            if line:
+                self._log.error(line)
             return
         self._command_nm = command
         self._command_step = self._step_count
         if self._lockstep and self._waiting_since is not None:
             self._advance()
 
+    @_contained
     def _on_wrench(self, msg: WrenchStamped) -> None:
         body = msg.header.frame_id
         force = (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z)
@@ -297,19 +327,34 @@ class SimNode(Node):
                 raise InputError("header.frame_id is empty: it must name the body to push")
             self.sim.set_external_wrench(body, force, torque)
         except InputError as exc:
-            self._throttle("wrench", self._log.error, f"external_wrench refused: {exc}")
+            line = self._throttle(
+                "wrench",
+                f"external_wrench refused: {exc}")
+            if line:
+                self._log.error(line)
             return
-        self._throttle(f"wrench-ok-{body}", self._log.info,
-                       f"external wrench on {body}: force {force} N, torque {torque} N m (world, at origin)")
+        line = self._throttle(
+            f"wrench-ok-{body}",
+            f"external wrench on {body}: force {force} N, torque {torque} N m (world, at origin)")
+        if line:
+            self._log.info(line)
 
+    @_contained
     def _on_joint_torques(self, msg: Float64MultiArray) -> None:
         try:
             self.sim.set_external_joint_torques(msg.data)
         except InputError as exc:
-            self._throttle("joint-torques", self._log.error, f"external_joint_torques refused: {exc}")
+            line = self._throttle(
+                "joint-torques",
+                f"external_joint_torques refused: {exc}")
+            if line:
+                self._log.error(line)
             return
-        self._throttle("joint-torques-ok", self._log.info,
-                       f"external joint torques {list(msg.data)} N m")
+        line = self._throttle(
+            "joint-torques-ok",
+            f"external joint torques {list(msg.data)} N m")
+        if line:
+            self._log.info(line)
 
     # ------------------------------------------------------------------ stepping
     def _step_once(self) -> None:
@@ -332,16 +377,20 @@ class SimNode(Node):
             self._stats.clamped_steps += 1
             joints = [name for name, hit in zip(sim.joint_names, report.clamped) if hit]
             self._stats.clamped_joints.update(joints)
-            self._throttle("clamped", self._log.warn,
-                           f"effort command clamped to the torque limits on {joints}: "
-                           f"commanded {self._command_nm.round(3).tolist()} N m, "
-                           f"applied {sim.applied_torque_nm.round(3).tolist()} N m")
+            line = self._throttle(
+                "clamped",
+                f"effort command clamped to the torque limits on {joints}: "
+                f"commanded {self._command_nm.round(3).tolist()} N m, "
+                f"applied {sim.applied_torque_nm.round(3).tolist()} N m")
+            if line:
+                self._log.warn(line)
 
     def _advance(self) -> None:
         for _ in range(self._steps_per_publish):
             self._step_once()
         self._publish_state()
 
+    @_contained
     def _check_lockstep_timeout(self) -> None:
         if self._waiting_since is None:
             return
@@ -349,11 +398,15 @@ class SimNode(Node):
         if waited_s < self.config.lockstep_timeout_s:
             return
         self._stats.lockstep_timeouts += 1
-        self._throttle("lockstep-timeout", self._log.warn,
-                       f"lockstep: no effort command within {self.config.lockstep_timeout_s} s "
-                       f"of the state at sim time {self._sim_time_s():.3f} s; stepping with the last command")
+        line = self._throttle(
+            "lockstep-timeout",
+            f"lockstep: no effort command within {self.config.lockstep_timeout_s} s "
+            f"of the state at sim time {self._sim_time_s():.3f} s; stepping with the last command")
+        if line:
+            self._log.warn(line)
         self._advance()
 
+    @_contained
     def _realtime_tick(self) -> None:
         due = int((time.monotonic() - self._wall_start) / self.config.timestep_s)
         due -= self._step_count - self._steps_at_wall_start
@@ -362,9 +415,12 @@ class SimNode(Node):
         max_steps = int(_REALTIME_MAX_LAG_S / self.config.timestep_s)
         if due > max_steps:
             self._stats.realtime_overruns += 1
-            self._throttle("realtime-lag", self._log.warn,
-                           f"realtime: {due * self.config.timestep_s:.3f} s behind the wall clock; "
-                           "skipping ahead (the machine is too slow for real time)")
+            line = self._throttle(
+                "realtime-lag",
+                f"realtime: {due * self.config.timestep_s:.3f} s behind the wall clock; "
+                "skipping ahead (the machine is too slow for real time)")
+            if line:
+                self._log.warn(line)
             self._wall_start = time.monotonic()
             self._steps_at_wall_start = self._step_count
             due = 1
@@ -395,6 +451,7 @@ class SimNode(Node):
         if self._viewer is not None:
             self._sync_viewer()
 
+    @_contained
     def _publish_diagnostics(self) -> None:
         stats, self._stats = self._stats, _Stats()
         now = time.monotonic()

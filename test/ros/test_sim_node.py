@@ -1,0 +1,239 @@
+"""The sim node as a real process over real DDS, driven by an in-test rclpy node.
+
+Timing assertions are deliberately loose (2 loaded cores): they tell "waits for a
+command" from "steps on its own", never measure latency.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from energy_aware_controller.core.robot_model import RobotModel
+from energy_aware_controller.description import iiwa7_urdf_path
+from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD
+from process_harness import running_node
+
+pytestmark = pytest.mark.ros
+
+Q0 = np.array(IIWA7_START_POSE_RAD)
+
+
+def stamp_s(msg: JointState) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+class Driver:
+    """The test's side of the loop: records states, clock and diagnostics, commands."""
+
+    def __init__(self, robot: RobotModel):
+        self.robot = robot
+        self.node = Node("sim_test_driver")
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.states: list[JointState] = []
+        self.clocks: list[Clock] = []
+        self.diagnostics: list[DiagnosticStatus] = []
+        self.respond = None  # None, or a function q -> command sent for each state
+        self.node.create_subscription(JointState, "joint_states", self._on_state, qos_profile_sensor_data)
+        self.node.create_subscription(Clock, "/clock", self.clocks.append, qos_profile_sensor_data)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+        self.command_pub = self.node.create_publisher(Float64MultiArray, "effort_commands", 10)
+        self.wrench_pub = self.node.create_publisher(WrenchStamped, "external_wrench", 10)
+        self.joint_torque_pub = self.node.create_publisher(Float64MultiArray, "external_joint_torques", 10)
+
+    def _on_state(self, msg: JointState) -> None:
+        self.states.append(msg)
+        if self.respond is not None:
+            self.send(self.respond(np.asarray(msg.position)))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        self.diagnostics.extend(s for s in msg.status if s.name.startswith("sim"))
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        return self.robot.gravity_torque_nm(q)
+
+    def send(self, values) -> None:
+        self.command_pub.publish(Float64MultiArray(data=[float(v) for v in values]))
+
+    def push(self, body: str, force, torque=(0.0, 0.0, 0.0)) -> None:
+        msg = WrenchStamped()
+        msg.header.frame_id = body
+        msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = map(float, force)
+        msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = map(float, torque)
+        self.wrench_pub.publish(msg)
+
+    def wait_for_sim_subscriptions(self, timeout_s: float = 10.0) -> bool:
+        pubs = (self.command_pub, self.wrench_pub, self.joint_torque_pub)
+        return self.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs), timeout_s)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_until(self, predicate, timeout_s: float = 10.0) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return predicate()
+
+    def flange_position_m(self, q: np.ndarray) -> np.ndarray:
+        data = self.robot.model.createData()
+        pin.framesForwardKinematics(self.robot.model, data, q)
+        return data.oMf[self.robot.frame_id("link_ee")].translation.copy()
+
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+@pytest.fixture(scope="module")
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+@pytest.fixture
+def driver(ros):
+    d = Driver(RobotModel.from_urdf(iiwa7_urdf_path()))
+    yield d
+    d.close()
+
+
+def sim_args(**params) -> list[str]:
+    args = ["--ros-args"]
+    for name, value in params.items():
+        args += ["-p", f"{name}:={value}"]
+    return args
+
+
+def test_lockstep_waits_for_each_command_and_checks_them(driver):
+    with running_node("sim", sim_args(clock_mode="lockstep", lockstep_timeout_s=1.5,
+                                      command_timeout_s=10.0)) as sim:
+        assert driver.spin_until(lambda: driver.states, 15.0), sim.output()
+        assert driver.wait_for_sim_subscriptions()
+        first = driver.states[-1]
+        assert list(first.name) == [f"A{i}" for i in range(1, 8)]
+        np.testing.assert_allclose(first.position, Q0, atol=1e-12)
+
+        # no command: the sim waits (no new state for a good while) ...
+        count = len(driver.states)
+        driver.spin_for(0.5)
+        waited = driver.states[count:]
+        assert len(waited) <= 1, "lockstep stepped without a command before its timeout"
+
+        # ... and steps at once, by publish_every_n_steps = 1 step, when one comes
+        before = driver.states[-1]
+        driver.send(driver.gravity(np.asarray(before.position)))
+        assert driver.spin_until(lambda: driver.states[-1] is not before, 1.2), sim.output()
+        assert stamp_s(driver.states[-1]) == pytest.approx(stamp_s(before) + 0.001, abs=1e-9)
+        assert sim.wait_for_output("brakes released")
+
+        # bad commands are refused with their reason and answer nothing
+        before = driver.states[-1]
+        driver.send([1.0, 2.0, 3.0])
+        assert sim.wait_for_output("effort_commands refused: 3 values, expected 7"), sim.output()
+        driver.send([0.0, float("nan"), 0, 0, 0, 0, 0])
+        assert sim.wait_for_output("effort_commands refused: non-finite value")
+        driver.spin_for(0.2)
+        assert driver.states[-1] is before
+
+        # a command beyond the limits is clamped, applied and reported
+        driver.send([500.0, *driver.gravity(np.asarray(before.position))[1:]])
+        assert driver.spin_until(lambda: driver.states[-1] is not before, 1.2)
+        assert driver.states[-1].effort[0] == pytest.approx(176.0)
+        assert sim.wait_for_output("clamped to the torque limits on ['A1']")
+
+        # the timeout steps anyway, and says so
+        before = driver.states[-1]
+        assert driver.spin_until(lambda: driver.states[-1] is not before, 5.0)
+        assert sim.wait_for_output("lockstep: no effort command within 1.5 s")
+        assert driver.spin_until(lambda: any(s.level >= DiagnosticStatus.WARN
+                                             and "clamped" in s.message for s in driver.diagnostics), 3.0)
+        assert driver.spin_until(
+            lambda: driver.clocks and driver.clocks[-1].clock == driver.states[-1].header.stamp, 3.0), \
+            "/clock should carry the time of the last joint state"
+        assert sim.alive()
+
+
+def test_command_timeout_brakes_and_commands_release(driver):
+    with running_node("sim", sim_args(clock_mode="lockstep", lockstep_timeout_s=0.005,
+                                      command_timeout_s=0.05)) as sim:
+        driver.respond = driver.gravity
+        assert driver.wait_for_sim_subscriptions()
+        assert driver.spin_until(lambda: len(driver.states) > 300, 20.0), sim.output()
+        q = np.asarray(driver.states[-1].position)
+        assert np.abs(q - Q0).max() < 1e-3, "gravity compensation should hold the start pose"
+
+        driver.respond = None
+        assert sim.wait_for_output("command timeout): brakes engaged, holding position", 10.0)
+        driver.spin_for(0.3)
+        held = [np.asarray(s.position) for s in driver.states[-5:]]
+        assert all(np.array_equal(h, held[0]) for h in held)
+        assert not np.any(driver.states[-1].velocity)
+        assert driver.spin_until(lambda: any(s.level == DiagnosticStatus.ERROR
+                                             for s in driver.diagnostics), 3.0)
+
+        released_before = sim.output().count("brakes released")
+        driver.respond = driver.gravity
+        assert driver.spin_until(lambda: sim.output().count("brakes released") > released_before, 10.0)
+        assert sim.alive()
+
+
+def test_external_wrench_and_joint_torques_act(driver):
+    with running_node("sim", sim_args(clock_mode="lockstep", lockstep_timeout_s=0.005)) as sim:
+        driver.respond = driver.gravity
+        assert driver.wait_for_sim_subscriptions()
+        assert driver.spin_until(lambda: len(driver.states) > 50, 20.0), sim.output()
+        start = driver.flange_position_m(np.asarray(driver.states[-1].position))
+        driver.push("link_ee", (0.0, 20.0, 0.0))
+        assert sim.wait_for_output("external wrench on link_ee")
+        count = len(driver.states)
+        assert driver.spin_until(lambda: len(driver.states) > count + 150, 20.0)
+        moved = driver.flange_position_m(np.asarray(driver.states[-1].position)) - start
+        assert moved[1] > 5e-3, moved
+        driver.push("link_ee", (0.0, 0.0, 0.0))
+
+        driver.push("no_such_link", (1.0, 0.0, 0.0))
+        assert sim.wait_for_output("external_wrench refused: unknown body 'no_such_link'")
+
+        q7 = driver.states[-1].position[6]
+        driver.joint_torque_pub.publish(Float64MultiArray(data=[0.0] * 6 + [2.0]))
+        assert sim.wait_for_output("external joint torques")
+        count = len(driver.states)
+        assert driver.spin_until(lambda: len(driver.states) > count + 150, 20.0)
+        assert driver.states[-1].position[6] > q7 + 0.01
+        driver.joint_torque_pub.publish(Float64MultiArray(data=[1.0] * 3))
+        assert sim.wait_for_output("external_joint_torques refused: external joint torques must have 7 values")
+        assert sim.alive()
+
+
+def test_realtime_mode_follows_the_wall_clock(driver):
+    with running_node("sim", sim_args(clock_mode="realtime", publish_every_n_steps=2)) as sim:
+        assert driver.spin_until(lambda: driver.states, 15.0), sim.output()
+        driver.states.clear()
+        start_wall = time.monotonic()
+        driver.spin_for(1.0)
+        wall = time.monotonic() - start_wall
+        stamps = [stamp_s(s) for s in driver.states]
+        assert len(stamps) > 50
+        assert 0.3 * wall < stamps[-1] - stamps[0] < 1.5 * wall
+        steps = np.round(np.diff(stamps) / 0.001)
+        assert np.all(steps % 2 == 0) and np.all(steps > 0), "publish every 2 steps"
+        assert driver.clocks
+        assert sim.wait_for_output("brakes on until the first effort command")
