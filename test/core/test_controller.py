@@ -1,0 +1,160 @@
+"""The complete law (eq. 2): composition, switches, saturation, singularities, bad config."""
+import numpy as np
+import pytest
+
+from energy_aware_controller.core import ConfigError, EnergyAwareController, InputError
+from energy_aware_controller.core.config import parameter_specs, read_parameter_file
+from energy_aware_controller.core.controller import ENERGY_LABELS
+from energy_aware_controller.core.pose import Pose
+from helpers import IIWA_CONFIG, panda_urdf
+
+pytestmark = pytest.mark.core
+
+Q_BENT = np.array([0.2, 0.6, -0.1, -1.5, 0.2, 0.9, 0.1])  # links 6, 7 and the flange behind C1
+Q_CLEAR = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])  # every point ≥ 0.16 m from every wall
+
+
+@pytest.fixture(scope="module")
+def controller():
+    return EnergyAwareController.from_yaml(IIWA_CONFIG)
+
+
+def test_table_one_defaults_loaded(controller):
+    cfg = controller.config
+    np.testing.assert_allclose(cfg.stiffness.translational_n_per_m, 2000 * np.eye(3))
+    np.testing.assert_allclose(cfg.stiffness.rotational_nm_per_rad, 100 * np.eye(3))
+    assert cfg.energy_limit_j == 2.0 and cfg.power_limit_w == 0.5
+    np.testing.assert_allclose(controller.damping_nms_per_rad, 5 * np.eye(7))
+    assert [w.name for w in cfg.walls] == ["C1", "C2", "C3"]
+    c2 = cfg.walls[1]
+    np.testing.assert_allclose(c2.axes[2], [0, 0, -1])  # normal towards the allowed side (below)
+    assert c2.signed_distance_m(np.array([0.0, 0.0, 0.85])) == pytest.approx(0.05)
+    assert controller.joint_limit_field.gain_omega == 0.025
+
+
+def test_sum_of_terms_is_the_command(controller):
+    ee = controller.ee_pose(Q_BENT)
+    goal = Pose(ee.position_m + [0.05, 0.1, -0.05], ee.rotation)
+    dq = np.array([0.1, -0.2, 0.05, 0.1, 0.3, -0.1, 0.2])
+    t = controller.compute(Q_BENT, dq, goal)
+    total = (t.motion_torque_nm - t.damping_torque_nm - t.wall_torque_nm + t.joint_limit_torque_nm
+             + t.coriolis_torque_nm + t.gravity_torque_nm)
+    np.testing.assert_allclose(t.torque_unsaturated_nm, total, rtol=1e-12)
+    np.testing.assert_allclose(t.torque_nm, np.clip(total, -controller.torque_limits_nm,
+                                                     controller.torque_limits_nm))
+    assert len(t.energy) == len(ENERGY_LABELS) == 10
+
+
+def test_at_rest_at_the_goal_only_gravity_remains(controller):
+    t = controller.compute(Q_CLEAR, np.zeros(7), controller.ee_pose(Q_CLEAR))
+    assert t.min_wall_distance_m > 0.15 and not t.wall_contacts
+    np.testing.assert_allclose(t.torque_nm, t.gravity_torque_nm, atol=1e-9)
+    assert t.u_spring_j == pytest.approx(0.0, abs=1e-12) and t.lam == 1.0 and t.beta == 1.0
+
+
+def test_gravity_and_coriolis_switches():
+    off = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"compensate_gravity": False,
+                                                                  "compensate_coriolis": False})
+    dq = np.full(7, 0.5)
+    t = off.compute(Q_BENT, dq, off.ee_pose(Q_BENT))
+    assert not t.gravity_torque_nm.any() and not t.coriolis_torque_nm.any()
+    on = EnergyAwareController.from_yaml(IIWA_CONFIG).compute(Q_BENT, dq, off.ee_pose(Q_BENT))
+    np.testing.assert_allclose(on.torque_unsaturated_nm - t.torque_unsaturated_nm,
+                               on.gravity_torque_nm + on.coriolis_torque_nm, atol=1e-9)
+
+
+def test_saturation_to_data_sheet_limits(controller):
+    limits = np.array([176, 176, 110, 110, 110, 40, 40.0])
+    np.testing.assert_allclose(controller.torque_limits_nm, limits)
+    ee = controller.ee_pose(Q_BENT)
+    stiff = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"energy_limit_j": 1e3,
+                                                                    "stiffness.translational_n_per_m": [1e5]})
+    t = stiff.compute(Q_BENT, np.zeros(7), Pose(ee.position_m + [0.3, 0.3, 0.3], ee.rotation))
+    assert t.saturated_joints.any()
+    assert np.all(np.abs(t.torque_nm) <= limits)
+
+
+@pytest.mark.parametrize("q", [np.zeros(7), np.array([0, 0, 0, 0, 0, 0, 1.0]),
+                               np.array([0.0, np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0])])
+def test_finite_at_singular_configurations(controller, q):
+    ee = controller.ee_pose(q)
+    for goal in (ee, Pose(ee.position_m + [0.1, -0.2, -0.3], np.eye(3))):
+        for dq in (np.zeros(7), np.full(7, 0.2)):
+            t = controller.compute(q, dq, goal)
+            assert np.all(np.isfinite(t.torque_nm)) and np.all(np.isfinite(t.energy[:8]))
+
+
+def test_panda_with_locked_fingers_runs():
+    urdf = str(panda_urdf())
+    c = EnergyAwareController.from_parameters({
+        "robot_description_file": urdf, "base_frame": "panda_link0", "ee_frame": "panda_hand_tcp",
+        "joint_names": [f"panda_joint{i}" for i in range(1, 8)],
+        "locked_joints.names": ["panda_finger_joint1", "panda_finger_joint2"],
+        "locked_joints.positions": [0.02, 0.02],
+        "points.names": ["hand"], "points.hand.link": "panda_hand",
+        "walls.names": ["floor"], "walls.floor.corners_m": [-1, -1, 0.1, 1, -1, 0.1, 1, 1, 0.1, -1, 1, 0.1],
+        "walls.floor.allowed_direction": [0, 0, 1], "walls.floor.points": ["hand"]})
+    q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    ee = c.ee_pose(q)
+    t = c.compute(q, np.zeros(7), Pose(ee.position_m + [0.1, 0, 0], ee.rotation))
+    assert t.torque_nm.shape == (7,) and np.all(np.isfinite(t.torque_nm))
+    assert np.abs(t.motion_torque_nm).max() > 0
+    np.testing.assert_allclose(c.torque_limits_nm, [87, 87, 87, 87, 12, 12, 12])
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"stiffness.translational_n_per_m": [2000, -1, 2000]}, "positive definite"),
+    ({"stiffness.rotational_nm_per_rad": [1, 2]}, "1, 3 or 9 values"),
+    ({"energy_limit_j": 0.0}, "energy_limit_j = 0.0 is below"),
+    ({"energy_limit_j": float("nan")}, "energy_limit_j must be finite"),
+    ({"damping_nms_per_rad": [5.0, 5.0]}, "1, 7 or 49 values"),
+    ({"damping_nms_per_rad": [-5.0]}, "positive definite"),
+    ({"points.link_4.link": "link_42"}, "unknown link/frame 'link_42'"),
+    ({"ee_frame": "tool0"}, "'tool0'"),
+    ({"joint_names": ["A1", "A2"]}, "joint_names"),
+    ({"walls.C1.corners_m": [0.5, 1, 0]}, "12 values"),
+    ({"walls.C2.corners_m": [0.5, 1, 0.9, 0.5, 1, 0.9, -1, -1, 0.9, -1, 1, 0.9]}, "C2"),
+    ({"walls.C3.activation_distance_m": 0.0}, "activation_distance_m = 0.0 is below"),
+    ({"walls.C1.points": ["elbow"]}, "unknown point"),
+    ({"joint_limits.activation_distance_rad": [0.2, 0.2]}, "1 or 7 values"),
+    ({"torque_limits_nm": [1, 2, 3]}, "torque_limits_nm"),
+    ({"stiffnes.translational_n_per_m": [1.0]}, "unknown parameter"),
+    ({"compensate_gravity": "yes"}, "true/false"),
+    ({"robot_description_file": "/nonexistent/robot.urdf"}, "/nonexistent/robot.urdf"),
+])
+def test_bad_configuration_rejected_naming_the_value(overrides, message):
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=overrides)
+
+
+@pytest.mark.parametrize("q, dq, message", [
+    (np.zeros(6), np.zeros(7), "7 values"),
+    (np.full(7, np.nan), np.zeros(7), "finite"),
+    (np.zeros(7), np.array([0, 0, np.inf, 0, 0, 0, 0]), "velocities"),
+])
+def test_bad_runtime_input_rejected(controller, q, dq, message):
+    with pytest.raises(InputError, match=message):
+        controller.compute(q, dq, controller.ee_pose(np.zeros(7)))
+
+
+@pytest.mark.parametrize("position, quaternion, message", [
+    ([0, 0, np.nan], [0, 0, 0, 1], "position"),
+    ([0, 0, 1], [0, 0, 0, 0], "zero norm"),
+    ([0, 0, 1], [0, 0, np.inf, 1], "finite"),
+])
+def test_bad_goal_rejected(position, quaternion, message):
+    with pytest.raises(InputError, match=message):
+        Pose.from_position_quaternion(position, quaternion)
+
+
+def test_goal_quaternion_normalised():
+    pose = Pose.from_position_quaternion([0, 0, 1], [0, 0, 2.0, 2.0])
+    np.testing.assert_allclose(pose.quaternion_xyzw, [0, 0, np.sqrt(0.5), np.sqrt(0.5)])
+
+
+def test_every_parameter_in_the_yaml_is_in_the_schema():
+    values = read_parameter_file(IIWA_CONFIG)
+    names = {spec.name for spec in parameter_specs(values)}
+    assert set(values) <= names
+    for spec in parameter_specs(values):
+        assert spec.description

@@ -1,0 +1,114 @@
+"""Energy scaling (eqs. 10, 12) and damping injection (eqs. 13–15) on the iiwa 7."""
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from energy_aware_controller.core.controller import EnergyAwareController
+from energy_aware_controller.core.damping_injection import damping_scaling_factor, motion_power_w
+from energy_aware_controller.core.energy_scaling import energy_scaling_factor, kinetic_energy_j
+from energy_aware_controller.core.pose import Pose
+from helpers import IIWA_CONFIG, random_configuration
+
+pytestmark = pytest.mark.core
+
+NO_WALLS = {"walls.names": [], "points.names": [], "joint_limits.enabled": False}
+
+
+@pytest.fixture(scope="module")
+def controller():
+    return EnergyAwareController.from_parameters(NO_WALLS)
+
+
+def random_goal(rng, controller, q):
+    ee = controller.ee_pose(q)
+    return Pose(ee.position_m + rng.normal(size=3) * 0.3, pin.exp3(rng.normal(size=3) * 0.8) @ ee.rotation)
+
+
+def test_lambda_bounds_and_energy_cap(controller):
+    rng = np.random.default_rng(1)
+    lower, upper = controller.robot.limits.lower_rad, controller.robot.limits.upper_rad
+    active = inactive = 0
+    for _ in range(300):
+        q = random_configuration(rng, lower, upper)
+        dq = rng.normal(size=7) * rng.choice([0.0, 0.1, 1.0, 3.0])
+        goal = random_goal(rng, controller, q) if rng.random() < 0.8 else controller.ee_pose(q)
+        tick = controller.compute(q, dq, goal)
+        assert 0.0 <= tick.lam <= 1.0
+        assert tick.e_total_j == pytest.approx(tick.t_kinetic_j + tick.u_spring_j)
+        if tick.e_total_j > tick.e_max_j:
+            active += 1
+            if tick.t_kinetic_j <= tick.e_max_j:
+                assert tick.stored_energy_j == pytest.approx(tick.e_max_j, rel=1e-9)
+            elif tick.u_spring_j > 0.0:
+                assert tick.lam == 0.0  # kinetic energy alone beyond E_max: no spring at all
+            # the controller adds no energy beyond E_max: only T (not its own) can exceed it
+            assert tick.lam * tick.u_spring_j <= max(tick.e_max_j - tick.t_kinetic_j, 0.0) + 1e-9
+        else:
+            inactive += 1
+            assert tick.lam == 1.0
+    assert active > 50 and inactive > 20
+
+
+def test_lambda_scales_the_motion_torque(controller):
+    q = np.array([0.0, 0.5, 0.0, -1.4, 0.0, 0.8, 0.0])
+    ee = controller.ee_pose(q)
+    far = Pose(ee.position_m + [0.0, 0.2, 0.0], ee.rotation)
+    full = EnergyAwareController.from_parameters({**NO_WALLS, "energy_limit_j": 1e3}).compute(q, np.zeros(7), far)
+    scaled = controller.compute(q, np.zeros(7), far)
+    # ½ 2000 0.2² = 40 J > 2 J: λ = 2/40
+    assert scaled.u_spring_j == pytest.approx(40.0, rel=1e-9)
+    assert scaled.lam == pytest.approx(0.05, rel=1e-9)
+    np.testing.assert_allclose(scaled.motion_torque_nm, 0.05 * full.motion_torque_nm, rtol=1e-9)
+
+
+def test_kinetic_energy_matches_mass_matrix(controller):
+    rng = np.random.default_rng(5)
+    model = controller.robot.model
+    data = model.createData()
+    for _ in range(10):
+        q, dq = rng.uniform(-2, 2, 7), rng.normal(size=7)
+        tick = controller.compute(q, dq, controller.ee_pose(q))
+        mass = pin.crba(model, data, q)
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        assert tick.t_kinetic_j == pytest.approx(kinetic_energy_j(mass, dq), rel=1e-10)
+
+
+def test_scaling_factor_edge_cases():
+    assert energy_scaling_factor(0.5, 1.0, 2.0) == 1.0
+    assert energy_scaling_factor(1.0, 4.0, 2.0) == pytest.approx(0.25)
+    assert energy_scaling_factor(3.0, 4.0, 2.0) == 0.0
+    assert energy_scaling_factor(3.0, 0.0, 2.0) == 1.0
+
+
+def test_beta_caps_power_at_p_max(controller):
+    rng = np.random.default_rng(2)
+    lower, upper = controller.robot.limits.lower_rad, controller.robot.limits.upper_rad
+    capped = 0
+    for _ in range(300):
+        q = random_configuration(rng, lower, upper)
+        goal = random_goal(rng, controller, q)
+        # move mostly along the spring's pull (positive spring power), sometimes at random
+        pull = controller.compute(q, np.zeros(7), goal).motion_torque_nm
+        dq = rng.uniform(0.0, 0.5) * pull / max(np.linalg.norm(pull), 1e-9) + rng.normal(size=7) * 0.02
+        tick = controller.compute(q, dq, goal)
+        assert tick.beta >= 1.0
+        b = controller.damping_nms_per_rad
+        assert tick.p_motion_w == pytest.approx(motion_power_w(tick.motion_torque_nm, b, dq), rel=1e-9, abs=1e-12)
+        resulting_power = float((tick.motion_torque_nm - tick.damping_torque_nm) @ dq)
+        if tick.p_motion_w > tick.p_max_w:
+            capped += 1
+            assert resulting_power == pytest.approx(tick.p_max_w, rel=1e-9)
+        else:
+            assert tick.beta == 1.0
+            np.testing.assert_allclose(tick.damping_torque_nm, b @ dq, rtol=1e-12)
+    assert capped > 30
+
+
+def test_beta_finite_at_rest_and_full_matrix_damping():
+    b = np.array([[5.0, 1.0], [1.0, 4.0]])
+    assert damping_scaling_factor(np.array([3.0, 1.0]), b, np.zeros(2), 0.5) == 1.0
+    assert damping_scaling_factor(np.array([3.0, 1.0]), b, np.array([1e-9, 0.0]), 0.5) == 1.0
+    dq = np.array([0.4, -0.1])
+    torque = np.array([30.0, 2.0])
+    beta = damping_scaling_factor(torque, b, dq, 0.5)
+    assert (torque - beta * b @ dq) @ dq == pytest.approx(0.5)
