@@ -547,11 +547,10 @@ class _Stats:
 def spin(node: Node) -> None:
     """Run ``node`` on rclpy's EventsExecutor until shutdown.
 
-    Measured here: EventsExecutor is about twice as fast as the default executor;
-    its ``spin()`` / ``spin_once()`` without a timeout never run callbacks, and a
-    ``spin_once(timeout)`` loop costs ~0.2 ms per callback, while
-    ``spin_until_future_complete`` with a timeout (on a future nothing completes)
-    dispatches callbacks at full speed: lockstep RTF ~9 against ~2.3.
+    EventsExecutor is about twice as fast as the default executor here. In this wheel
+    its ``spin()`` / ``spin_once()`` without a timeout never run callbacks, so spin in
+    bounded slices (``spin_until_future_complete`` on a future nothing completes,
+    with a timeout) and check ``rclpy.ok()`` between them.
     """
     from rclpy.experimental import EventsExecutor
 
