@@ -267,7 +267,10 @@ class FriClient:
             except Exception as exc:  # the loop must survive anything a datagram can do
                 self.status.counters.internal_errors += 1
                 self.status.last_error = f"internal error on datagram from {address}: {exc!r}"
-                self._on_event("error", self.status.last_error)
+                try:
+                    self._on_event("error", self.status.last_error)
+                except Exception:
+                    pass
 
     def _check_connection(self) -> None:
         if self.status.connected and time.monotonic() - self._last_rx_s > self.config.connection_timeout_s:

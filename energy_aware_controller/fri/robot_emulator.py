@@ -6,10 +6,14 @@ its own thread) and wrapped by the ``fri_robot`` node.
 
 Every send period (1–10 ms of simulated time, paced by the wall clock) it
 
-1. judges the previous monitoring message: answered in time if a command
-   reflecting its sequence counter arrived before this cycle started (the socket
-   is drained first, so the emulator's own scheduling jitter is not held against
-   the client);
+1. judges the monitoring messages whose reply deadline has passed: answered in
+   time if a command reflecting its sequence counter arrived within
+   ``reply_deadline_cycles`` send periods, i.e. before the start of that many
+   cycles later (default 1: before the next message, as the real robot
+   expects; the socket is drained first, so the emulator's own scheduling
+   jitter is not held against the client). Larger values let tests on a loaded
+   machine keep a 1 ms send period without Python scheduling hiccups ending
+   the session. A reply after its deadline counts as missed and as late;
 2. updates the connection quality from the share of timely replies over the
    last ``quality_window`` messages that expected one: ≥ 98 % EXCELLENT,
    ≥ 80 % GOOD, ≥ 50 % FAIR, else POOR (KUKA's thresholds are not public);
@@ -95,6 +99,7 @@ class EmulatorConfig:
     commanding_delay_s: float = 0.1
     commanding_wait_cycles: int = 10
     quality_window: int = 200
+    reply_deadline_cycles: int = 1
     max_position_deviation_rad: float = 0.1
     velocity_limit_factor: float = 2.0
     loss_probability: float = 0.0
@@ -129,6 +134,8 @@ class EmulatorConfig:
                 raise ConfigError(f"{name} must be finite and > 0, got {getattr(self, name)!r}")
         if self.quality_window < 10:
             raise ConfigError(f"quality_window must be >= 10 messages, got {self.quality_window!r}")
+        if not 1 <= self.reply_deadline_cycles <= 1000:
+            raise ConfigError(f"reply_deadline_cycles must be in 1..1000, got {self.reply_deadline_cycles!r}")
         if self.commanding_wait_cycles < 1:
             raise ConfigError(f"commanding_wait_cycles must be >= 1, got {self.commanding_wait_cycles!r}")
 
@@ -222,9 +229,8 @@ class FriRobotEmulator:
             self._sequence = 0
             self._reflected = 0
             self._pending: list[tuple[float, bytes]] = []
-            self._awaiting: int | None = None
-            self._awaiting_sent_ns = 0
-            self._answered = False
+            self._cycle_index = 0
+            self._outstanding: dict[int, tuple[int, int]] = {}  # sequence -> (cycle, sent ns)
             self._window: list[bool] = []
             self._wait_valid = 0
             self._stop_request = ""
@@ -368,10 +374,12 @@ class FriRobotEmulator:
         counters.commands_received += 1
         header = command.header
         self._reflected = header.sequenceCounter
-        if self._awaiting is not None and header.reflectedSequenceCounter == self._awaiting and not self._answered:
-            self._answered = True
-            self.latency.add(time.perf_counter_ns() - self._awaiting_sent_ns)
-        elif self._awaiting is not None and header.reflectedSequenceCounter != self._awaiting:
+        outstanding = self._outstanding.pop(header.reflectedSequenceCounter, None)
+        if outstanding is not None:
+            counters.timely_replies += 1
+            self._window.append(True)
+            self.latency.add(time.perf_counter_ns() - outstanding[1])
+        else:
             counters.late_replies += 1
         if self._state in (self._states["COMMANDING_WAIT"], self._states["COMMANDING_ACTIVE"]):
             self._check_command(command)
@@ -432,16 +440,16 @@ class FriRobotEmulator:
             self._send_monitoring()
 
     def _judge_reply(self) -> None:
-        if self._awaiting is None:
-            return
-        if self._answered:
-            self.status.counters.timely_replies += 1
-        else:
+        """Messages past their deadline without a reply count as missed."""
+        self._cycle_index += 1
+        deadline = self._cycle_index - self.config.reply_deadline_cycles
+        expired = [seq for seq, (cycle, _) in self._outstanding.items() if cycle <= deadline]
+        for seq in expired:
+            del self._outstanding[seq]
             self.status.counters.missed_replies += 1
-        self._window.append(self._answered)
+            self._window.append(False)
         if len(self._window) > self.config.quality_window:
-            del self._window[0]
-        self._awaiting = None
+            del self._window[:len(self._window) - self.config.quality_window]
 
     def _quality(self) -> str:
         share = sum(self._window) / self.config.quality_window
@@ -465,6 +473,7 @@ class FriRobotEmulator:
             self._wait_valid = 0
         if name == "IDLE":
             self._window = []
+            self._outstanding.clear()
         self._record_state(reason)
 
     def _record_state(self, reason: str = "") -> None:
@@ -575,9 +584,8 @@ class FriRobotEmulator:
         self.status.sequence_counter = self._sequence
         self.status.safety_state = self._safety
         expects_reply = self._state != self._states["IDLE"] and self._sequence % self._multiplier == 0
-        self._awaiting = self._sequence if expects_reply else None
-        self._answered = False
-        self._awaiting_sent_ns = time.perf_counter_ns()
+        if expects_reply:
+            self._outstanding[self._sequence] = (self._cycle_index, time.perf_counter_ns())
         counters = self.status.counters
         if self._loss and self._rng.random() < self._loss:
             counters.monitoring_dropped += 1

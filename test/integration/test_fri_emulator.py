@@ -44,6 +44,9 @@ class Pair:
         port = self.client.start()[1]
         self.client.set_torque_enabled(True)
         emulator_kwargs.setdefault("send_period_ms", 2)
+        # a reply may be up to 3 periods late before it counts as missed: this process runs
+        # both ends and shares 2 cores; the strict default (1) is tested on its own below
+        emulator_kwargs.setdefault("reply_deadline_cycles", 3)
         self.emulator = FriRobotEmulator(EmulatorConfig(client_port=port, **emulator_kwargs))
         self.emulator.start()
         self.extra_nm = np.zeros(7)
@@ -122,7 +125,8 @@ def test_disabled_torque_sends_zero_overlay(pair_factory):
 
 
 def test_late_replies_keep_quality_low(pair_factory):
-    pair = pair_factory(send_period_ms=2, delay_s=0.006)  # every reply arrives 3 cycles late
+    # every reply arrives 3 periods late; the robot wants it before the next message
+    pair = pair_factory(send_period_ms=2, delay_s=0.006, reply_deadline_cycles=1)
     pair.controller(1.5)
     status = pair.emulator.status
     assert status.quality == "POOR"

@@ -1,0 +1,324 @@
+"""``fri_bridge``: the KUKA iiwa over FRI (UDP) as a ROS 2 node.
+
+A thin wrapper around :class:`energy_aware_controller.fri.client.FriClient`: the
+client's socket thread answers every monitoring message itself from the most
+recent ``effort_commands`` (it never waits for the controller); this node feeds it
+commands, publishes what it receives and checks the gravity configuration.
+
+Topics (relative, so namespaces and remapping work):
+
+* subscribes ``effort_commands`` (std_msgs/Float64MultiArray, best effort): total
+  joint torque per joint in ``joint_names`` order (= FRI joint order A1..A7).
+  Wrong length / non-finite values are refused (logged, counted, the previous
+  command stays); values beyond the URDF effort limits are clipped.
+* publishes ``joint_states`` (sensor_msgs/JointState, reliable, depth 10) for every
+  monitoring message with measured positions: name = ``joint_names``, position =
+  measured, velocity = :class:`~energy_aware_controller.fri.velocity_filter.VelocityFilter`
+  (backward difference over the robot's time stamps + first-order low-pass at
+  ``velocity_filter_cutoff_hz``), effort = measured torque; stamp = this host's clock.
+* publishes ``~/external_torque`` (sensor_msgs/JointState, effort = the robot's
+  external torque estimate, N m).
+* publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
+  ``diagnostics_period_s``: session state, quality, safety state, command mode,
+  gravity check, command freshness, counters, turnaround p50/p99/max (µs, whole run).
+
+Gravity: in TORQUE mode the robot compensates gravity itself, so with
+``remove_gravity`` (default) the bridge sends ``τ_cmd − g(q)``. At start-up and every
+``gravity_check_period_s`` it reads the controller's ``compensate_gravity`` parameter
+through ``<controller_node>/get_parameters``; until a read shows that exactly one
+side handles gravity (remove_gravity == compensate_gravity), it sends zero overlay
+torque (the robot holds itself) and reports ERROR. ``gravity_check:=false`` skips
+the check (for a controller that is not this package's node) with a warning.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import GetParameters
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from ..core.errors import ConfigError, InputError
+from ..core.robot_model import RobotModel
+from ..description import resolve_urdf
+from ..fri.client import FriClient, FriClientConfig, RobotSample
+from ..fri.commands import POSITION_SOURCES
+from ..fri.gravity import gravity_configuration_error, gravity_function
+from ..fri.schema import SUPPORTED_VERSIONS
+from ..fri.wire import NUMBER_OF_JOINTS
+from .fri_parameters import Throttle, declare_all
+
+IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+# name: (default, description, (min, max) or None)
+PARAMETERS = {
+    "fri_version": ("1.15", f"FRI wire schema of the robot's FRI version, one of {list(SUPPORTED_VERSIONS)}", None),
+    "bind_host": ("0.0.0.0", "local address the UDP socket binds to", None),
+    "port": (30200, "local UDP port (KUKA's default 30200; 0 = any free port)", (0, 65535)),
+    "remote_host": ("", "robot controller address; '' = accept any sender and reply to it", None),
+    "remote_port": (0, "robot's UDP port; 0 = reply to the port the datagram came from", (0, 65535)),
+    "joint_names": (list(IIWA7_JOINT_NAMES), "names of the 7 FRI joints A1..A7, in FRI order; "
+                    "order of effort_commands and joint_states", None),
+    "robot_description_file": ("", "URDF for g(q) and the torque limits; '' = the packaged iiwa 7", None),
+    "remove_gravity": (True, "send τ_cmd − g(q) (the controller adds g(q), the robot compensates "
+                       "gravity itself); false = send τ_cmd unchanged", None),
+    "controller_node": ("controller", "node whose compensate_gravity parameter is checked "
+                        "(relative names resolve in this node's namespace)", None),
+    "gravity_check": (True, "refuse non-zero torques until the controller's compensate_gravity "
+                      "matches remove_gravity; false = skip the check (warning)", None),
+    "gravity_check_period_s": (2.0, "period of the gravity-configuration check (s)", (0.1, 60.0)),
+    "command_timeout_s": (0.05, "age of the latest effort command after which zero overlay torque "
+                          "is sent (s)", (0.002, 10.0)),
+    "max_torque_rate_nm_per_s": (5000.0, "slew limit of the sent torque per joint (N m/s)", (1.0, 1e6)),
+    "position_source": ("measured", f"jointPosition sent in COMMANDING_ACTIVE, one of {list(POSITION_SOURCES)}",
+                        None),
+    "velocity_filter_cutoff_hz": (50.0, "cut-off of the joint velocity low-pass (Hz)", (0.1, 1000.0)),
+    "connection_timeout_s": (0.5, "no monitoring message for this long = connection lost (s)", (0.01, 60.0)),
+    "diagnostics_period_s": (0.1, "period of /diagnostics (s)", (0.02, 5.0)),
+}
+
+
+class FriBridgeNode(Node):
+    """See module docstring."""
+
+    def __init__(self):
+        super().__init__("fri_bridge")
+        values = declare_all(self, PARAMETERS)
+        self._log = self.get_logger()
+        self._throttle = Throttle()
+        self._values = values
+        self.joint_names = tuple(str(name) for name in values["joint_names"])
+        if len(self.joint_names) != NUMBER_OF_JOINTS or len(set(self.joint_names)) != NUMBER_OF_JOINTS:
+            raise ConfigError(f"joint_names must be {NUMBER_OF_JOINTS} distinct names, got {list(self.joint_names)}")
+        urdf = resolve_urdf(values["robot_description_file"])
+        robot = RobotModel.from_urdf(urdf)
+        if robot.nq != NUMBER_OF_JOINTS:
+            raise ConfigError(f"{urdf} has {robot.nq} joints; FRI arms have {NUMBER_OF_JOINTS}")
+        self.config = FriClientConfig(
+            torque_limit_nm=tuple(float(v) for v in robot.limits.effort_nm),
+            fri_version=str(values["fri_version"]),
+            bind_host=str(values["bind_host"]),
+            bind_port=int(values["port"]),
+            remote_host=str(values["remote_host"]),
+            remote_port=int(values["remote_port"]),
+            remove_gravity=bool(values["remove_gravity"]),
+            position_source=str(values["position_source"]),
+            command_timeout_s=float(values["command_timeout_s"]),
+            max_torque_rate_nm_per_s=float(values["max_torque_rate_nm_per_s"]),
+            velocity_cutoff_hz=float(values["velocity_filter_cutoff_hz"]),
+            connection_timeout_s=float(values["connection_timeout_s"]),
+        )
+        self._state_msg = JointState(name=list(self.joint_names))
+        self._external_msg = JointState(name=list(self.joint_names))
+        self._state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
+        self._external_pub = self.create_publisher(JointState, "~/external_torque", STATE_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(Float64MultiArray, "effort_commands", self._on_command, COMMAND_QOS)
+
+        self.client = FriClient(self.config, gravity_nm=gravity_function(robot),
+                                on_sample=self._on_sample, on_event=self._on_event)
+        self._gravity_status = "not checked yet"
+        self._check_pending = False
+        self._controller = self._resolve_controller(str(values["controller_node"]))
+        if bool(values["gravity_check"]):
+            self._param_client = self.create_client(GetParameters, f"{self._controller}/get_parameters")
+            self.create_timer(float(values["gravity_check_period_s"]), self._check_gravity)
+            self.client.set_torque_enabled(False, f"waiting for {self._controller}'s compensate_gravity")
+        else:
+            self._gravity_status = "check disabled (gravity_check=false)"
+            self._log.warn("gravity_check=false: NOT verifying that the controller's compensate_gravity "
+                           f"matches remove_gravity={self.config.remove_gravity}")
+            self.client.set_torque_enabled(True)
+        self.create_timer(float(values["diagnostics_period_s"]), self._publish_diagnostics)
+        host, port = self.client.start()
+        remote = (f", robot {self.config.remote_host}:{self.config.remote_port or 'any port'}"
+                  if self.config.remote_host else "")
+        self._log.info(f"FRI {self.config.fri_version} client on UDP {host}:{port}{remote}; "
+                       f"remove_gravity={self.config.remove_gravity}; joints {list(self.joint_names)}")
+        if bool(values["gravity_check"]):
+            self._check_gravity()
+
+    def _resolve_controller(self, name: str) -> str:
+        if not name:
+            raise ConfigError("controller_node must not be empty")
+        if name.startswith("/"):
+            return name.rstrip("/")
+        namespace = self.get_namespace().rstrip("/")
+        return f"{namespace}/{name}"
+
+    # --- gravity configuration check ---
+
+    def _check_gravity(self) -> None:
+        if self._check_pending:
+            return
+        if not self._param_client.service_is_ready():
+            self._set_gravity_verdict(False, f"controller node {self._controller} not found "
+                                             "(no get_parameters service)")
+            return
+        self._check_pending = True
+        future = self._param_client.call_async(GetParameters.Request(names=["compensate_gravity"]))
+        future.add_done_callback(self._on_gravity_reply)
+
+    def _on_gravity_reply(self, future) -> None:
+        self._check_pending = False
+        try:
+            values = future.result().values
+        except Exception as exc:  # service went away mid-call
+            self._set_gravity_verdict(False, f"reading {self._controller}'s compensate_gravity failed: {exc}")
+            return
+        if len(values) != 1 or values[0].type != ParameterType.PARAMETER_BOOL:
+            self._set_gravity_verdict(False, f"{self._controller} has no bool parameter compensate_gravity")
+            return
+        compensate = bool(values[0].bool_value)
+        error = gravity_configuration_error(self.config.remove_gravity, compensate)
+        self._set_gravity_verdict(not error, error or
+                                  f"ok: {self._controller} compensate_gravity={compensate}, "
+                                  f"remove_gravity={self.config.remove_gravity}")
+
+    def _set_gravity_verdict(self, ok: bool, text: str) -> None:
+        if text != self._gravity_status:
+            if ok:
+                self._log.info(f"gravity check: {text}")
+            else:
+                self._log.error(f"gravity check: {text}; sending zero overlay torque")
+        self._gravity_status = text
+        self.client.set_torque_enabled(ok, text)
+
+    # --- inputs / outputs ---
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            self.client.set_torque_command(msg.data)
+        except InputError as exc:
+            suffix = self._throttle("command")
+            if suffix is not None:
+                self._log.error(f"effort_commands refused: {exc}; keeping the last command{suffix}")
+
+    def _on_sample(self, sample: RobotSample) -> None:
+        if not self.context.ok():  # shutting down: the socket thread may outlive the context
+            return
+        try:
+            self._publish_sample(sample)
+        except Exception as exc:  # the context may go away between the check and the publish
+            if self.context.ok():
+                suffix = self._throttle("publish")
+                if suffix is not None:
+                    self._log.error(f"publishing joint_states failed: {exc!r}{suffix}")
+
+    def _publish_sample(self, sample: RobotSample) -> None:
+        stamp = self.get_clock().now().to_msg()
+        msg = self._state_msg
+        msg.header.stamp = stamp
+        msg.position = sample.position_rad.tolist()
+        msg.velocity = sample.velocity_rad_per_s.tolist()
+        msg.effort = sample.measured_torque_nm.tolist() if sample.measured_torque_nm is not None else []
+        self._state_pub.publish(msg)
+        if sample.external_torque_nm is not None:
+            external = self._external_msg
+            external.header.stamp = stamp
+            external.effort = sample.external_torque_nm.tolist()
+            self._external_pub.publish(external)
+
+    def _on_event(self, level: str, text: str) -> None:
+        if not self.context.ok():
+            return
+        if text.startswith("bad datagram") or text.startswith("cannot answer"):
+            key = "bad-datagram"
+        else:
+            key = text[:40]
+        suffix = "" if level == "info" else self._throttle(key)
+        if suffix is None:
+            return
+        if level == "error":
+            self._log.error(text + suffix)
+        elif level == "warn":
+            self._log.warn(text + suffix)
+        else:
+            self._log.info(text)
+
+    def _publish_diagnostics(self) -> None:
+        status = self.client.status
+        counters = status.counters
+        histogram = self.client.turnaround
+        level, message = DiagnosticStatus.OK, "commanding"
+        if not status.connected:
+            level, message = DiagnosticStatus.ERROR, "no monitoring messages from the robot"
+        elif status.safety_state not in ("", "NORMAL_OPERATION"):
+            level, message = DiagnosticStatus.ERROR, f"robot safety state {status.safety_state}"
+        elif not status.torque_enabled:
+            level, message = DiagnosticStatus.ERROR, f"zero torque: {status.torque_disabled_reason}"
+        elif status.session_state != "COMMANDING_ACTIVE":
+            level, message = DiagnosticStatus.WARN, f"session {status.session_state}"
+        elif not status.command_fresh:
+            level, message = DiagnosticStatus.WARN, "no fresh effort command: zero overlay torque"
+        elif status.quality not in ("GOOD", "EXCELLENT"):
+            level, message = DiagnosticStatus.WARN, f"connection quality {status.quality}"
+        values = {
+            "fri_version": self.config.fri_version,
+            "session_state": status.session_state,
+            "quality": status.quality,
+            "safety_state": status.safety_state,
+            "client_command_mode": status.client_command_mode,
+            "send_period_ms": status.send_period_ms,
+            "receive_multiplier": status.receive_multiplier,
+            "connected": status.connected,
+            "remove_gravity": self.config.remove_gravity,
+            "gravity_check": self._gravity_status,
+            "torque_enabled": status.torque_enabled,
+            "command_fresh": status.command_fresh,
+            "turnaround_p50_us": histogram.percentile_us(50),
+            "turnaround_p99_us": histogram.percentile_us(99),
+            "turnaround_max_us": round(histogram.max_us, 1),
+            "turnaround_count": histogram.count,
+            "guard_clipped": self.client.guard.counters.clipped,
+            "guard_rate_limited": self.client.guard.counters.rate_limited,
+            "last_error": status.last_error,
+        }
+        values.update({name: getattr(counters, name) for name in counters.__dataclass_fields__})
+        diag = DiagnosticStatus(level=level, name=f"{self.get_name()}: FRI connection",
+                                message=message, hardware_id="kuka_lbr_iiwa_fri")
+        diag.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
+        array = DiagnosticArray(status=[diag])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+    def destroy_node(self):
+        self.client.stop()
+        super().destroy_node()
+
+
+def main(args=None) -> None:
+    # The socket thread must get the interpreter within microseconds of a datagram,
+    # not after the default 5 ms switch interval of whatever the executor runs.
+    sys.setswitchinterval(1e-4)
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = FriBridgeNode()
+        from rclpy.experimental import EventsExecutor
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)  # never without a timeout (see the brief)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f"fri_bridge: configuration error: {exc}", file=sys.stderr)
+        raise SystemExit(2)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
