@@ -45,7 +45,7 @@ ENERGY_LABELS = ("E_total", "T_kinetic", "U_spring", "E_max", "lambda", "P_motio
 NO_WALL_DISTANCE_M = float("inf")
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class WallContact:
     """One (wall, point) pair this tick: signed distance, σ and the repulsive force."""
 
@@ -56,9 +56,10 @@ class WallContact:
     force_world_n: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ControllerTick:
-    """Everything one tick computed. Torques in N m, energies in J, powers in W."""
+    """Everything one tick computed (a plain record: slots, not frozen, as it is built
+    every tick). Torques in N m, energies in J, powers in W."""
 
     torque_nm: np.ndarray                 # the command: sum, then saturated
     torque_unsaturated_nm: np.ndarray

@@ -180,7 +180,7 @@ def _push_direction_in_wall(local, clamped, inside: bool, edge_distance: float) 
     return offset / edge_distance
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class WallPush:
     """One active (wall, point) pair of a tick."""
 

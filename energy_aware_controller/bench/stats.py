@@ -1,0 +1,45 @@
+"""Timing statistics shared by the benchmark scripts."""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+
+def summarize_us(samples_s) -> dict:
+    """median, p90, p99, max and mean of durations given in seconds, in microseconds."""
+    us = np.asarray(samples_s, dtype=float) * 1e6
+    return {"median_us": float(np.median(us)), "p90_us": float(np.percentile(us, 90)),
+            "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max()), "mean_us": float(us.mean()),
+            "samples": int(us.size)}
+
+
+def time_calls(function: Callable[[], object], repetitions: int, warmup: int = 200) -> list[float]:
+    """Wall time of each of ``repetitions`` calls (after ``warmup`` untimed ones), seconds."""
+    for _ in range(warmup):
+        function()
+    clock = time.perf_counter
+    samples = []
+    for _ in range(repetitions):
+        start = clock()
+        function()
+        samples.append(clock() - start)
+    return samples
+
+
+def machine_info() -> dict:
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
+            "load_average_1_5_15": list(load)}
+
+
+def write_json(path: str | Path, payload: dict) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(payload, indent=2) + "\n")
+    return path
