@@ -279,6 +279,11 @@ class FriRobotEmulator:
         with self._lock:
             return self.data.qvel.copy()
 
+    def commanded_torque_nm(self) -> np.ndarray:
+        """The FRI torque (jointTorque) the robot applies now (zero outside COMMANDING_ACTIVE)."""
+        with self._lock:
+            return self._tau_cmd.copy()
+
     @property
     def sim_time_s(self) -> float:
         return self._sim_time_s

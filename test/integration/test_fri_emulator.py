@@ -112,7 +112,7 @@ def test_overlay_torque_moves_the_arm_and_timeout_zeroes_it(pair_factory):
     assert pair.client.status.counters.command_timeouts >= 1
     assert not pair.client.status.command_fresh
     assert pair.emulator.status.counters.commands_received > sent  # it keeps answering
-    np.testing.assert_allclose(pair.emulator._tau_cmd, np.zeros(7), atol=1e-12)
+    np.testing.assert_allclose(pair.emulator.commanded_torque_nm(), np.zeros(7), atol=1e-12)
 
 
 def test_disabled_torque_sends_zero_overlay(pair_factory):
@@ -121,7 +121,7 @@ def test_disabled_torque_sends_zero_overlay(pair_factory):
     pair.extra_nm = np.full(7, 2.0)
     assert pair.controller(10.0, until=lambda: _active(pair))
     pair.controller(0.3)
-    np.testing.assert_allclose(pair.emulator._tau_cmd, np.zeros(7), atol=1e-12)
+    np.testing.assert_allclose(pair.emulator.commanded_torque_nm(), np.zeros(7), atol=1e-12)
 
 
 def test_late_replies_keep_quality_low(pair_factory):
