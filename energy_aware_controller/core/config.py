@@ -76,6 +76,10 @@ _STATIC = [
     ParameterSpec("damping_nms_per_rad", "double[]", [5.0],
                   "B_init of eq. (14): 1, n (diagonal) or n*n values; symmetric positive definite",
                   "N m s/rad"),
+    ParameterSpec("payload.mass_kg", "double", 0.0, "tool payload mass carried by ee_frame (point mass)",
+                  "kg", 0.0, 100.0, runtime=False),
+    ParameterSpec("payload.com_in_ee_m", "double[]", [0.0, 0.0, 0.0],
+                  "payload centre of mass in the ee_frame", "m", runtime=False),
     ParameterSpec("compensate_gravity", "bool", True,
                   "add g(q) to the command; false when the robot compensates gravity itself (KUKA FRI "
                   "torque mode with the bridge's remove_gravity off)", runtime=False),
@@ -165,6 +169,8 @@ class ControllerConfig:
     ee_frame: str
     joint_names: tuple[str, ...]
     locked_joints: dict
+    payload_mass_kg: float
+    payload_com_in_ee_m: tuple[float, ...]
     stiffness: SpatialStiffness
     energy_limit_j: float
     power_limit_w: float
@@ -321,6 +327,8 @@ def controller_config_from_parameters(values: Mapping[str, Any]) -> ControllerCo
         ee_frame=p["ee_frame"],
         joint_names=tuple(p["joint_names"]),
         locked_joints=dict(zip(names, positions)),
+        payload_mass_kg=p["payload.mass_kg"],
+        payload_com_in_ee_m=tuple(p["payload.com_in_ee_m"]),
         stiffness=stiffness,
         energy_limit_j=p["energy_limit_j"],
         power_limit_w=p["power_limit_w"],

@@ -112,6 +112,8 @@ class EnergyAwareController:
             except FileNotFoundError as exc:
                 raise ConfigError(str(exc)) from exc
             robot = RobotModel.from_urdf(urdf, config.locked_joints)
+            if config.payload_mass_kg > 0.0:
+                robot = robot.with_payload(config.ee_frame, config.payload_mass_kg, config.payload_com_in_ee_m)
         self.config = config
         self.robot = robot
         self._data = robot.model.createData()

@@ -72,6 +72,27 @@ class RobotModel:
             ids.append(joint_id)
         return cls(pin.buildReducedModel(full, ids, q_ref), path)
 
+    def with_payload(self, frame_name: str, mass_kg: float, com_in_frame_m) -> "RobotModel":
+        """A copy carrying a point-mass tool payload at ``com_in_frame_m`` in ``frame_name``.
+
+        The mass is added to the inertia of the joint that moves the frame, so M(q),
+        C(q, q̇) and g(q) include it.
+
+        Raises:
+            ConfigError: negative/non-finite mass, bad centre of mass, unknown frame.
+        """
+        com = np.asarray(com_in_frame_m, dtype=float)
+        if not (np.isfinite(mass_kg) and mass_kg >= 0.0):
+            raise ConfigError(f"payload mass must be finite and >= 0 kg, got {mass_kg!r}")
+        if com.shape != (3,) or not np.all(np.isfinite(com)):
+            raise ConfigError(f"payload centre of mass must be 3 finite numbers (m), got {com_in_frame_m!r}")
+        model = self.model.copy()
+        if mass_kg > 0.0:
+            frame = model.frames[self.frame_id(frame_name)]
+            point = frame.placement.act(com)
+            model.inertias[frame.parentJoint] += pin.Inertia(mass_kg, point, np.zeros((3, 3)))
+        return RobotModel(model, self.urdf_path)
+
     @property
     def nq(self) -> int:
         return self.model.nq

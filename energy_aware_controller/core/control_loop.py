@@ -1,0 +1,125 @@
+"""The stateful part of the controller around the pure tick of :mod:`.controller`.
+
+* **Goal holding.** Until a goal is set, and again on every re-activation (after the
+  watchdog or a restart of the state source), the goal is the flange pose found at
+  that moment: no jump at start or after a restart. A goal set before the first state
+  is kept; a goal set before a deactivation is dropped (send it again).
+* **Stiffness ramp.** On (re-)activation the spring stiffness ramps linearly from 0 to
+  full over ``stiffness_ramp_s``.
+* **Torque shaping**, in this order: sum of eq. (2) → rate limit (each joint's command
+  changes by at most ``torque_rate_limit_nm_per_s · dt`` per tick; the first command
+  after activation is not limited, it is the holding torque since the spring starts at
+  zero) → per-joint saturation to the torque limits.
+* **Time.** Each step carries a time stamp (s). A step whose time does not advance
+  (a duplicate or out-of-order state) is refused; a jump backwards by more than
+  ``restart_jump_s`` (a restarted simulator) re-activates the loop.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controller import ControllerTick, EnergyAwareController
+from .errors import InputError
+from .pose import Pose
+from .saturation import saturate_torque_nm
+
+
+@dataclass(slots=True)
+class LoopStep:
+    """One step of the loop: the command and the tick behind it."""
+
+    torque_nm: np.ndarray         # what to send: rate-limited, then saturated
+    tick: ControllerTick
+    rate_limited_joints: np.ndarray
+    saturated_joints: np.ndarray
+    activated: bool               # this step (re-)activated the loop
+
+
+class ControlLoop:
+    """Goal, ramp, rate limit and time bookkeeping around an :class:`EnergyAwareController`."""
+
+    def __init__(self, controller: EnergyAwareController, restart_jump_s: float = 0.5):
+        self.controller = controller
+        self.restart_jump_s = restart_jump_s
+        self._goal: Pose | None = None
+        self._goal_from_user = False
+        self._active = False
+        self._activated_at_s = 0.0
+        self._last_time_s: float | None = None
+        self._last_torque_nm: np.ndarray | None = None
+
+    # -- configuration changes keep the loop's state ----------------------------------------
+    def replace_controller(self, controller: EnergyAwareController) -> None:
+        """Swap in a re-configured controller (same robot) without re-activating."""
+        if controller.n_joints != self.controller.n_joints:
+            raise InputError(f"replacement controller has {controller.n_joints} joints, "
+                             f"the loop runs {self.controller.n_joints}")
+        self.controller = controller
+
+    # -- goal --------------------------------------------------------------------------------
+    @property
+    def goal(self) -> Pose | None:
+        return self._goal
+
+    @property
+    def has_user_goal(self) -> bool:
+        return self._goal_from_user
+
+    def set_goal(self, goal: Pose) -> None:
+        self._goal = goal
+        self._goal_from_user = True
+
+    # -- activation ----------------------------------------------------------------------------
+    @property
+    def active(self) -> bool:
+        return self._active
+
+    def deactivate(self) -> None:
+        """Stop (e.g. the watchdog fired): the next step re-activates, holding the pose it finds."""
+        self._active = False
+        self._goal_from_user = False
+
+    def stiffness_scale(self, time_s: float) -> float:
+        ramp = self.controller.config.stiffness_ramp_s
+        if ramp <= 0.0:
+            return 1.0
+        return float(min(max((time_s - self._activated_at_s) / ramp, 0.0), 1.0))
+
+    def step(self, q_rad, dq_rad_per_s, time_s: float) -> LoopStep:
+        """One control step at ``time_s``.
+
+        Raises:
+            InputError: bad q/q̇, non-finite time, or a time that does not advance.
+        """
+        if not np.isfinite(time_s):
+            raise InputError(f"state time must be finite, got {time_s!r}")
+        activated = False
+        if self._last_time_s is not None and self._active:
+            if time_s < self._last_time_s - self.restart_jump_s:
+                self.deactivate()  # the source restarted: start over from its pose
+            elif time_s <= self._last_time_s:
+                raise InputError(f"state time {time_s:.6f} s does not advance past {self._last_time_s:.6f} s "
+                                 "(duplicate or out-of-order message)")
+        if not self._active:
+            if not self._goal_from_user:
+                self._goal = self.controller.ee_pose(q_rad)
+            self._active = True
+            self._activated_at_s = time_s
+            self._last_torque_nm = None
+            activated = True
+        tick = self.controller.compute(q_rad, dq_rad_per_s, self._goal, self.stiffness_scale(time_s))
+        torque = tick.torque_unsaturated_nm
+        rate_limited = np.zeros(torque.shape, dtype=bool)
+        rate = self.controller.config.torque_rate_limit_nm_per_s
+        if rate > 0.0 and self._last_torque_nm is not None:
+            max_change = rate * (time_s - self._last_time_s)
+            change = torque - self._last_torque_nm
+            rate_limited = np.abs(change) > max_change
+            if rate_limited.any():
+                torque = self._last_torque_nm + np.clip(change, -max_change, max_change)
+        torque, saturated = saturate_torque_nm(torque, self.controller.torque_limits_nm)
+        self._last_torque_nm = torque
+        self._last_time_s = time_s
+        return LoopStep(torque, tick, rate_limited, saturated, activated)
