@@ -171,7 +171,7 @@ def test_command_timeout_sends_zero_overlay(stack_factory):
     assert stack.spin_until(lambda: _active(stack) and stack.emulator.commanded_torque_nm()[6] > 0.2, 20.0), \
         (stack.controller.diagnostics, stack.bridge.output())
     stack.command = False
-    assert stack.spin_until(lambda: stack.controller.diagnostics.get("command_fresh") == "False"
-                            and not np.any(stack.emulator.commanded_torque_nm()), 5.0)
-    assert int(stack.controller.diagnostics["command_timeouts"]) >= 1
+    assert stack.spin_until(lambda: int(stack.controller.diagnostics.get("command_timeouts", 0)) >= 1
+                            and not np.any(stack.emulator.commanded_torque_nm()), 5.0), stack.controller.diagnostics
+    assert stack.controller.diagnostics["command_fresh"] == "False"
     assert "zero overlay torque" in stack.bridge.output()
