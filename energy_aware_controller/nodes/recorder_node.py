@@ -18,14 +18,15 @@ import sys
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidTopicNameException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rcl_interfaces.msg import ParameterDescriptor
 
 from energy_aware_controller.core.errors import ConfigError
+from energy_aware_controller.nodes.parameters import declare_parameters
 from energy_aware_controller.recording import (McapRecording, RecordingError,
                                                message_definition, resolve_output_path)
 from energy_aware_controller.recording.cdr import CdrLayout
@@ -79,10 +80,7 @@ class RecorderNode(Node):
 
     def __init__(self):
         super().__init__("recorder")
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=True))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_parameters(self, PARAMETERS)
         if p["queue_depth"] < 1 or p["discovery_period_s"] <= 0 or p["chunk_size_kib"] < 1:
             raise ConfigError(f"queue_depth, chunk_size_kib must be >= 1 and discovery_period_s "
                               f"> 0, got {p['queue_depth']}, {p['chunk_size_kib']}, "
@@ -178,7 +176,7 @@ def main(args=None) -> int:
         # the timeout also bounds how late a stop request is seen
         while rclpy.ok() and not node.stop_requested:
             executor.spin_once(timeout_sec=0.1)
-    except (ConfigError, RecordingError) as exc:
+    except (ConfigError, RecordingError, ParameterException, InvalidTopicNameException) as exc:
         rclpy.logging.get_logger("recorder").error(str(exc))
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -12,11 +12,12 @@ import sys
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from energy_aware_controller.core.errors import ConfigError
+from energy_aware_controller.nodes.parameters import declare_parameters
 from energy_aware_controller.trajectory import (PoseTrajectory, load_trajectory,
                                                 named_trajectory_path)
 
@@ -36,10 +37,7 @@ class TrajectoryNode(Node):
 
     def __init__(self):
         super().__init__("trajectory")
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=True))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_parameters(self, PARAMETERS)
         if not p["rate_hz"] > 0.0:
             raise ConfigError(f"rate_hz must be > 0, got {p['rate_hz']}")
         path = p["trajectory_file"] or named_trajectory_path(p["trajectory"])
@@ -81,7 +79,7 @@ def main(args=None) -> int:
     try:
         node = TrajectoryNode()
         rclpy.spin(node)
-    except ConfigError as exc:
+    except (ConfigError, ParameterException) as exc:
         rclpy.logging.get_logger("trajectory").error(str(exc))
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -109,9 +109,10 @@ def start_publishing(node, recorder, topics=tuple(STREAMS)):
     return publishers
 
 
-def publish_for(publishers, seconds: float) -> dict[str, int]:
-    """Publish every stream at its rate, paced in 1 ms ticks; returns counts per topic."""
-    counts = {topic: 0 for topic in publishers}
+def publish_for(publishers, seconds: float, counts: dict[str, int] | None = None) -> dict[str, int]:
+    """Publish every stream at its rate, paced in 1 ms ticks; returns counts per topic
+    (continuing ``counts`` if given)."""
+    counts = dict(counts) if counts else {topic: 0 for topic in publishers}
     ticks = int(seconds * 1000)
     start = time.monotonic()
     for tick in range(ticks):
@@ -237,8 +238,10 @@ def test_sigkill_leaves_every_closed_chunk_readable(ros_node, tmp_path):
     topics = ("/joint_states", "/controller/energy")
     with running_node("recorder", recorder_args(path, topics)) as recorder:
         publishers = start_publishing(ros_node, recorder, topics)
-        published = publish_for(publishers, 2.0)
-        recorder.signal_group(signal.SIGKILL)
+        before_pause = publish_for(publishers, 1.5)
+        time.sleep(1.5)  # > chunk_interval_s: the idle chunk is closed by the timer
+        published = publish_for(publishers, 1.0, before_pause)
+        recorder.signal_group(signal.SIGKILL)  # while messages are arriving
         recorder.popen.wait(timeout=10)
     destroy(ros_node, publishers)
     by_rosbags = read_rosbags(path)
@@ -246,8 +249,9 @@ def test_sigkill_leaves_every_closed_chunk_readable(ros_node, tmp_path):
     by_mcap, (_, summary) = read_mcap(path)
     assert summary is None  # killed: no summary, the provisional end of file
     assert {t: len(m) for t, m in by_mcap.items()} == {t: len(m) for t, m in by_rosbags.items()}
-    # at most the last chunk interval (0.5 s) plus scheduling delay is lost
-    assert len(by_rosbags["/joint_states"]) >= 0.5 * published["/joint_states"]
+    for topic in topics:  # everything before the pause, and most of what came after
+        assert len(by_rosbags[topic]) >= before_pause[topic] + 0.3 * (
+            published[topic] - before_pause[topic]), topic
 
 
 def test_unwritable_path_is_reported_once_without_traceback(tmp_path):

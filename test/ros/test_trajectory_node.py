@@ -82,7 +82,8 @@ def check_ramp(messages: list[PoseStamped]) -> None:
 
 def test_goals_stream_at_the_rate_with_interpolated_values(ros_node, ramp_file):
     listener = GoalListener(ros_node)
-    args = ["--ros-args", "-p", f"trajectory_file:={ramp_file}", "-p", f"rate_hz:={RATE_HZ}"]
+    # an integer rate is accepted for the float parameter
+    args = ["--ros-args", "-p", f"trajectory_file:={ramp_file}", "-p", f"rate_hz:={int(RATE_HZ)}"]
     with running_node("trajectory", args) as node:
         listener.spin_for(15.0, until=lambda: len(listener.messages) > 0)
         assert listener.messages, node.output()
