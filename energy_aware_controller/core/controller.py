@@ -83,6 +83,8 @@ class ControllerTick:
     ee_pose: Pose
     wall_contacts: tuple[WallContact, ...]
     stiffness_scale: float
+    point_distances_m: np.ndarray         # per constrained point (config order): smallest signed
+    #                                       distance to an enabled wall, inf when none acts on it
 
     @property
     def stored_energy_j(self) -> float:
@@ -238,7 +240,8 @@ class EnergyAwareController:
         damping = beta * damping_dq
 
         # virtual walls, eqs. (16)-(22): every constrained point, every enabled wall
-        wall_torque, min_distance, contacts = self._wall_torque(state)
+        wall_torque, point_distances, contacts = self._wall_torque(state)
+        min_distance = float(point_distances.min()) if point_distances.size else NO_WALL_DISTANCE_M
 
         # joint limit avoidance, eqs. (23)-(24)
         if self.config.joint_limits.enabled:
@@ -264,7 +267,7 @@ class EnergyAwareController:
             lam=lam, p_motion_w=p_motion, p_max_w=p_max, beta=beta,
             min_wall_distance_m=min_distance, max_jla_torque_nm=float(np.abs(jla).max()),
             ee_pose=Pose.trusted(ee_position, ee_rotation), wall_contacts=contacts,
-            stiffness_scale=stiffness_scale,
+            stiffness_scale=stiffness_scale, point_distances_m=point_distances,
         )
 
     def _ee_in_base(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
@@ -278,18 +281,18 @@ class EnergyAwareController:
                 base_rotation_t @ (position - state.frame_translation(self._base_frame_id)))
 
     def _wall_torque(self, state: RobotState):
-        """(τ_CC or None when no field is active, smallest signed distance, contacts)."""
+        """(τ_CC or None when no field is active, per-point smallest signed distances, contacts)."""
         if not self._used_points.size:
-            return None, NO_WALL_DISTANCE_M, ()
+            return None, np.full(len(self.points), np.inf), ()
         positions = self._point_positions
         for i in self._used_points:
             positions[i] = state.frame_translation(self._point_frame_ids[i])
             if self._point_has_offset[i]:
                 positions[i] += state.frame_rotation(self._point_frame_ids[i]) @ self.points[i].offset_in_link_m
-        min_distance, pushes = self.wall_field.evaluate(
+        point_distances, pushes = self.wall_field.evaluate(
             positions, lambda i: state.frame_rotation(self._point_frame_ids[i]))
         if not pushes:
-            return None, min_distance, ()
+            return None, point_distances, ()
         wall_torque = np.zeros(self.n_joints)
         contacts = []
         for push in pushes:
@@ -298,4 +301,4 @@ class EnergyAwareController:
             wall_torque += jacobian.T @ push.wrench_in_point
             force_world = -(state.frame_rotation(self._point_frame_ids[i]) @ push.wrench_in_point[:3])
             contacts.append(WallContact(push.wall, push.point, push.signed_distance_m, push.sigma, force_world))
-        return wall_torque, min_distance, tuple(contacts)
+        return wall_torque, point_distances, tuple(contacts)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from .errors import InputError
 
@@ -49,18 +50,5 @@ def quaternion_xyzw_to_matrix(quaternion_xyzw, name: str = "quaternion") -> np.n
 
 def matrix_to_quaternion_xyzw(r: np.ndarray) -> np.ndarray:
     """Unit quaternion (x, y, z, w) with w ≥ 0 of a rotation matrix."""
-    trace = float(np.trace(r))
-    if trace > 0.0:
-        s = 2.0 * np.sqrt(trace + 1.0)
-        q = np.array([(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s])
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(max(1.0 + r[i, i] - r[j, j] - r[k, k], 1e-300))
-        q = np.empty(4)
-        q[i] = 0.25 * s
-        q[j] = (r[j, i] + r[i, j]) / s
-        q[k] = (r[k, i] + r[i, k]) / s
-        q[3] = (r[k, j] - r[j, k]) / s
-    q /= np.linalg.norm(q)
+    q = np.asarray(pin.Quaternion(np.asarray(r, dtype=float)).normalized().coeffs()).copy()
     return q if q[3] >= 0.0 else -q

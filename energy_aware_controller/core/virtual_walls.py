@@ -216,15 +216,18 @@ class WallField:
         """Indices of the points some enabled wall acts on."""
         return np.unique(self._pair_points)
 
-    def evaluate(self, points_world_m: np.ndarray, rotation_of_point) -> tuple[float, list[WallPush]]:
-        """(smallest signed distance of any pair — inf without pairs —, the active pairs' pushes).
+    def evaluate(self, points_world_m: np.ndarray, rotation_of_point) -> tuple[np.ndarray, list[WallPush]]:
+        """(each point's smallest signed distance to an enabled wall — inf for points no wall
+        acts on —, the active pairs' pushes).
 
         ``rotation_of_point(i)`` returns R^0_i of point i (asked only for active pairs).
         """
+        point_distances = np.full(len(self.point_names), np.inf)
         if not self._pair_walls:
-            return float("inf"), []
+            return point_distances, []
         distance, local, clamped, inside, edge_distance = _wall_distances(
             self._centers, self._axes, self._half, points_world_m[self._pair_points], self._radii)
+        np.minimum.at(point_distances, self._pair_points, distance)
         pushes = []
         for k in np.flatnonzero(distance <= self._activation):
             direction = _push_direction_in_wall(local[k], clamped[k], bool(inside[k]), float(edge_distance[k]))
@@ -237,4 +240,4 @@ class WallField:
             wrench = translational_spring_wrench(wall.repulsive_stiffness_n_per_m, wall.co_stiffness_q,
                                                  rotation_point_in_wall, direction * field_distance, sigma)
             pushes.append(WallPush(wall.name, self.point_names[point], float(distance[k]), sigma, wrench, point))
-        return float(distance.min()), pushes
+        return point_distances, pushes

@@ -1,0 +1,345 @@
+"""``controller``: the energy-aware impedance controller as a ROS 2 node (a thin adapter).
+
+One control tick per ``joint_states`` message (event-driven, lowest latency):
+messages → plain arrays → :class:`~energy_aware_controller.core.control_loop.ControlLoop`
+→ ``effort_commands``. Topics (relative, so namespaces and remapping work):
+
+* subscribes ``joint_states`` (sensor_msgs/JointState, sensor-data QoS: best effort, so
+  reliable and best-effort publishers both connect). Names in any order, extra joints
+  ignored; missing joints, duplicate names, mismatched lengths, missing velocities,
+  NaN/inf or a stamp that does not advance: a throttled error naming the problem and
+  no command. The stamp is the tick time (``use_sim_time`` honoured; a zero stamp
+  falls back to the node clock).
+* subscribes ``goal_pose`` (geometry_msgs/PoseStamped): frame_id must be the base frame
+  (or empty); quaternion normalised; NaN position or zero/NaN quaternion refused. A far
+  goal is accepted: the energy budget makes the jump safe. Until the first goal, and
+  after every re-activation, the controller holds the flange pose it found.
+* publishes ``effort_commands`` (std_msgs/Float64MultiArray): one torque (N m) per joint
+  in ``joint_names`` order; shaped sum → rate limit → saturation (core/control_loop.py).
+* publishes ``~/energy`` (Float64MultiArray, every tick, DESIGN §2.1 layout; the labels
+  are in ``layout.dim[0].label``), ``~/current_pose`` (PoseStamped of ``ee_frame`` in
+  ``base_frame``), ``~/constraints`` (Float64MultiArray: ``distance:<point>`` and
+  ``sigma:<point>`` per constrained point, ``tau_jla:<joint>`` and ``tau_cc:<joint>``
+  per joint), ``/diagnostics`` (~10 Hz: OK; WARN while λ < 1, β > 1, a wall or
+  joint-limit field is active, or torques are rate-limited/saturated; ERROR while
+  ``joint_states`` are stale or bad), ``~/walls`` (visualization_msgs/MarkerArray,
+  transient local, republished when wall parameters change).
+
+Watchdog: when ``joint_states`` stop for longer than ``watchdog_timeout_s`` (wall time,
+so it also fires when a simulator's clock stops) the node stops commanding, reports
+ERROR and, when states return, re-activates: it holds the pose it then finds and ramps
+the stiffness in again (a goal sent before the stop must be sent again).
+
+Parameters: every setting of the core (config/iiwa7.yaml; ``core/config.py`` lists
+type, unit, range and description) plus the node's own (``controller_parameters.py``).
+Runtime-changeable ones are validated in the on-set callback by building the new
+controller: a bad value is refused with its reason and the old one kept.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import MarkerArray
+
+from ..core.config import controller_config_from_parameters
+from ..core.control_loop import ControlLoop
+from ..core.controller import ENERGY_LABELS, EnergyAwareController
+from ..core.errors import ConfigError, InputError
+from .controller_parameters import NODE_PARAMETERS, declare_controller_parameters
+from .node_support import Throttle, contained, spin
+from .ros_conversions import fill_pose_message, labelled_array, pose_from_message, seconds_to_time, \
+    set_float64_data, time_to_seconds
+from .wall_markers import wall_markers
+
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+WATCHDOG_PERIOD_S = 0.005
+
+
+class ControllerNode(Node):
+    """See the module docstring."""
+
+    def __init__(self):
+        super().__init__("controller")
+        self._log = self.get_logger()
+        self._throttle = Throttle()
+        self._values, self._local = declare_controller_parameters(self)
+        controller = EnergyAwareController(controller_config_from_parameters(self._values))
+        self._loop = ControlLoop(controller)
+        self._joint_names = controller.joint_names
+        self._base_frame = controller.config.base_frame
+        self._index_cache: tuple[tuple[str, ...], np.ndarray] | None = None
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+        self._last_state_arrival: float | None = None
+        self._stale = True
+        self._last_step = None
+        self._last_problem = "no joint_states received yet"
+        self._counts = {"ticks": 0, "refused_states": 0, "refused_goals": 0, "goals": 0, "watchdog_stops": 0}
+        self._tick_times_s: list[float] = []
+
+        self._effort_pub = self.create_publisher(Float64MultiArray, "effort_commands", COMMAND_QOS)
+        self._energy_pub = self.create_publisher(Float64MultiArray, "~/energy", COMMAND_QOS)
+        self._pose_pub = self.create_publisher(PoseStamped, "~/current_pose", COMMAND_QOS)
+        self._constraints_pub = self.create_publisher(Float64MultiArray, "~/constraints", COMMAND_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._walls_pub = self.create_publisher(MarkerArray, "~/walls", LATCHED_QOS)
+        self._effort_msg = Float64MultiArray()
+        self._pose_msg = PoseStamped()
+        self._pose_msg.header.frame_id = self._base_frame
+        self._energy_msg = labelled_array(ENERGY_LABELS)
+        self._constraints_msg = labelled_array(self._constraint_labels(controller))
+
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_subscription(JointState, "joint_states", self._on_joint_states, qos_profile_sensor_data)
+        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
+        self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._steady)
+        self.create_timer(self._local["diagnostics_period_s"], self._on_diagnostics, clock=self._steady)
+        self._publish_walls()
+        self._log.info(f"controlling {list(self._joint_names)} of {controller.robot.urdf_path.name}; "
+                       f"E_max {controller.config.energy_limit_j} J, P_max {controller.config.power_limit_w} W, "
+                       f"walls {[w.name for w in controller.walls if w.enabled]}, "
+                       f"gravity compensation {'on' if controller.config.compensate_gravity else 'off'}; "
+                       "waiting for joint_states")
+
+    # -- helpers ---------------------------------------------------------------------------
+    @property
+    def controller(self) -> EnergyAwareController:
+        return self._loop.controller
+
+    @staticmethod
+    def _constraint_labels(controller: EnergyAwareController) -> tuple[str, ...]:
+        points = [p.name for p in controller.points]
+        return (tuple(f"distance:{p}" for p in points) + tuple(f"sigma:{p}" for p in points)
+                + tuple(f"tau_jla:{j}" for j in controller.joint_names)
+                + tuple(f"tau_cc:{j}" for j in controller.joint_names))
+
+    def _error(self, key: str, message: str) -> None:
+        self._last_problem = message
+        line = self._throttle(key, message)
+        if line:
+            self._log.error(line)
+
+    def _joint_index(self, names) -> np.ndarray | None:
+        """Indices of our joints in a JointState's name list (cached per name order)."""
+        key = tuple(names)
+        if self._index_cache is not None and self._index_cache[0] == key:
+            return self._index_cache[1]
+        if len(set(key)) != len(key):
+            duplicates = sorted({n for n in key if key.count(n) > 1})
+            self._error("state-duplicates", f"joint_states refused: duplicate joint names {duplicates}")
+            return None
+        missing = [n for n in self._joint_names if n not in key]
+        if missing:
+            self._error("state-missing", f"joint_states refused: missing joints {missing} (got {list(key)})")
+            return None
+        index = np.array([key.index(n) for n in self._joint_names])
+        self._index_cache = (key, index)
+        return index
+
+    # -- callbacks ---------------------------------------------------------------------------
+    @contained
+    def _on_joint_states(self, message: JointState) -> None:
+        arrival = time.monotonic()
+        index = self._joint_index(message.name)
+        if index is None:
+            self._counts["refused_states"] += 1
+            return
+        n_names = len(message.name)
+        if len(message.position) != n_names or len(message.velocity) != n_names:
+            self._counts["refused_states"] += 1
+            self._error("state-lengths", f"joint_states refused: {n_names} names but {len(message.position)} "
+                        f"positions and {len(message.velocity)} velocities (velocities are required)")
+            return
+        q = np.asarray(message.position, dtype=float)[index]
+        dq = np.asarray(message.velocity, dtype=float)[index]
+        stamp_s = time_to_seconds(message.header.stamp)
+        if stamp_s == 0.0:
+            stamp_s = self.get_clock().now().nanoseconds * 1e-9
+        was_stale = self._stale
+        try:
+            step = self._loop.step(q, dq, stamp_s)
+        except InputError as exc:
+            self._counts["refused_states"] += 1
+            self._error("state-input", f"joint_states refused: {exc}")
+            return
+        torque = step.torque_nm
+        if not np.isfinite(torque).all():  # never publish a non-finite torque
+            self._loop.deactivate()
+            self._error("torque-nan", f"computed a non-finite torque {torque.tolist()} from q {q.tolist()}, "
+                        f"dq {dq.tolist()}: not sent, controller re-activates on the next state")
+            return
+        set_float64_data(self._effort_msg, torque)
+        self._effort_pub.publish(self._effort_msg)
+        self._last_state_arrival = arrival
+        self._stale = False
+        if step.activated:
+            verb = "resuming" if was_stale and self._counts["ticks"] else "active"
+            self._log.info(f"{verb}: holding {'the goal' if self._loop.has_user_goal else 'the current pose'} "
+                           f"{np.round(self._loop.goal.position_m, 4).tolist()} m, stiffness ramping in over "
+                           f"{self.controller.config.stiffness_ramp_s} s")
+        tick = step.tick
+        set_float64_data(self._energy_msg, tick.energy)
+        self._energy_pub.publish(self._energy_msg)
+        stamp = message.header.stamp if message.header.stamp.sec or message.header.stamp.nanosec \
+            else seconds_to_time(stamp_s)
+        if self._local["publish_current_pose"]:
+            fill_pose_message(self._pose_msg, tick.ee_pose, stamp)
+            self._pose_pub.publish(self._pose_msg)
+        if self._local["publish_constraints"]:
+            self._publish_constraints(tick)
+        self._last_step = step
+        self._counts["ticks"] += 1
+        self._tick_times_s.append(time.monotonic() - arrival)
+
+    def _publish_constraints(self, tick) -> None:
+        controller = self.controller
+        sigma = np.zeros(len(controller.points))
+        if tick.wall_contacts:
+            names = [p.name for p in controller.points]
+            for contact in tick.wall_contacts:
+                sigma[names.index(contact.point)] += contact.sigma
+        set_float64_data(self._constraints_msg, np.concatenate(
+            (tick.point_distances_m, sigma, tick.joint_limit_torque_nm, tick.wall_torque_nm)))
+        self._constraints_pub.publish(self._constraints_msg)
+
+    @contained
+    def _on_goal(self, message: PoseStamped) -> None:
+        frame = message.header.frame_id.lstrip("/")
+        if frame not in ("", self._base_frame):
+            self._counts["refused_goals"] += 1
+            self._error("goal-frame", f"goal_pose refused: frame_id {message.header.frame_id!r} is not the base "
+                        f"frame {self._base_frame!r} (no tf lookup here: transform it before publishing)")
+            return
+        try:
+            goal = pose_from_message(message.pose)
+        except InputError as exc:
+            self._counts["refused_goals"] += 1
+            self._error("goal-input", f"goal_pose refused: {exc}")
+            return
+        first = not self._loop.has_user_goal
+        self._loop.set_goal(goal)
+        self._counts["goals"] += 1
+        if first:
+            self._log.info(f"goal received: {np.round(goal.position_m, 4).tolist()} m")
+
+    @contained
+    def _on_watchdog(self) -> None:
+        if self._stale or self._last_state_arrival is None:
+            return
+        age_s = time.monotonic() - self._last_state_arrival
+        if age_s > self._local["watchdog_timeout_s"]:
+            self._stale = True
+            self._loop.deactivate()
+            self._counts["watchdog_stops"] += 1
+            self._error("watchdog", f"joint_states stopped {1000 * age_s:.0f} ms ago (watchdog "
+                        f"{1000 * self._local['watchdog_timeout_s']:.0f} ms): stopped commanding")
+
+    @contained
+    def _on_diagnostics(self) -> None:
+        status = DiagnosticStatus(name="controller: energy-aware impedance", hardware_id=self.get_fully_qualified_name())
+        step = self._last_step
+        values = {k: str(v) for k, v in self._counts.items()}
+        times = np.asarray(self._tick_times_s)
+        self._tick_times_s = []
+        if times.size:
+            values["tick_time_median_us"] = f"{1e6 * np.median(times):.0f}"
+            values["tick_time_max_us"] = f"{1e6 * times.max():.0f}"
+        warnings = []
+        if step is not None:
+            tick = step.tick
+            values.update({label: f"{value:.6g}" for label, value in zip(ENERGY_LABELS, tick.energy)})
+            values["stored_energy_j"] = f"{tick.stored_energy_j:.6g}"
+            values["goal"] = "user" if self._loop.has_user_goal else "holding pose"
+            if tick.lam < 1.0:
+                warnings.append(f"energy limit active (lambda {tick.lam:.3f})")
+            if tick.beta > 1.0:
+                warnings.append(f"power limit active (beta {tick.beta:.2f})")
+            if tick.wall_contacts:
+                warnings.append("wall field active on " + ", ".join(sorted({c.point for c in tick.wall_contacts})))
+            if tick.max_jla_torque_nm > 0.0:
+                warnings.append(f"joint limit field active ({tick.max_jla_torque_nm:.2f} N m)")
+            if step.rate_limited_joints.any():
+                warnings.append("torque rate limited")
+            if step.saturated_joints.any():
+                warnings.append("torque saturated")
+        if self._stale:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f"not commanding: {self._last_problem}"
+        elif warnings:
+            status.level = DiagnosticStatus.WARN
+            status.message = "; ".join(warnings)
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = "commanding"
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(array)
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        candidate = dict(self._values)
+        local = dict(self._local)
+        for parameter in parameters:
+            if parameter.name in candidate:
+                value = parameter.value
+                candidate[parameter.name] = list(value) if isinstance(value, (list, tuple)) else value
+            elif parameter.name in local:
+                local[parameter.name] = parameter.value
+        spec_by_name = {s.name: s for s in NODE_PARAMETERS}
+        for name, value in local.items():
+            spec = spec_by_name[name]
+            if spec.type == "double" and not (spec.minimum <= value <= spec.maximum):
+                return SetParametersResult(successful=False, reason=f"{name} = {value} outside "
+                                           f"[{spec.minimum}, {spec.maximum}]")
+        try:
+            controller = EnergyAwareController(controller_config_from_parameters(candidate),
+                                               robot=self.controller.robot)
+        except (ConfigError, ValueError) as exc:
+            reason = f"refused, keeping the old value: {exc}"
+            self._log.error(f"parameter change {[p.name for p in parameters]} {reason}")
+            return SetParametersResult(successful=False, reason=reason)
+        self._values, self._local = candidate, local
+        self._loop.replace_controller(controller)
+        self._log.info("parameters changed: " + ", ".join(f"{p.name} = {p.value!r}" for p in parameters))
+        if any(p.name.startswith("walls.") for p in parameters):
+            self._publish_walls()
+        return SetParametersResult(successful=True)
+
+    def _publish_walls(self) -> None:
+        self._walls_pub.publish(wall_markers(self.controller.walls, self._base_frame, self.get_clock().now().to_msg()))
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ControllerNode()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, FileNotFoundError, ParameterException) as exc:
+        rclpy.logging.get_logger("controller").fatal(f"cannot start: {exc}")
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,71 @@
+"""What every node of the package shares: spinning, throttled logs, contained callbacks."""
+from __future__ import annotations
+
+import functools
+import time
+
+import rclpy
+from rclpy.node import Node
+from rclpy.task import Future
+
+
+def spin(node: Node) -> None:
+    """Run ``node`` on rclpy's EventsExecutor until shutdown.
+
+    EventsExecutor is about twice as fast as the default executor here. In this wheel
+    its ``spin()`` / ``spin_once()`` without a timeout never run callbacks, so spin in
+    bounded slices (``spin_until_future_complete`` on a future nothing completes, with
+    a timeout) and check ``rclpy.ok()`` between them.
+    """
+    from rclpy.experimental import EventsExecutor
+
+    executor = EventsExecutor()
+    executor.add_node(node)
+    never_done = Future()
+    try:
+        while rclpy.ok():
+            executor.spin_until_future_complete(never_done, timeout_sec=0.5)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+
+
+class Throttle:
+    """At most one log line per key per period; counts what it swallowed.
+
+    Returns the line to log (or None): the caller logs it itself, because rclpy's
+    logger insists on one severity per call site.
+    """
+
+    def __init__(self, period_s: float = 1.0):
+        self.period_s = period_s
+        self._last: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+
+    def __call__(self, key: str, message: str) -> str | None:
+        now = time.monotonic()
+        if now - self._last.get(key, float("-inf")) < self.period_s:
+            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+            return None
+        suppressed = self._suppressed.pop(key, 0)
+        self._last[key] = now
+        return message + (f" (+{suppressed} more like it)" if suppressed else "")
+
+
+def contained(callback):
+    """Log (throttled) instead of raising: no input may take the node down.
+
+    The node must have ``self._throttle`` (a :class:`Throttle`) and ``self._log``.
+    """
+
+    @functools.wraps(callback)
+    def wrapper(self, *args):
+        try:
+            return callback(self, *args)
+        except Exception as exc:  # noqa: BLE001 - the last line of defence
+            line = self._throttle(f"crash-{callback.__name__}",
+                                  f"{callback.__name__} failed and was skipped: {exc!r}")
+            if line:
+                self._log.error(line)
+        return None
+
+    return wrapper
