@@ -174,7 +174,7 @@ class ControllerNode(Node):
             step = self._loop.step(q, dq, stamp_s)
         except InputError as exc:
             self._counts["refused_states"] += 1
-            self._error("state-input", f"joint_states refused: {exc}")
+            self._error("state-input:" + str(exc).split(",")[0], f"joint_states refused: {exc}")
             return
         torque = step.torque_nm
         if not np.isfinite(torque).all():  # never publish a non-finite torque
@@ -228,7 +228,7 @@ class ControllerNode(Node):
             goal = pose_from_message(message.pose)
         except InputError as exc:
             self._counts["refused_goals"] += 1
-            self._error("goal-input", f"goal_pose refused: {exc}")
+            self._error("goal-input:" + str(exc).split(",")[0], f"goal_pose refused: {exc}")
             return
         first = not self._loop.has_user_goal
         self._loop.set_goal(goal)

@@ -1,0 +1,185 @@
+"""The controller node alone over real DDS: bad inputs, parameters, watchdog, topics.
+
+The test plays the robot (publishes joint_states with advancing stamps) so every case
+is deterministic; the closed loop with the simulator is in test_closed_loop.py.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+
+from energy_aware_controller.core.controller import ENERGY_LABELS
+from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD
+from process_harness import running_node
+from ros_probe import JOINTS, Probe
+
+pytestmark = pytest.mark.ros
+
+CONFIG = "config/iiwa7.yaml"
+Q0 = np.array(IIWA7_START_POSE_RAD)
+
+
+@pytest.fixture(scope="module")
+def controller_and_probe():
+    rclpy.init()
+    with running_node("controller", ["--ros-args", "--params-file", CONFIG,
+                                     "-p", "watchdog_timeout_s:=0.2"]) as process:
+        probe = Probe("controller_test_probe")
+        clock = {"t": 10.0}
+
+        def tick(n=1, q=Q0, dq=np.zeros(7), **kw):
+            for _ in range(n):
+                clock["t"] += 0.001
+                probe.send_state(q, dq, clock["t"], **kw)
+                probe.spin_for(0.002)
+
+        assert probe.spin_until(lambda: probe.state_pub.get_subscription_count() > 0, 20.0), process.output()
+        probe.tick = tick
+        probe.clock = clock
+        tick(20)
+        assert probe.spin_until(lambda: len(probe.efforts) >= 5, 10.0), process.output()
+        yield process, probe
+        probe.close()
+    rclpy.try_shutdown()
+
+
+def commands_during(probe, action) -> list[np.ndarray]:
+    probe.spin_for(0.2)
+    before = len(probe.efforts)
+    action()
+    probe.spin_for(0.3)
+    return probe.efforts[before:]
+
+
+def test_holds_pose_at_start_and_publishes_every_topic(controller_and_probe):
+    process, probe = controller_and_probe
+    probe.tick(50)
+    probe.spin_for(0.3)
+    assert probe.energy_labels == ",".join(ENERGY_LABELS)
+    assert all(len(e) == 10 for e in probe.energy)
+    assert probe.constraint_labels[:2] == ["distance:link_2", "distance:link_3"]
+    assert len(probe.constraints[-1]) == len(probe.constraint_labels)
+    # at rest at the held pose: the command is the gravity torque, no jump
+    from energy_aware_controller.core.robot_model import RobotModel
+    from energy_aware_controller.description import iiwa7_urdf_path
+    gravity = RobotModel.from_urdf(iiwa7_urdf_path()).gravity_torque_nm(Q0)
+    np.testing.assert_allclose(probe.efforts[-1], gravity, atol=1e-6)
+    assert probe.walls and len(probe.walls[-1].markers) == 1 + 3 * 3
+
+
+@pytest.mark.parametrize("case, kwargs, log", [
+    ("missing joint", dict(names=JOINTS[:6], q=Q0[:6], dq=np.zeros(6)), "missing joints ['A7']"),
+    ("duplicate names", dict(names=JOINTS[:6] + ["A1"]), "duplicate joint names ['A1']"),
+    ("NaN position", dict(q=np.where(np.arange(7) == 2, np.nan, Q0)), "must be finite"),
+    ("inf velocity", dict(dq=np.where(np.arange(7) == 0, np.inf, 0.0)), "joint velocities dq must be finite"),
+    ("no velocities", dict(dq=[]), "velocities are required"),
+])
+def test_bad_joint_states_refused_with_a_clear_line(controller_and_probe, case, kwargs, log):
+    process, probe = controller_and_probe
+    sent = commands_during(probe, lambda: probe.tick(3, **kwargs))
+    assert sent == [], f"{case}: a command was sent for a bad state"
+    assert process.wait_for_output(log, 5.0), process.output()[-3000:]
+    probe.tick(5)
+    probe.spin_for(0.2)
+    assert process.alive() and np.isfinite(probe.efforts[-1]).all()
+
+
+def test_extra_joints_and_any_order_accepted(controller_and_probe):
+    process, probe = controller_and_probe
+    order = [6, 0, 5, 1, 4, 2, 3]
+    names = [JOINTS[i] for i in order] + ["gripper"]
+    sent = commands_during(probe, lambda: probe.tick(3, names=names, q=list(Q0[order]) + [0.01],
+                                                     dq=[0.0] * 8))
+    assert len(sent) == 3
+    np.testing.assert_allclose(sent[-1], probe.efforts[-4], atol=1e-6)
+
+
+def test_time_going_backwards_and_duplicates_refused(controller_and_probe):
+    process, probe = controller_and_probe
+
+    def active_then_repeat():
+        probe.tick(5)
+        probe.spin_for(0.05)
+        t = probe.clock["t"]
+        probe.send_state(Q0, np.zeros(7), t)          # duplicate
+        probe.spin_for(0.05)
+        probe.send_state(Q0, np.zeros(7), t - 0.01)   # out of order
+    sent = commands_during(probe, active_then_repeat)
+    assert len(sent) == 5
+    assert process.wait_for_output("does not advance", 5.0)
+
+
+@pytest.mark.parametrize("goal, log", [
+    (dict(position=[0.4, 0.0, 0.6], quaternion_xyzw=[0, 0, 0, 1], frame_id="world"),
+     "frame_id 'world' is not the base frame 'link_0'"),
+    (dict(position=[0.4, float("nan"), 0.6], quaternion_xyzw=[0, 0, 0, 1]), "position must be 3 finite"),
+    (dict(position=[0.4, 0.0, 0.6], quaternion_xyzw=[0, 0, 0, 0]), "zero norm"),
+    (dict(position=[0.4, 0.0, 0.6], quaternion_xyzw=[0, float("nan"), 0, 1]), "must be 4 finite"),
+])
+def test_bad_goals_refused(controller_and_probe, goal, log):
+    process, probe = controller_and_probe
+    probe.send_goal(**goal)
+    assert process.wait_for_output(log, 5.0), process.output()[-3000:]
+    probe.tick(5)
+    probe.spin_for(0.2)
+    assert process.alive() and np.isfinite(probe.efforts[-1]).all()
+
+
+def test_far_goal_accepted_and_energy_bounded(controller_and_probe):
+    process, probe = controller_and_probe
+    probe.send_goal([2.0, 2.0, 2.0], [0, 0, 0, 1])  # out of reach: the energy budget makes it safe
+    probe.spin_for(0.2)
+    probe.tick(600)  # past the stiffness ramp
+    probe.spin_for(0.3)
+    energy = probe.energy[-1]
+    assert energy[ENERGY_LABELS.index("lambda")] < 0.01
+    assert probe.stored_energy()[-1] <= 2.0 * 1.0001
+    assert np.isfinite(probe.efforts[-1]).all()
+
+
+def test_parameters_change_at_runtime_and_bad_ones_are_refused(controller_and_probe):
+    process, probe = controller_and_probe
+    result = probe.set_parameter("energy_limit_j", 1.0)
+    assert result.successful, result.reason
+    probe.tick(3)
+    probe.spin_for(0.2)
+    assert probe.energy[-1][ENERGY_LABELS.index("E_max")] == 1.0
+    for name, value, reason in [("energy_limit_j", -1.0, ""),
+                                ("stiffness.translational_n_per_m", [2000.0, -5.0, 2000.0], "positive definite"),
+                                ("walls.C2.corners_m", [0.5, 1, 0.9, 0.5, 1, 0.9, -1, -1, 0.9, -1, 1, 0.9], "C2"),
+                                ("base_frame", "world", "read-only")]:
+        result = probe.set_parameter(name, value)
+        assert not result.successful, name
+        assert reason.lower() in result.reason.lower(), result.reason
+    probe.tick(3)
+    probe.spin_for(0.2)
+    assert probe.energy[-1][ENERGY_LABELS.index("E_max")] == 1.0  # the old value was kept
+    walls_before = len(probe.walls)
+    assert probe.set_parameter("walls.C3.enabled", False).successful
+    assert probe.spin_until(lambda: len(probe.walls) > walls_before, 5.0)
+    assert any("disabled" in m.text for m in probe.walls[-1].markers)
+    assert probe.set_parameter("walls.C3.enabled", True).successful
+    assert probe.set_parameter("energy_limit_j", 2.0).successful
+
+
+def test_watchdog_stops_and_resumes_commanding(controller_and_probe):
+    process, probe = controller_and_probe
+    probe.tick(20)
+    probe.spin_for(0.6)  # no states for 0.6 s > watchdog 0.2 s
+    assert process.wait_for_output("stopped commanding", 5.0)
+    assert probe.spin_until(lambda: probe.diagnostics and probe.diagnostics[-1].level == DiagnosticStatus.ERROR,
+                            3.0)
+    before = len(probe.efforts)
+    probe.spin_for(0.3)
+    assert len(probe.efforts) == before  # nothing sent while stale
+    probe.tick(20)
+    probe.spin_for(0.3)
+    assert len(probe.efforts) > before
+    assert process.wait_for_output("resuming", 5.0)
+    for _ in range(300):  # keep the states flowing while diagnostics catch up
+        probe.tick(5)
+        if probe.diagnostics[-1].level != DiagnosticStatus.ERROR:
+            break
+    assert probe.diagnostics[-1].level != DiagnosticStatus.ERROR
