@@ -25,6 +25,11 @@ is reset, so every new overlay starts from zero.
 
 Turnaround = time from ``recvfrom`` returning to ``sendto`` returning, kept in a
 1 µs histogram (whole run) for p50/p99.
+
+``busy_poll``: the socket thread polls a non-blocking socket instead of sleeping in
+``recvfrom``. It burns one CPU core but keeps the interpreter and caches hot, which
+roughly halves the turnaround on a machine that idles between messages; meant for
+a dedicated FRI PC, not for a shared one.
 """
 from __future__ import annotations
 
@@ -37,11 +42,12 @@ from typing import Callable
 import numpy as np
 
 from ..core.errors import ConfigError, InputError
-from .commands import POSITION_SOURCES, build_command, client_command_mode, session_state
+from .commands import POSITION_SOURCES, build_command, client_command_mode
 from .schema import FriSchema, schema_for
 from .torque_guard import TorqueGuard, TorqueGuardConfig
 from .velocity_filter import VelocityFilter
-from .wire import NUMBER_OF_JOINTS, decode_monitoring, encode_command, next_counter
+from .wire import (COMMAND_MESSAGE_ID, NUMBER_OF_JOINTS, check_joint_values, encode_command, next_counter,
+                   parse_monitoring)
 
 _HISTOGRAM_US = 20_000  # turnarounds above 20 ms land in the last bin
 
@@ -62,6 +68,7 @@ class FriClientConfig:
     max_torque_rate_nm_per_s: float = 5000.0
     velocity_cutoff_hz: float = 50.0
     connection_timeout_s: float = 0.5
+    busy_poll: bool = False
 
     def __post_init__(self) -> None:
         schema_for(self.fri_version)
@@ -173,6 +180,13 @@ class FriClient:
         self._torque_mode = self.schema.enum_value("ClientCommandMode", "TORQUE")
         self._active = self._states["COMMANDING_ACTIVE"]
         self._command: tuple[np.ndarray, float] | None = None
+        self._zeros = np.zeros(NUMBER_OF_JOINTS)
+        self._events: list[tuple[str, str]] = []
+        self._monitoring = self.schema.monitoring_message()
+        self._active_command = self.schema.command_message()
+        self._active_command.header.messageIdentifier = COMMAND_MESSAGE_ID
+        self._active_command.commandData.jointPosition.value.extend([0.0] * NUMBER_OF_JOINTS)
+        self._active_command.commandData.jointTorque.value.extend([0.0] * NUMBER_OF_JOINTS)
         self._sequence_counter = 0
         self._last_robot_counter: int | None = None
         self._last_state: int | None = None
@@ -249,11 +263,19 @@ class FriClient:
 
     def _loop(self) -> None:
         sock = self._sock
+        busy = self.config.busy_poll
+        if busy:
+            sock.setblocking(False)
+        idle_since = time.monotonic()
         while self._running.is_set():
             try:
                 data, address = sock.recvfrom(65535)
-            except socket.timeout:
-                self._check_connection()
+            except (socket.timeout, BlockingIOError):
+                if not busy:
+                    self._check_connection()
+                elif time.monotonic() - idle_since > 0.1:
+                    self._check_connection()
+                    idle_since = time.monotonic()
                 continue
             except OSError:
                 if not self._running.is_set():
@@ -271,6 +293,7 @@ class FriClient:
                     self._on_event("error", self.status.last_error)
                 except Exception:
                     pass
+            idle_since = time.monotonic()
 
     def _check_connection(self) -> None:
         if self.status.connected and time.monotonic() - self._last_rx_s > self.config.connection_timeout_s:
@@ -285,19 +308,24 @@ class FriClient:
     # --- one datagram (public for tests and for custom loops) ---
 
     def handle_datagram(self, data: bytes, address: tuple[str, int], t_rx_ns: int | None = None) -> bytes | None:
-        """Process one datagram; returns the command bytes sent (None if nothing was sent)."""
+        """Process one datagram; returns the command bytes sent (None if nothing was sent).
+
+        Before the reply only what the reply needs is checked (decodable, required
+        fields, identifier, 7 measured / ipo positions); the 7-value check of every
+        other field follows right after it: such a message is counted as bad and
+        not published. Log events wait until the reply is out.
+        """
         t_rx_ns = time.perf_counter_ns() if t_rx_ns is None else t_rx_ns
         counters = self.status.counters
         if self._remote is not None and (address[0] != self._remote[0] or
                                          (self._remote[1] and address[1] != self._remote[1])):
             counters.foreign_datagrams += 1
             return None
+        monitoring = self._monitoring
         try:
-            monitoring = decode_monitoring(self.schema, data)
+            parse_monitoring(self.schema, data, monitoring)
         except InputError as exc:
-            counters.bad_datagrams += 1
-            self.status.last_error = f"bad datagram from {address[0]}:{address[1]}: {exc}"
-            self._on_event("warn", self.status.last_error)
+            self._bad_datagram(f"bad datagram from {address[0]}:{address[1]}: {exc}")
             return None
         counters.received += 1
         self._last_rx_s = time.monotonic()
@@ -306,66 +334,99 @@ class FriClient:
             counters.duplicates += 1
             return None
         self._last_robot_counter = robot_counter
+        events = self._events = []
+
+        connection = monitoring.connectionInfo  # unset fields read as IDLE / 0
+        state = connection.sessionState
+        multiplier = max(1, connection.receiveMultiplier)
+        reply = robot_counter % multiplier == 0
+        torque_active = state == self._active and monitoring.ipoData.clientCommandMode == self._torque_mode
+        overlay = None
+        payload = None
+        try:
+            if torque_active:
+                q_values = monitoring.monitorData.measuredJointPosition.value
+                if len(q_values) != NUMBER_OF_JOINTS:
+                    raise InputError(f"monitorData.measuredJointPosition has {len(q_values)} joint values, "
+                                     f"FRI needs exactly {NUMBER_OF_JOINTS}")
+                q = np.fromiter(q_values, dtype=float, count=NUMBER_OF_JOINTS)
+                period_s = max(connection.sendPeriod, 1) * multiplier / 1000.0
+                overlay = self.guard.step(self._overlay_target(q), period_s)
+                if reply:
+                    payload = self._torque_command(monitoring, q_values, overlay)
+            else:
+                self.guard.reset()
+                if reply:
+                    command = build_command(self.schema, monitoring, self._sequence_counter, None,
+                                            self.config.position_source)
+                    payload = encode_command(command) if command is not None else None
+        except InputError as exc:
+            self._bad_datagram(f"cannot answer monitoring message {robot_counter}: {exc}")
+            payload = None
+        sent = None
+        if payload is not None:
+            destination = (self._remote[0], self._remote[1] or address[1]) if self._remote else address
+            try:
+                self._sock.sendto(payload, destination)
+            except (OSError, AttributeError) as exc:
+                counters.send_errors += 1
+                self.status.last_error = f"send to {destination} failed: {exc}"
+            else:
+                self.turnaround.add(time.perf_counter_ns() - t_rx_ns)
+                self._sequence_counter = next_counter(self._sequence_counter)
+                counters.replies_sent += 1
+                sent = payload
+
         if not self.status.connected:
             self.status.connected = True
-            self._on_event("info", f"monitoring messages from {address[0]}:{address[1]}")
-
-        state = session_state(monitoring)
-        connection = monitoring.connectionInfo
-        multiplier = max(1, connection.receiveMultiplier) if monitoring.HasField("connectionInfo") else 1
-        reply = robot_counter % multiplier == 0
-        overlay = None
-        sent = None
-        if state == self._active and client_command_mode(monitoring) == self._torque_mode:
-            period_s = max(connection.sendPeriod, 1) * multiplier / 1000.0
-            overlay = self.guard.step(self._overlay_target(monitoring), period_s)
-        else:
-            self.guard.reset()
-        if reply:
-            try:
-                command = build_command(self.schema, monitoring, self._sequence_counter, overlay,
-                                        self.config.position_source)
-            except InputError as exc:
-                counters.bad_datagrams += 1
-                self.status.last_error = f"cannot answer monitoring message {robot_counter}: {exc}"
-                self._on_event("warn", self.status.last_error)
-                command = None
-            if command is not None:
-                sent = encode_command(command)
-                destination = (self._remote[0], self._remote[1] or address[1]) if self._remote else address
-                try:
-                    self._sock.sendto(sent, destination)
-                except (OSError, AttributeError) as exc:
-                    counters.send_errors += 1
-                    self.status.last_error = f"send to {destination} failed: {exc}"
-                    sent = None
-                else:
-                    self._sequence_counter = next_counter(self._sequence_counter)
-                    counters.replies_sent += 1
-                    self.turnaround.add(time.perf_counter_ns() - t_rx_ns)
-
+            events.append(("info", f"monitoring messages from {address[0]}:{address[1]}"))
+        for level, text in events:
+            self._on_event(level, text)
+        try:
+            check_joint_values(monitoring)
+        except InputError as exc:
+            self._bad_datagram(f"bad datagram from {address[0]}:{address[1]}: {exc}")
+            return sent
         self._after_reply(monitoring, state, multiplier, overlay, sent is not None)
         return sent
 
-    def _overlay_target(self, monitoring) -> np.ndarray:
-        zeros = np.zeros(NUMBER_OF_JOINTS)
+    def _bad_datagram(self, text: str) -> None:
+        self.status.counters.bad_datagrams += 1
+        self.status.last_error = text
+        self._on_event("warn", text)
+
+    def _torque_command(self, monitoring, q_values, overlay: np.ndarray) -> bytes:
+        """COMMANDING_ACTIVE / TORQUE: fill the preallocated command (same bytes as
+        :func:`~.commands.build_command` + :func:`~.wire.encode_command`, tested)."""
+        command = self._active_command
+        header = command.header
+        header.sequenceCounter = self._sequence_counter
+        header.reflectedSequenceCounter = monitoring.header.sequenceCounter
+        positions = q_values
+        if self.config.position_source == "ipo":
+            ipo = monitoring.ipoData.jointPosition.value
+            if len(ipo) == NUMBER_OF_JOINTS:
+                positions = ipo
+        data = command.commandData
+        data.jointPosition.value[:] = positions  # 7 by construction (checked above)
+        data.jointTorque.value[:] = overlay.tolist()  # 7 finite values from the guard
+        return command.SerializeToString()
+
+    def _overlay_target(self, q: np.ndarray) -> np.ndarray:
         command = self._command
         fresh = command is not None and time.monotonic() - command[1] <= self.config.command_timeout_s
         if fresh != self.status.command_fresh:
             if not fresh:
                 self.status.counters.command_timeouts += 1
-                self._on_event("warn", f"no effort command for {self.config.command_timeout_s} s: "
-                                       "sending zero overlay torque (robot holds against gravity)")
+                self._events.append(("warn", f"no effort command for {self.config.command_timeout_s} s: "
+                                             "sending zero overlay torque (robot holds against gravity)"))
             else:
-                self._on_event("info", "effort commands arriving")
+                self._events.append(("info", "effort commands arriving"))
             self.status.command_fresh = fresh
         if not fresh or not self._torque_enabled:
-            return zeros
+            return self._zeros
         torque = command[0]
         if self.config.remove_gravity:
-            q = np.asarray(monitoring.monitorData.measuredJointPosition.value, dtype=float)
-            if q.shape != (NUMBER_OF_JOINTS,):
-                return zeros
             torque = torque - self._gravity_nm(q)
         return torque
 

@@ -78,10 +78,9 @@ def _check(message: Message, paths: tuple, prefix: str) -> None:
                                  f"FRI needs exactly {NUMBER_OF_JOINTS}")
 
 
-def _decode(schema_class: type, data: bytes, expected_id: int, what: str) -> Message:
+def _parse(message: Message, data: bytes, expected_id: int, what: str) -> Message:
     if len(data) > MAX_DATAGRAM_BYTES:
         raise InputError(f"{what} of {len(data)} bytes exceeds the FRI maximum of {MAX_DATAGRAM_BYTES}")
-    message = schema_class()
     try:
         message.ParseFromString(data)
     except DecodeError as exc:
@@ -91,6 +90,11 @@ def _decode(schema_class: type, data: bytes, expected_id: int, what: str) -> Mes
     identifier = message.header.messageIdentifier
     if identifier != expected_id:
         raise InputError(f"{what} has message identifier {identifier:#x}, expected {expected_id:#x}")
+    return message
+
+
+def _decode(schema_class: type, data: bytes, expected_id: int, what: str) -> Message:
+    message = _parse(schema_class(), data, expected_id, what)
     check_joint_values(message)
     return message
 
@@ -114,6 +118,14 @@ def _encode(message: Message, expected_id: int, what: str) -> bytes:
 def decode_monitoring(schema: FriSchema, data: bytes) -> Message:
     """Parse a robot -> client datagram. Raises InputError (see module docstring)."""
     return _decode(schema.monitoring_message, data, MONITORING_MESSAGE_ID, "monitoring message")
+
+
+def parse_monitoring(schema: FriSchema, data: bytes, into: Message | None = None) -> Message:
+    """Like :func:`decode_monitoring` but without the 7-value check (call
+    :func:`check_joint_values` later); parses into ``into`` when given (reused object).
+    Raises InputError."""
+    message = schema.monitoring_message() if into is None else into
+    return _parse(message, data, MONITORING_MESSAGE_ID, "monitoring message")
 
 
 def decode_command(schema: FriSchema, data: bytes) -> Message:

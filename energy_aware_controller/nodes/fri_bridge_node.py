@@ -83,6 +83,8 @@ PARAMETERS = {
                         None),
     "velocity_filter_cutoff_hz": (50.0, "cut-off of the joint velocity low-pass (Hz)", (0.1, 1000.0)),
     "connection_timeout_s": (0.5, "no monitoring message for this long = connection lost (s)", (0.01, 60.0)),
+    "busy_poll": (False, "poll the UDP socket without sleeping: lower turnaround, one CPU core "
+                  "busy (for a dedicated FRI PC)", None),
     "diagnostics_period_s": (0.1, "period of /diagnostics (s)", (0.02, 5.0)),
 }
 
@@ -116,6 +118,7 @@ class FriBridgeNode(Node):
             max_torque_rate_nm_per_s=float(values["max_torque_rate_nm_per_s"]),
             velocity_cutoff_hz=float(values["velocity_filter_cutoff_hz"]),
             connection_timeout_s=float(values["connection_timeout_s"]),
+            busy_poll=bool(values["busy_poll"]),
         )
         self._state_msg = JointState(name=list(self.joint_names))
         self._external_msg = JointState(name=list(self.joint_names))
