@@ -1,0 +1,1 @@
+"""Safety checks that need no ROS: the Monte Carlo of random goals and shoves."""

@@ -1,0 +1,647 @@
+"""Safety Monte Carlo: random goals and random shoves against the virtual walls (issue 6).
+
+Each case is drawn from its own integer seed, so any case can be replayed alone
+(``--replay SEED``) and gives the same numbers. A case:
+
+* starts the MuJoCo arm at rest at :data:`IIWA7_START_POSE_RAD` (checked to be inside
+  every wall) and closes the loop with the core :class:`ControlLoop` in-process at the
+  simulator's 1 kHz — no ROS, so it is fast and deterministic;
+* sends one random goal at ``goal_time_s``: a pose around the workspace, either inside
+  the allowed region or 5–25 cm beyond one of the walls C1–C3 (the walls must hold);
+  orientation = the start flange orientation turned by up to 0.5 rad;
+* shoves one random link (link_3 … link_7) at its origin: random direction, peak
+  0–150 N, 0.2–3 s long, ramped in and out linearly.
+
+Measured per case, from the plant's link origins (MuJoCo, not the controller's model):
+
+* **penetration** per wall: how far any constrained point got behind the wall's plane
+  while its projection lies on the rectangle (target: 0), and the closest approach
+  (clearance);
+* **stored energy** T + λU (the controller's tick) outside the shoves vs E_max; T alone
+  can exceed E_max while or just after someone shoves the arm, so the shove windows
+  are left out (and reported separately);
+* **torque**: every command finite, and max |τ| per joint vs the torque limits;
+* **oscillation index**: wall-normal velocity reversals of points inside an activation
+  zone beyond the one an approach-and-retreat needs, per second spent in zones; plus
+  the share of the command's power above 5 Hz.
+
+    scripts/safety_monte_carlo [--cases N] [--seconds S] [--jobs J] [--compare-rate-limit]
+    scripts/safety_monte_carlo --replay SEED
+
+Reports ``results/safety/monte_carlo.json`` and ``monte_carlo.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..core.control_loop import ControlLoop
+from ..core.controller import EnergyAwareController
+from ..core.errors import ConfigError, InputError
+from ..core.pose import Pose
+from ..core.saturation import saturate_torque_nm
+from ..description import config_path, iiwa7_urdf_path
+from ..sim.mujoco_plant import PlantOptions
+from ..sim.simulation import IIWA7_START_POSE_RAD, Simulation
+
+SHOVE_LINKS = ("link_3", "link_4", "link_5", "link_6", "link_7")
+SHOVE_MAX_FORCE_N = 150.0
+SHOVE_DURATION_S = (0.2, 3.0)
+GOAL_KINDS = ("inside", "beyond_C1", "beyond_C2", "beyond_C3")
+GOAL_KIND_PROBABILITIES = (0.4, 0.2, 0.2, 0.2)
+# position boxes (base frame, m) the goals are drawn from, by kind; the walls of Table I
+GOAL_BOXES_M = {
+    "inside": ((0.20, -0.35, 0.20), (0.45, 0.35, 0.80)),
+    "beyond_C1": ((0.55, -0.30, 0.20), (0.75, 0.30, 0.80)),
+    "beyond_C2": ((0.10, -0.30, 0.95), (0.45, 0.30, 1.15)),
+    "beyond_C3": ((0.25, -0.30, -0.15), (0.50, 0.30, 0.05)),
+}
+GOAL_MAX_TILT_RAD = 0.5
+OSCILLATION_DEADBAND_M_PER_S = 0.005   # wall-normal speeds below this are not a direction
+HIGH_FREQUENCY_HZ = 5.0
+DEFAULT_SEED = 20200
+DEFAULT_OUTPUT = Path("results") / "safety"
+SHAPINGS = ("core", "fields_exempt")
+
+
+# ---------------------------------------------------------------------------------- the cases
+@dataclass(frozen=True)
+class Shove:
+    """A push on one link's origin: linear ramp up, hold, linear ramp down."""
+
+    link: str
+    direction: tuple[float, float, float]   # unit, world frame
+    peak_force_n: float
+    start_s: float
+    duration_s: float
+    ramp_s: float
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.duration_s
+
+    def force_world_n(self, time_s: float) -> np.ndarray:
+        into = time_s - self.start_s
+        if into <= 0.0 or time_s >= self.end_s:
+            return np.zeros(3)
+        scale = min(1.0, into / self.ramp_s, (self.end_s - time_s) / self.ramp_s)
+        return scale * self.peak_force_n * np.asarray(self.direction)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One Monte Carlo case, entirely determined by ``seed`` and the run length."""
+
+    seed: int
+    goal_kind: str
+    goal_position_m: tuple[float, float, float]
+    goal_quaternion_xyzw: tuple[float, float, float, float]
+    goal_time_s: float
+    shove: Shove
+
+    @property
+    def goal(self) -> Pose:
+        return Pose.from_position_quaternion(self.goal_position_m, self.goal_quaternion_xyzw)
+
+
+def _random_unit_vector(rng: np.random.Generator) -> np.ndarray:
+    vector = rng.normal(size=3)
+    return vector / np.linalg.norm(vector)
+
+
+def _rotation_about(axis: np.ndarray, angle_rad: float) -> np.ndarray:
+    x, y, z = axis
+    skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + math.sin(angle_rad) * skew + (1.0 - math.cos(angle_rad)) * skew @ skew
+
+
+def make_case(seed: int, seconds: float, start_rotation: np.ndarray) -> Case:
+    """Draw the case of ``seed`` for a run of ``seconds`` (≥ 2.5 s).
+
+    The shove fits in the run with at least 1 s before its start and 0.5 s after its
+    end to see the arm recover; its duration is shortened when the run is too short.
+
+    Raises:
+        InputError: ``seed`` negative or ``seconds`` too short.
+    """
+    if not (isinstance(seed, (int, np.integer)) and seed >= 0):
+        raise InputError(f"seed must be an integer >= 0, got {seed!r}")
+    if not (np.isfinite(seconds) and seconds >= 2.5):
+        raise InputError(f"a case needs at least 2.5 s, got seconds = {seconds!r}")
+    rng = np.random.default_rng(int(seed))
+    kind = str(rng.choice(GOAL_KINDS, p=GOAL_KIND_PROBABILITIES))
+    low, high = GOAL_BOXES_M[kind]
+    position = rng.uniform(low, high)
+    tilt = _rotation_about(_random_unit_vector(rng), rng.uniform(0.0, GOAL_MAX_TILT_RAD))
+    goal = Pose(position, tilt @ start_rotation)
+    goal_time_s = float(rng.uniform(0.0, 0.5))
+
+    link = str(rng.choice(SHOVE_LINKS))
+    direction = _random_unit_vector(rng)
+    peak = float(rng.uniform(0.0, SHOVE_MAX_FORCE_N))
+    duration = float(rng.uniform(*SHOVE_DURATION_S))
+    earliest, latest_end = 1.0, seconds - 0.5
+    duration = min(duration, latest_end - earliest)
+    start = float(rng.uniform(earliest, latest_end - duration))
+    ramp = min(0.2, duration / 4.0)
+    shove = Shove(link, tuple(float(v) for v in direction), peak, start, duration, ramp)
+    return Case(int(seed), kind, tuple(float(v) for v in position),
+                tuple(float(v) for v in goal.quaternion_xyzw), goal_time_s, shove)
+
+
+# ---------------------------------------------------------------------------------- one run
+@dataclass(frozen=True)
+class RunSettings:
+    """What every case of a run shares."""
+
+    seconds: float = 6.0
+    config_file: str = ""                     # empty = the packaged config/iiwa7.yaml
+    torque_rate_limit_nm_per_s: float | None = None   # None = the config's
+    plant: PlantOptions = field(default_factory=PlantOptions)
+    shaping: str = "core"
+    """``core``: the ControlLoop's shaping (sum → rate limit → saturation). ``fields_exempt``:
+    an alternative evaluated here, not in the core — the wall and joint-limit fields bypass
+    the rate limit (rate-limit the rest of the sum, add −τ_CC + τ_JLA, then saturate)."""
+
+    def __post_init__(self) -> None:
+        if self.shaping not in SHAPINGS:
+            raise InputError(f"shaping must be one of {SHAPINGS}, got {self.shaping!r}")
+        if not (np.isfinite(self.seconds) and self.seconds > 0.0):
+            raise InputError(f"seconds must be finite and > 0, got {self.seconds!r}")
+
+    def resolved_config(self) -> Path:
+        return Path(self.config_file) if self.config_file else config_path("iiwa7.yaml")
+
+
+class CaseRunner:
+    """Owns one controller and one simulation; runs cases one after the other."""
+
+    def __init__(self, settings: RunSettings):
+        self.settings = settings
+        overrides = {}
+        if settings.torque_rate_limit_nm_per_s is not None:
+            overrides["torque_rate_limit_nm_per_s"] = settings.torque_rate_limit_nm_per_s
+        self.controller = EnergyAwareController.from_yaml(settings.resolved_config(), overrides=overrides)
+        self.rate_limit_nm_per_s = self.controller.config.torque_rate_limit_nm_per_s
+        if settings.shaping == "fields_exempt":
+            # the loop's own rate limit off; run() applies it to the sum without the fields
+            self.controller = EnergyAwareController(
+                replace(self.controller.config, torque_rate_limit_nm_per_s=0.0), self.controller.robot)
+        self.sim = Simulation.from_urdf(iiwa7_urdf_path(), settings.plant,
+                                        joint_names=self.controller.joint_names)
+        self.q_start_rad = np.array(IIWA7_START_POSE_RAD)
+        self.points = self.controller.config.points
+        self._point_body_ids = np.array([self.sim.body_id(p.link) for p in self.points])
+        self._point_offsets = np.array([p.offset_in_link_m for p in self.points])
+        self.walls = tuple(w for w in self.controller.config.walls if w.enabled)
+        self.start_clearance_m = self._check_start_inside()
+
+    def _point_positions_m(self) -> np.ndarray:
+        data = self.sim.data
+        positions = data.xpos[self._point_body_ids].copy()
+        if self._point_offsets.any():
+            rotations = data.xmat[self._point_body_ids].reshape(-1, 3, 3)
+            positions += np.einsum("kij,kj->ki", rotations, self._point_offsets)
+        return positions
+
+    def _check_start_inside(self) -> float:
+        """Smallest signed distance of a constrained point at the start pose, > 0 or ConfigError."""
+        self.sim.reset(self.q_start_rad)
+        positions = self._point_positions_m()
+        names = [p.name for p in self.points]
+        worst = math.inf
+        for wall in self.walls:
+            for point in wall.point_names:
+                distance = wall.signed_distance_m(positions[names.index(point)])
+                if distance <= 0.0:
+                    raise ConfigError(f"the start pose {list(self.q_start_rad)} puts point {point!r} "
+                                      f"{-distance:.4f} m behind wall {wall.name!r}")
+                worst = min(worst, distance)
+        return worst
+
+    def run(self, case: Case) -> dict:
+        """Simulate one case; returns its metrics (JSON-ready, see :func:`case_metrics`)."""
+        settings, sim = self.settings, self.sim
+        dt = sim.timestep_s
+        n_steps = int(round(settings.seconds / dt))
+        sim.reset(self.q_start_rad)
+        loop = ControlLoop(self.controller)
+        goal = case.goal
+        shove = case.shove
+        n_points = len(self.points)
+        positions = np.full((n_steps, n_points, 3), np.nan)
+        torques = np.full((n_steps, self.controller.n_joints), np.nan)
+        stored = np.full(n_steps, np.nan)
+        kinetic = np.full(n_steps, np.nan)
+        shoved = np.zeros(n_steps, dtype=bool)
+        rate_limited = np.zeros(n_steps, dtype=bool)
+        saturated = np.zeros(n_steps, dtype=bool)
+        rate_deficit = np.zeros(n_steps)
+        wall_active = np.zeros(n_steps, dtype=bool)
+        error = None
+        goal_sent = False
+        exempt = settings.shaping == "fields_exempt" and self.rate_limit_nm_per_s > 0.0
+        last_base = None
+        k = 0
+        try:
+            for k in range(n_steps):
+                time_s = k * dt
+                if not goal_sent and time_s >= case.goal_time_s:
+                    loop.set_goal(goal)
+                    goal_sent = True
+                positions[k] = self._point_positions_m()
+                step = loop.step(sim.q_rad, sim.qd_rad_per_s, time_s)
+                tick = step.tick
+                stored[k] = tick.stored_energy_j
+                kinetic[k] = tick.t_kinetic_j
+                torque = step.torque_nm
+                rate_limited[k] = step.rate_limited_joints.any()
+                if exempt:
+                    fields = tick.joint_limit_torque_nm - tick.wall_torque_nm
+                    base = tick.torque_unsaturated_nm - fields
+                    if last_base is not None and not step.activated:
+                        max_change = self.rate_limit_nm_per_s * dt
+                        change = base - last_base
+                        rate_limited[k] = bool(np.any(np.abs(change) > max_change))
+                        base = last_base + np.clip(change, -max_change, max_change)
+                    last_base = base
+                    torque, _ = saturate_torque_nm(base + fields, self.controller.torque_limits_nm)
+                torques[k] = torque
+                if not np.all(np.isfinite(torque)):
+                    raise InputError(f"non-finite torque command {torque.tolist()} at t = {time_s:.3f} s")
+                saturated[k] = bool(np.any(np.abs(torque) >= self.controller.torque_limits_nm))
+                wall_active[k] = bool(tick.wall_contacts)
+                if rate_limited[k]:
+                    unlimited, _ = saturate_torque_nm(tick.torque_unsaturated_nm, self.controller.torque_limits_nm)
+                    rate_deficit[k] = float(np.abs(unlimited - torque).max())
+                force = shove.force_world_n(time_s)
+                shoved[k] = bool(force.any())
+                sim.set_external_wrench(shove.link, force)
+                sim.step(torque)
+        except (InputError, ConfigError, FloatingPointError) as exc:
+            error = f"t = {k * dt:.3f} s: {exc}"
+        metrics = case_metrics(self, positions, torques, stored, kinetic, shoved, dt)
+        metrics.update(
+            seed=case.seed, shaping=settings.shaping, rate_limit_nm_per_s=self.rate_limit_nm_per_s, goal_kind=case.goal_kind, error=error,
+            goal_position_m=list(case.goal_position_m), goal_quaternion_xyzw=list(case.goal_quaternion_xyzw),
+            goal_time_s=case.goal_time_s, shove=asdict(shove),
+            rate_limited_ticks=int(rate_limited.sum()), saturated_ticks=int(saturated.sum()),
+            wall_active_ticks=int(wall_active.sum()),
+            rate_limited_ticks_with_wall_active=int((rate_limited & wall_active).sum()),
+            max_rate_deficit_with_wall_active_nm=float(rate_deficit[wall_active].max(initial=0.0)),
+        )
+        return metrics
+
+
+# ---------------------------------------------------------------------------------- metrics
+def _wall_geometry(wall, positions: np.ndarray):
+    """(normal coordinate (T, P), on-the-rectangle mask (T, P)) of points (T, P, 3)."""
+    local = np.einsum("ij,tpj->tpi", wall.axes, positions - wall.center_m)
+    on_rectangle = np.all(np.abs(local[..., :2]) <= wall.half_extents_m, axis=-1)
+    return local[..., 2], on_rectangle
+
+
+def _extra_reversals(normal_m: np.ndarray, zone: np.ndarray, dt: float) -> int:
+    """Wall-normal velocity reversals inside the zone beyond one per zone visit."""
+    velocity = np.diff(normal_m) / dt
+    inside = zone[1:] & zone[:-1]
+    direction = np.where(np.abs(velocity) > OSCILLATION_DEADBAND_M_PER_S, np.sign(velocity), 0.0)
+    extra = 0
+    # visits = maximal runs of consecutive in-zone velocity samples
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], inside.astype(np.int8), [0]))))
+    for begin, end in zip(edges[::2], edges[1::2]):
+        signs = direction[begin:end]
+        signs = signs[signs != 0.0]
+        reversals = int(np.count_nonzero(signs[1:] != signs[:-1]))
+        extra += max(0, reversals - 1)
+    return extra
+
+
+def _high_frequency_rms_nm(torques: np.ndarray, dt: float) -> float:
+    """Largest RMS, over joints, of the command's content above 5 Hz (N m)."""
+    n = torques.shape[0]
+    if n < 16:
+        return 0.0
+    spectrum = np.fft.rfft(torques - torques.mean(axis=0), axis=0)
+    high = np.fft.rfftfreq(n, dt) > HIGH_FREQUENCY_HZ
+    # Parseval: mean square of the signal = (2 / n^2) sum |X_k|^2 over positive frequencies
+    mean_square = 2.0 * (np.abs(spectrum[high]) ** 2).sum(axis=0) / n ** 2
+    return float(np.sqrt(mean_square.max()))
+
+
+def case_metrics(runner: CaseRunner, positions, torques, stored, kinetic, shoved, dt) -> dict:
+    """Penetration and clearance per wall, energy, torque and oscillation of one run.
+
+    Ticks never reached (a run stopped by an error) are NaN and left out; a non-finite
+    command is kept, so it shows as ``all_torques_finite: false``.
+    """
+    reached = np.isfinite(stored)
+    positions = positions[reached]
+    names = [p.name for p in runner.points]
+    penetration, clearance, deepest_point, extra_reversals = {}, {}, {}, 0
+    zone_samples = 0
+    for wall in runner.walls:
+        columns = [names.index(p) for p in wall.point_names]
+        normal, on_rectangle = _wall_geometry(wall, positions[:, columns])
+        depth = np.where(on_rectangle, -normal, -np.inf)
+        worst = np.unravel_index(np.argmax(depth), depth.shape) if depth.size else None
+        penetration[wall.name] = float(max(0.0, depth[worst])) if worst is not None else 0.0
+        deepest_point[wall.name] = wall.point_names[worst[1]] if penetration[wall.name] > 0.0 else None
+        clearance[wall.name] = float(np.where(on_rectangle, normal, np.inf).min(initial=np.inf))
+        zone = on_rectangle & (normal < wall.activation_distance_m)
+        zone_samples += int(zone.sum())
+        for column in range(zone.shape[1]):
+            extra_reversals += _extra_reversals(normal[:, column], zone[:, column], dt)
+    zone_s = zone_samples * dt
+    finite_torque = bool(np.all(np.isfinite(torques[reached])))
+    limits = runner.controller.torque_limits_nm
+    torque_ratio = (np.nanmax(np.abs(torques[reached]), axis=0) / limits) if reached.any() \
+        else np.full(limits.shape, np.nan)
+    outside = reached & ~shoved
+    during = reached & shoved
+    # after a shove the arm keeps the kinetic energy the shove put in; the controller's
+    # bound applies again from the first tick at which T is back at or below E_max
+    e_max = runner.controller.config.energy_limit_j
+    recovering = np.zeros_like(shoved)
+    release_indices = np.flatnonzero(shoved[:-1] & ~shoved[1:]) + 1
+    release = int(release_indices[0]) if release_indices.size else None
+    recovery_s = None
+    if shoved.any():
+        first_shoved = int(np.flatnonzero(shoved)[0])
+        if release is None:
+            recovering[first_shoved:] = True
+        else:
+            back = np.flatnonzero(reached[release:] & (kinetic[release:] <= e_max))
+            end = release + int(back[0]) if back.size else len(shoved)
+            recovering[first_shoved:end] = True
+            recovery_s = float((end - release) * dt) if back.size else None
+    settled = reached & ~recovering
+    after_release = reached[release:] & ~shoved[release:] if release is not None else np.zeros(0, dtype=bool)
+    kinetic_after = kinetic[release:][after_release] if release is not None else np.zeros(0)
+    return {
+        "simulated_s": float(reached.sum() * dt),
+        "penetration_m": penetration,
+        "deepest_point": deepest_point,
+        "clearance_m": {k: (v if np.isfinite(v) else None) for k, v in clearance.items()},
+        "max_stored_energy_outside_shoves_j": float(stored[outside].max(initial=0.0)),
+        "max_stored_energy_after_recovery_j": float(stored[settled].max(initial=0.0)),
+        "max_kinetic_energy_outside_shoves_j": float(kinetic[outside].max(initial=0.0)),
+        "max_stored_energy_during_shoves_j": float(stored[during].max(initial=0.0)),
+        "kinetic_energy_at_release_j": float(kinetic_after[0]) if kinetic_after.size else None,
+        "kinetic_energy_gain_after_release_j": (float(kinetic_after.max() - kinetic_after[0])
+                                                if kinetic_after.size else None),
+        "recovery_s": recovery_s,
+        "all_torques_finite": finite_torque,
+        "max_torque_over_limit": [float(v) for v in torque_ratio],
+        "in_zone_point_s": zone_s,
+        "extra_wall_normal_reversals": int(extra_reversals),
+        "oscillation_index_per_s": float(extra_reversals / zone_s) if zone_s > 0.0 else 0.0,
+        "high_frequency_torque_rms_nm": _high_frequency_rms_nm(torques[reached], dt),
+    }
+
+
+# ---------------------------------------------------------------------------------- many runs
+_WORKER: CaseRunner | None = None
+
+
+def _init_worker(settings: RunSettings) -> None:
+    global _WORKER
+    _WORKER = CaseRunner(settings)
+
+
+def _run_seed(seed: int) -> dict:
+    runner = _WORKER
+    case = make_case(seed, runner.settings.seconds, runner.controller.ee_pose(runner.q_start_rad).rotation)
+    return runner.run(case)
+
+
+def run_cases(seeds, settings: RunSettings, jobs: int = 1) -> list[dict]:
+    """Metrics of every seed's case, in the order of ``seeds``.
+
+    Raises:
+        InputError: ``jobs`` < 1 or more than the machine's cores.
+    """
+    seeds = [int(s) for s in seeds]
+    cores = os.cpu_count() or 1
+    if not (isinstance(jobs, int) and 1 <= jobs <= cores):
+        raise InputError(f"jobs must be in [1, {cores}] (the cores of this machine), got {jobs!r}")
+    if jobs == 1 or len(seeds) < 2:
+        _init_worker(settings)
+        return [_run_seed(s) for s in seeds]
+    with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(settings,)) as pool:
+        return list(pool.map(_run_seed, seeds, chunksize=max(1, len(seeds) // (4 * jobs))))
+
+
+def aggregate(results: list[dict], e_max_j: float) -> dict:
+    """The run's worst numbers, and every case that penetrated or failed, with its seed."""
+    walls = list(results[0]["penetration_m"]) if results else []
+    summary = {"cases": len(results), "e_max_j": e_max_j}
+    summary["max_penetration_m"] = {}
+    summary["min_clearance_m"] = {}
+    for wall in walls:
+        worst = max(results, key=lambda r: r["penetration_m"][wall])
+        summary["max_penetration_m"][wall] = {"value": worst["penetration_m"][wall], "seed": worst["seed"]}
+        clear = [r["clearance_m"][wall] for r in results if r["clearance_m"][wall] is not None]
+        closest = min((r for r in results if r["clearance_m"][wall] is not None),
+                      key=lambda r: r["clearance_m"][wall], default=None)
+        summary["min_clearance_m"][wall] = (
+            {"value": min(clear), "seed": closest["seed"]} if closest is not None else None)
+    summary["penetrating_cases"] = [
+        {"seed": r["seed"], "penetration_m": {w: v for w, v in r["penetration_m"].items() if v > 0.0},
+         "deepest_point": {w: p for w, p in r["deepest_point"].items() if p}, "shove": r["shove"],
+         "goal_kind": r["goal_kind"]}
+        for r in results if any(v > 0.0 for v in r["penetration_m"].values())]
+    summary["failed_cases"] = [{"seed": r["seed"], "error": r["error"]} for r in results if r["error"]]
+    energy = max(results, key=lambda r: r["max_stored_energy_outside_shoves_j"])
+    summary["max_stored_energy_outside_shoves_j"] = {
+        "value": energy["max_stored_energy_outside_shoves_j"], "seed": energy["seed"]}
+    summary["cases_over_e_max_outside_shoves"] = [
+        r["seed"] for r in results if r["max_stored_energy_outside_shoves_j"] > e_max_j * (1.0 + 1e-9)]
+    settled = max(results, key=lambda r: r["max_stored_energy_after_recovery_j"])
+    summary["max_stored_energy_after_recovery_j"] = {
+        "value": settled["max_stored_energy_after_recovery_j"], "seed": settled["seed"]}
+    summary["cases_over_e_max_after_recovery"] = [
+        r["seed"] for r in results if r["max_stored_energy_after_recovery_j"] > e_max_j * (1.0 + 1e-9)]
+    gains = [r for r in results if r["kinetic_energy_gain_after_release_j"] is not None]
+    gain = max(gains, key=lambda r: r["kinetic_energy_gain_after_release_j"], default=None)
+    summary["max_kinetic_energy_gain_after_release_j"] = (
+        {"value": gain["kinetic_energy_gain_after_release_j"], "seed": gain["seed"]} if gain else None)
+    recoveries = [r["recovery_s"] for r in results if r["recovery_s"] is not None]
+    summary["max_recovery_s"] = max(recoveries, default=0.0)
+    summary["max_stored_energy_during_shoves_j"] = max(r["max_stored_energy_during_shoves_j"] for r in results)
+    summary["all_torques_finite"] = all(r["all_torques_finite"] for r in results)
+    ratios = np.array([r["max_torque_over_limit"] for r in results])
+    summary["max_torque_over_limit_per_joint"] = [float(v) for v in np.nanmax(ratios, axis=0)]
+    summary["cases_at_a_torque_limit"] = int(sum(max(r["max_torque_over_limit"]) >= 1.0 - 1e-9 for r in results))
+    summary["oscillation_index_per_s"] = {
+        "max": max(r["oscillation_index_per_s"] for r in results),
+        "seed": max(results, key=lambda r: r["oscillation_index_per_s"])["seed"],
+        "mean": float(np.mean([r["oscillation_index_per_s"] for r in results])),
+    }
+    summary["high_frequency_torque_rms_nm"] = {
+        "max": max(r["high_frequency_torque_rms_nm"] for r in results),
+        "seed": max(results, key=lambda r: r["high_frequency_torque_rms_nm"])["seed"],
+        "median": float(np.median([r["high_frequency_torque_rms_nm"] for r in results])),
+    }
+    summary["rate_limited_ticks_with_wall_active"] = int(sum(r["rate_limited_ticks_with_wall_active"]
+                                                             for r in results))
+    summary["wall_active_ticks"] = int(sum(r["wall_active_ticks"] for r in results))
+    summary["max_rate_deficit_with_wall_active_nm"] = max(r["max_rate_deficit_with_wall_active_nm"]
+                                                          for r in results)
+    return summary
+
+
+# ---------------------------------------------------------------------------------- report
+def plot_report(report: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = {"as configured": report["cases"]}
+    runs.update({name: variant["cases"] for name, variant in report.get("variants", {}).items()})
+    e_max = report["aggregate"]["e_max_j"]
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8))
+    ax = axes[0, 0]
+    for (label, cases), marker in zip(runs.items(), ("o", "x", "+")):
+        for wall, colour in zip(cases[0]["clearance_m"], ("C0", "C1", "C2")):
+            values = [c["clearance_m"][wall] if c["clearance_m"][wall] is not None else np.nan for c in cases]
+            ax.plot(np.array(values) * 1000, marker, color=colour, ms=4, ls="none", label=f"{wall}, {label}")
+    ax.axhline(0.0, color="k", lw=1)
+    ax.set(title="closest approach to each wall (< 0 = penetration)", xlabel="case", ylabel="clearance (mm)")
+    ax.legend(fontsize=7)
+    ax = axes[0, 1]
+    cases = report["cases"]
+    ax.plot([c["max_stored_energy_outside_shoves_j"] for c in cases], "o", ms=4, label="shove-free ticks")
+    ax.plot([c["max_stored_energy_after_recovery_j"] for c in cases], "s", ms=3, label="after T ≤ E_max again")
+    ax.plot([c["max_stored_energy_during_shoves_j"] for c in cases], ".", ms=4, alpha=0.5, label="during shoves")
+    ax.axhline(e_max, color="r", lw=1, label="E_max")
+    ax.set(title="largest stored energy T + λU", xlabel="case", ylabel="J", yscale="log")
+    ax.legend(fontsize=7)
+    ax = axes[1, 0]
+    ratios = np.array([c["max_torque_over_limit"] for c in cases])
+    ax.boxplot(ratios, tick_labels=[f"A{i + 1}" for i in range(ratios.shape[1])])
+    ax.axhline(1.0, color="r", lw=1)
+    ax.set(title="largest |τ| / limit per case", ylabel="ratio")
+    ax = axes[1, 1]
+    ax.plot([c["oscillation_index_per_s"] for c in cases], "o", ms=4, label="extra wall-normal reversals / s in zone")
+    ax.plot([c["high_frequency_torque_rms_nm"] for c in cases], ".", ms=4, label="torque RMS above 5 Hz (N m)")
+    ax.set(title="oscillation", xlabel="case")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _print_summary(label: str, summary: dict) -> None:
+    print(f"{label}: {summary['cases']} cases")
+    for wall, worst in summary["max_penetration_m"].items():
+        clear = summary["min_clearance_m"][wall]
+        clear_text = f"{1000 * clear['value']:.2f} mm (seed {clear['seed']})" if clear else "never on it"
+        print(f"  {wall}: max penetration {1000 * worst['value']:.2f} mm (seed {worst['seed']}), "
+              f"closest approach {clear_text}")
+    energy = summary["max_stored_energy_outside_shoves_j"]
+    settled = summary["max_stored_energy_after_recovery_j"]
+    gain = summary["max_kinetic_energy_gain_after_release_j"]
+    print(f"  stored energy T + lambda U (E_max {summary['e_max_j']} J): shove-free ticks max {energy['value']:.3f} J "
+          f"(seed {energy['seed']}; over E_max: {len(summary['cases_over_e_max_outside_shoves'])} cases); "
+          f"after T fell back to E_max: max {settled['value']:.4f} J (seed {settled['seed']}; over: "
+          f"{summary['cases_over_e_max_after_recovery'] or 'none'}); longest recovery {summary['max_recovery_s']:.2f} s")
+    if gain:
+        print(f"  largest kinetic energy gain after a release: {gain['value']:.3f} J (seed {gain['seed']})")
+    print(f"  torques finite: {summary['all_torques_finite']}; max |tau|/limit per joint "
+          + " ".join(f"{v:.2f}" for v in summary["max_torque_over_limit_per_joint"]))
+    osc = summary["oscillation_index_per_s"]
+    print(f"  oscillation index: max {osc['max']:.3f}/s (seed {osc['seed']}), mean {osc['mean']:.3f}/s; "
+          f"torque RMS above 5 Hz: max {summary['high_frequency_torque_rms_nm']['max']:.2f} N m "
+          f"(seed {summary['high_frequency_torque_rms_nm']['seed']}), "
+          f"median {summary['high_frequency_torque_rms_nm']['median']:.2f} N m")
+    print(f"  rate-limited ticks while a wall field acts: {summary['rate_limited_ticks_with_wall_active']} of "
+          f"{summary['wall_active_ticks']} (largest hold-back {summary['max_rate_deficit_with_wall_active_nm']:.2f} N m)")
+    if summary["penetrating_cases"]:
+        print("  penetrating cases (replay with --replay SEED): "
+              + ", ".join(str(c["seed"]) for c in summary["penetrating_cases"]))
+    if summary["failed_cases"]:
+        print(f"  failed cases: {summary['failed_cases']}")
+
+
+VARIANTS = {
+    "rate_limit_off": {"torque_rate_limit_nm_per_s": 0.0},
+    "fields_exempt": {"shaping": "fields_exempt"},
+}
+"""What ``--compare-rate-limit`` runs besides the configured shaping."""
+
+
+def run_report(seeds, settings: RunSettings, jobs: int, compare: bool = False) -> dict:
+    """Run the cases (and, with ``compare``, every variant of :data:`VARIANTS`) and aggregate."""
+    started = time.perf_counter()
+    results = run_cases(seeds, settings, jobs)
+    e_max = EnergyAwareController.from_yaml(settings.resolved_config()).config.energy_limit_j
+    report = {"settings": {**asdict(settings), "config_file": str(settings.resolved_config()), "seeds": list(seeds),
+                           "shove_links": SHOVE_LINKS, "shove_max_force_n": SHOVE_MAX_FORCE_N,
+                           "shove_duration_s": SHOVE_DURATION_S, "goal_boxes_m": GOAL_BOXES_M,
+                           "rate_limit_nm_per_s": results[0]["rate_limit_nm_per_s"]},
+              "aggregate": aggregate(results, e_max), "cases": results}
+    if compare:
+        report["variants"] = {}
+        for name, changes in VARIANTS.items():
+            variant = run_cases(seeds, replace(settings, **changes), jobs)
+            report["variants"][name] = {"settings": changes, "aggregate": aggregate(variant, e_max),
+                                        "cases": variant}
+    report["wall_time_s"] = time.perf_counter() - started
+    return report
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", type=int, default=200, help="number of random cases N")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED,
+                        help="seed of the first case (the cases use seed, seed+1, ...)")
+    parser.add_argument("--seconds", type=float, default=6.0, help="simulated time per case (s)")
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
+    parser.add_argument("--config", default="", help="controller YAML (default: the packaged iiwa7.yaml)")
+    parser.add_argument("--rate-limit", type=float, default=None,
+                        help="torque_rate_limit_nm_per_s override (0 = off; default: the config's)")
+    parser.add_argument("--shaping", choices=SHAPINGS, default="core",
+                        help="core = the ControlLoop's; fields_exempt = walls and joint limits bypass the rate limit")
+    parser.add_argument("--compare-rate-limit", action="store_true",
+                        help="run every case again with the rate limit off and with the fields exempt from it")
+    parser.add_argument("--replay", type=int, default=None, metavar="SEED", help="run only this seed's case")
+    parser.add_argument("--output", default=str(DEFAULT_OUTPUT), help="report directory")
+    args = parser.parse_args(argv)
+    if args.cases < 1:
+        parser.error(f"--cases must be >= 1, got {args.cases}")
+    seeds = [args.replay] if args.replay is not None else list(range(args.seed, args.seed + args.cases))
+    try:
+        settings = RunSettings(seconds=args.seconds, config_file=args.config,
+                               torque_rate_limit_nm_per_s=args.rate_limit, shaping=args.shaping)
+        if args.replay is not None:
+            print(json.dumps(run_cases(seeds, settings, 1)[0], indent=2))
+            return 0
+        report = run_report(seeds, settings, args.jobs, args.compare_rate_limit)
+    except (ConfigError, InputError) as exc:
+        print(f"safety_monte_carlo: {exc}", file=sys.stderr)
+        return 2
+    output = Path(args.output)
+    output.mkdir(parents=True, exist_ok=True)
+    (output / "monte_carlo.json").write_text(json.dumps(report, indent=1))
+    plot_report(report, output / "monte_carlo.png")
+    _print_summary(f"rate limit {report['settings']['rate_limit_nm_per_s']:g} N m/s, shaping {args.shaping}",
+                   report["aggregate"])
+    for name, variant in report.get("variants", {}).items():
+        _print_summary(name, variant["aggregate"])
+    print(f"wrote {output / 'monte_carlo.json'} and {output / 'monte_carlo.png'} "
+          f"({report['wall_time_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
