@@ -42,7 +42,7 @@ command releases them.
 """
 from __future__ import annotations
 
-import functools
+import json
 import time
 from dataclasses import dataclass
 
@@ -54,7 +54,6 @@ from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.task import Future
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -64,6 +63,7 @@ from ..core.errors import ConfigError, InputError
 from ..description import resolve_urdf
 from ..sim.mujoco_plant import PlantOptions
 from ..sim.simulation import IIWA7_START_POSE_RAD, Simulation
+from .node_support import Throttle, contained, spin
 
 CLOCK_MODES = ("realtime", "lockstep")
 IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
@@ -97,6 +97,7 @@ class SimNodeConfig:
     payload_com_in_flange_m: tuple[float, float, float]
     viewer: bool
     diagnostics_period_s: float
+    latency_log_file: str = ""
 
     def __post_init__(self) -> None:
         if self.clock_mode not in CLOCK_MODES:
@@ -150,6 +151,8 @@ _PARAMETERS = {
     "payload_com_in_flange_m": ([0.0, 0.0, 0.0], "payload centre of mass in the flange frame (m)", None),
     "viewer": (False, "open the MuJoCo viewer (needs a display; headless when false)", None),
     "diagnostics_period_s": (0.5, "wall-time period of /diagnostics (s)", (0.1, 1.0)),
+    "latency_log_file": ("", "benchmarks: at shutdown write the wall times (s) of every state published and "
+                         "every valid command received to this JSON file; '' = off", None),
 }
 
 
@@ -163,45 +166,6 @@ def _descriptor(description: str, value_range) -> ParameterDescriptor:
             descriptor.floating_point_range = [
                 FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
     return descriptor
-
-
-class _Throttle:
-    """At most one log line per key per period; counts what it swallowed.
-
-    Returns the line to log (or None): the caller logs it itself, because rclpy's
-    logger insists on one severity per call site.
-    """
-
-    def __init__(self, period_s: float = 1.0):
-        self.period_s = period_s
-        self._last: dict[str, float] = {}
-        self._suppressed: dict[str, int] = {}
-
-    def __call__(self, key: str, message: str) -> str | None:
-        now = time.monotonic()
-        if now - self._last.get(key, -np.inf) < self.period_s:
-            self._suppressed[key] = self._suppressed.get(key, 0) + 1
-            return None
-        suppressed = self._suppressed.pop(key, 0)
-        self._last[key] = now
-        return message + (f" (+{suppressed} more like it)" if suppressed else "")
-
-
-def _contained(callback):
-    """Log (throttled) instead of raising: no input may take the node down."""
-
-    @functools.wraps(callback)
-    def wrapper(self, *args):
-        try:
-            return callback(self, *args)
-        except Exception as exc:  # noqa: BLE001 - the last line of defence
-            line = self._throttle(f"crash-{callback.__name__}",
-                                  f"{callback.__name__} failed and was skipped: {exc!r}")
-            if line:
-                self._log.error(line)
-        return None
-
-    return wrapper
 
 
 class SimNode(Node):
@@ -219,7 +183,7 @@ class SimNode(Node):
         self._steps_per_publish = self.config.publish_every_n_steps
         self._dt_ns = int(round(self.config.timestep_s * 1e9))
         self._log = self.get_logger()
-        self._throttle = _Throttle()
+        self._throttle = Throttle()
 
         self._step_count = 0
         self._command_nm = np.zeros(self._n)
@@ -228,6 +192,7 @@ class SimNode(Node):
         self._brake_reason = "waiting for the first command"
         self._waiting_since: float | None = None  # lockstep: wall time of the last publish
         self._stats = _Stats()
+        self._latency = {"states": [], "commands": []} if self.config.latency_log_file else None
 
         self._state_msg = JointState()
         self._state_msg.name = list(self.sim.joint_names)
@@ -282,6 +247,7 @@ class SimNode(Node):
                 payload_com_in_flange_m=tuple(float(v) for v in values["payload_com_in_flange_m"]),
                 viewer=bool(values["viewer"]),
                 diagnostics_period_s=float(values["diagnostics_period_s"]),
+                latency_log_file=str(values["latency_log_file"]),
             )
         except (TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
@@ -289,7 +255,7 @@ class SimNode(Node):
             raise ConfigError(f"invalid parameters: {exc}") from exc
 
     # ------------------------------------------------------------------ inputs
-    @_contained
+    @contained
     def _on_command(self, msg: Float64MultiArray) -> None:
         command = np.asarray(msg.data, dtype=float)
         if command.shape != (self._n,):
@@ -314,10 +280,12 @@ class SimNode(Node):
             return
         self._command_nm = command
         self._command_step = self._step_count
+        if self._latency is not None:
+            self._latency["commands"].append(time.perf_counter())
         if self._lockstep and self._waiting_since is not None:
             self._advance()
 
-    @_contained
+    @contained
     def _on_wrench(self, msg: WrenchStamped) -> None:
         body = msg.header.frame_id
         force = (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z)
@@ -339,7 +307,7 @@ class SimNode(Node):
         if line:
             self._log.info(line)
 
-    @_contained
+    @contained
     def _on_joint_torques(self, msg: Float64MultiArray) -> None:
         try:
             self.sim.set_external_joint_torques(msg.data)
@@ -390,7 +358,7 @@ class SimNode(Node):
             self._step_once()
         self._publish_state()
 
-    @_contained
+    @contained
     def _check_lockstep_timeout(self) -> None:
         if self._waiting_since is None:
             return
@@ -406,7 +374,7 @@ class SimNode(Node):
             self._log.warn(line)
         self._advance()
 
-    @_contained
+    @contained
     def _realtime_tick(self) -> None:
         due = int((time.monotonic() - self._wall_start) / self.config.timestep_s)
         due -= self._step_count - self._steps_at_wall_start
@@ -446,12 +414,14 @@ class SimNode(Node):
             self._clock_msg.clock = stamp
             self._clock_pub.publish(self._clock_msg)
         self._state_pub.publish(msg)
+        if self._latency is not None:
+            self._latency["states"].append(time.perf_counter())
         if self._lockstep:
             self._waiting_since = time.monotonic()
         if self._viewer is not None:
             self._sync_viewer()
 
-    @_contained
+    @contained
     def _publish_diagnostics(self) -> None:
         stats, self._stats = self._stats, _Stats()
         now = time.monotonic()
@@ -523,6 +493,10 @@ class SimNode(Node):
         self._viewer.sync()
 
     def destroy_node(self) -> None:
+        if self._latency is not None:
+            with open(self.config.latency_log_file, "w") as handle:
+                json.dump(self._latency, handle)
+            self._latency = None
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
@@ -542,23 +516,6 @@ class _Stats:
         self.lockstep_timeouts = 0
         self.command_timeouts = 0
         self.realtime_overruns = 0
-
-
-def spin(node: Node) -> None:
-    """Run ``node`` on rclpy's EventsExecutor until shutdown.
-
-    EventsExecutor is about twice as fast as the default executor here. In this wheel
-    its ``spin()`` / ``spin_once()`` without a timeout never run callbacks, so spin in
-    bounded slices (``spin_until_future_complete`` on a future nothing completes,
-    with a timeout) and check ``rclpy.ok()`` between them.
-    """
-    from rclpy.experimental import EventsExecutor
-
-    executor = EventsExecutor()
-    executor.add_node(node)
-    never_done = Future()
-    while rclpy.ok():
-        executor.spin_until_future_complete(never_done, timeout_sec=0.5)
 
 
 def main(args=None) -> int:

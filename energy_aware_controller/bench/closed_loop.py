@@ -1,0 +1,188 @@
+"""sim ⇄ controller over DDS: real-time answer rate, command round trip, CPU, lockstep speed.
+
+Targets (issue 3, this 2-core machine): ≥ 99 % of states answered before the next
+state, round-trip p99 ≤ 1 ms at 1 kHz real time, lockstep ≥ 2× real time.
+
+1. **Real time**: ``sim`` (clock_mode realtime, 1 kHz) and ``controller`` as separate
+   processes for ``--seconds``; the sim logs the wall time of every state it publishes
+   and every command it receives (its ``latency_log_file`` parameter). Each command
+   is matched to the last state published before it: round trip = command − state;
+   "in time" = it came before the next state. CPU per process from psutil.
+2. **Floor**: the same measurement through a bare rclpy echo (bench/dds_echo.py).
+3. **Lockstep**: the same pair with clock_mode lockstep; real-time factor = simulated
+   time / wall time from the sim's log.
+
+    python -m energy_aware_controller.bench.closed_loop [--seconds 30] [--output FILE]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+
+from ..description import config_path
+from .stats import machine_info, summarize_us, write_json
+
+PACKAGE = "energy_aware_controller"
+
+
+def _executable(name: str) -> list[str]:
+    from ament_index_python.packages import get_package_prefix
+
+    return [str(Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE / name)]
+
+
+class _Processes:
+    """Children in their own process groups; always stopped (SIGINT, then SIGKILL)."""
+
+    def __init__(self):
+        self.children: list[subprocess.Popen] = []
+
+    def start(self, command: list[str], log: Path) -> psutil.Process:
+        handle = open(log, "wb")
+        child = subprocess.Popen(command, stdout=handle, stderr=subprocess.STDOUT, start_new_session=True)
+        handle.close()
+        self.children.append(child)
+        return psutil.Process(child.pid)
+
+    def stop_all(self) -> None:
+        for child in self.children:
+            if child.poll() is None:
+                os.killpg(child.pid, signal.SIGINT)
+        for child in self.children:
+            try:
+                child.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(child.pid, signal.SIGKILL)
+                child.wait()
+        self.children.clear()
+
+
+def analyse(log: dict, period_s: float) -> dict:
+    """Match commands to states (see module docstring)."""
+    states = np.asarray(log["states"])
+    commands = np.asarray(log["commands"])
+    if states.size < 2:
+        return {"states": int(states.size), "commands": int(commands.size), "answered_in_time_pct": 0.0}
+    index = np.searchsorted(states, commands, side="right") - 1
+    valid = index >= 0
+    index, commands = index[valid], commands[valid]
+    first = np.unique(index, return_index=True)[1]  # the first answer of each state
+    index, commands = index[first], commands[first]
+    rtt = commands - states[index]
+    next_state = np.append(states[1:], np.inf)[index]
+    in_time = commands < next_state
+    counted = states.size - 1  # the last state has no "next" to beat
+    in_time_count = int(np.sum(in_time[index < counted]))
+    return {
+        "states": int(states.size), "commands": int(log["commands"].__len__()),
+        "answered_in_time_pct": 100.0 * in_time_count / counted,
+        "unanswered_states": int(counted - np.sum(index < counted)),
+        "round_trip": summarize_us(rtt),
+        "publish_interval": summarize_us(np.diff(states)),
+        "simulated_s": states.size * period_s,
+        "wall_s": float(states[-1] - states[0]),
+    }
+
+
+def _cpu_seconds(process: psutil.Process) -> float:
+    times = process.cpu_times()
+    children = sum(c.cpu_times().user + c.cpu_times().system for c in process.children(recursive=True))
+    return times.user + times.system + children
+
+
+def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 3.0) -> dict:
+    log_path = work / f"latency-{mode}.json"
+    processes = _Processes()
+    try:
+        sim = processes.start(_executable("sim") + ["--ros-args", "-p", f"clock_mode:={mode}",
+                                                    "-p", f"latency_log_file:={log_path}",
+                                                    "-p", "lockstep_timeout_s:=1.0",
+                                                    "-p", "command_timeout_s:=1.0"], work / f"sim-{mode}.log")
+        controller = processes.start(_executable("controller") + [
+            "--ros-args", "--params-file", str(config_path("iiwa7.yaml")), "-p", "use_sim_time:=true",
+            "-p", "watchdog_timeout_s:=1.0"], work / f"controller-{mode}.log")
+        time.sleep(warmup_s)
+        cpu_start = {"sim": _cpu_seconds(sim), "controller": _cpu_seconds(controller)}
+        wall_start = time.monotonic()
+        time.sleep(seconds)
+        wall = time.monotonic() - wall_start
+        cpu = {name: 100.0 * (_cpu_seconds(p) - cpu_start[name]) / wall
+               for name, p in (("sim", sim), ("controller", controller))}
+    finally:
+        processes.stop_all()
+    log = json.loads(log_path.read_text())
+    # keep the measurement window only (drop warm-up)
+    states = np.asarray(log["states"])
+    if states.size:
+        cut = states[0] + warmup_s
+        log = {"states": [t for t in log["states"] if t >= cut], "commands": [t for t in log["commands"] if t >= cut]}
+    result = analyse(log, 0.001)
+    result["cpu_pct_of_one_core"] = cpu
+    if mode == "lockstep" and result.get("wall_s"):
+        result["real_time_factor"] = result["simulated_s"] / result["wall_s"]
+    return result
+
+
+def run_floor(seconds: float, work: Path) -> dict:
+    out = work / "latency-floor.json"
+    processes = _Processes()
+    module = [sys.executable, "-m", "energy_aware_controller.bench.dds_echo"]
+    try:
+        processes.start(module + ["--role", "echo"], work / "echo.log")
+        ping = subprocess.run(module + ["--role", "ping", "--seconds", str(seconds), "--output", str(out)],
+                              timeout=seconds + 60, capture_output=True, start_new_session=True)
+        if ping.returncode != 0:
+            raise RuntimeError(f"dds_echo ping failed: {ping.stderr.decode()[-2000:]}")
+    finally:
+        processes.stop_all()
+    return analyse(json.loads(out.read_text()), 0.001)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=30.0, help="measurement time per phase (s)")
+    parser.add_argument("--lockstep-seconds", type=float, default=10.0)
+    parser.add_argument("--output", default="bench_results/closed_loop.json")
+    args = parser.parse_args(argv)
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    with tempfile.TemporaryDirectory(prefix="eac-bench-") as tmp:
+        work = Path(tmp)
+        print(f"real time 1 kHz, {args.seconds:.0f} s ...", flush=True)
+        realtime = run_pair("realtime", args.seconds, work)
+        print(f"floor (bare rclpy echo), {args.seconds:.0f} s ...", flush=True)
+        floor = run_floor(args.seconds, work)
+        print(f"lockstep, {args.lockstep_seconds:.0f} s ...", flush=True)
+        lockstep = run_pair("lockstep", args.lockstep_seconds, work)
+    result = {"benchmark": "closed_loop", "realtime": realtime, "floor_dds_echo": floor, "lockstep": lockstep,
+              "targets": {"answered_in_time_pct": 99.0, "round_trip_p99_us": 1000.0, "lockstep_rtf": 2.0},
+              "machine": machine_info()}
+    rt, fl = realtime.get("round_trip", {}), floor.get("round_trip", {})
+    result["ratio_round_trip_median_to_floor"] = rt.get("median_us", np.nan) / fl.get("median_us", np.nan)
+    print(f"real time: {realtime['answered_in_time_pct']:.2f} % of {realtime['states']} states answered before "
+          f"the next; round trip median {rt.get('median_us', float('nan')):.0f} us, p99 "
+          f"{rt.get('p99_us', float('nan')):.0f} us; CPU sim {realtime['cpu_pct_of_one_core']['sim']:.0f} %, "
+          f"controller {realtime['cpu_pct_of_one_core']['controller']:.0f} % of one core")
+    print(f"floor (bare rclpy echo): {floor['answered_in_time_pct']:.2f} % in time; round trip median "
+          f"{fl.get('median_us', float('nan')):.0f} us, p99 {fl.get('p99_us', float('nan')):.0f} us; "
+          f"ratio median/floor {result['ratio_round_trip_median_to_floor']:.2f}")
+    print(f"lockstep: real-time factor {lockstep.get('real_time_factor', float('nan')):.2f}; CPU sim "
+          f"{lockstep['cpu_pct_of_one_core']['sim']:.0f} %, controller "
+          f"{lockstep['cpu_pct_of_one_core']['controller']:.0f} %")
+    print(f"wrote {write_json(args.output, result)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
