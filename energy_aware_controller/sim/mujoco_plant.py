@@ -79,6 +79,7 @@ def build_spec(urdf_path: str | Path, options: PlantOptions = PlantOptions()) ->
         payload = flange.add_body()
         payload.name = "payload"
         payload.pos = list(options.payload_com_in_flange_m)
+        payload.ipos = [0.0, 0.0, 0.0]  # MjSpec's default (NaN) compiles to ipos = pos: COM at twice the offset
         payload.mass = options.payload_mass_kg
         inertia = max(options.payload_mass_kg * 1e-4, 1e-8)
         payload.inertia = [inertia, inertia, inertia]
