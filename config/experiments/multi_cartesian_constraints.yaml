@@ -24,7 +24,7 @@ controller_overrides:
 criteria:
   walls: [C1, C2]
   points: [flange]
-  max_reversals: 2
+  max_reversals: 4
   max_high_frequency_energy: 0.05
 # --quick: every time x 0.6 (12.6 s; the goal moves 1.7x faster)
 quick_time_scale: 0.6

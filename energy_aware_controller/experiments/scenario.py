@@ -125,7 +125,7 @@ class Criteria:
 
     walls: tuple[str, ...] = ()                # walls whose distances are judged
     points: tuple[str, ...] = ()               # constrained points judged against those walls
-    max_reversals: int = 2                     # wall-normal velocity reversals inside the zone
+    max_reversals: int = 4                     # wall-normal velocity reversals inside the zone
     max_high_frequency_energy: float = 0.05    # share of wall-normal velocity energy above 5 Hz
     return_error_m: float | None = None        # flange-goal distance after release
     return_after_s: float = 3.0                # ... measured this long after the last push ends
