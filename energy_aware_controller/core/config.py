@@ -397,3 +397,13 @@ def load_controller_config(path: str | Path, node_name: str = "controller",
     flat = read_parameter_file(path, node_name)
     flat.update(overrides or {})
     return controller_config_from_parameters(flat)
+
+
+def parameter_table_markdown(values: Mapping[str, Any] | None = None) -> str:
+    """The parameter reference as a Markdown table (used to keep README.md in step)."""
+    rows = ["| parameter | type | default | unit | runtime | description |", "|---|---|---|---|---|---|"]
+    for spec in parameter_specs(values):
+        default = repr(spec.default) if isinstance(spec.default, str) else spec.default
+        rows.append(f"| `{spec.name}` | {spec.type} | `{default}` | {spec.unit} | "
+                    f"{'yes' if spec.runtime else 'no'} | {spec.describe().replace('|', '/')} |")
+    return "\n".join(rows)
