@@ -1,0 +1,299 @@
+"""``ros2 run energy_aware_controller experiments`` — the paper's three experiments end to end.
+
+For each experiment (``config/experiments/*.yaml``) it starts, each in its own process
+group: the recorder (MCAP), the MuJoCo ``sim`` in lockstep, the ``controller`` (Table I
+parameters plus the experiment's overrides) and, for experiment 1, the ``trajectory``
+node; everyone on simulation time. Its own rclpy node follows ``/clock`` and plays
+the "human" pushes (``external_wrench``, ``external_joint_torques``). Afterwards it
+reads every recording back, computes the criteria and writes ``results/``: figures,
+``summary.md``, ``summary.json``.
+
+    experiments                       # all three, results/ in the current directory
+    experiments --experiments 1,3 --quick --output /tmp/results
+
+Without ROS_DOMAIN_ID set, it picks a random domain and restricts discovery to
+localhost, so it does not disturb (or hear) other ROS systems; it says which.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..description import config_path
+from .processes import Children
+from .run_data import RunData, TimeSeries
+from .scenario import EXPERIMENT_KEYS, Experiment, experiment_path, load_experiment, scaled_trajectory_document
+
+RECORDED_TOPICS = ["/joint_states", "/effort_commands", "/goal_pose", "/controller/energy",
+                   "/controller/current_pose", "/controller/constraints", "/diagnostics", "/external_wrench",
+                   "/external_joint_torques", "/experiment"]
+READY_TOPICS = ["/joint_states", "/controller/energy", "/controller/current_pose", "/controller/constraints",
+                "/experiment"]
+PUSH_PERIOD_S = 0.01          # sim time between push messages
+SETTLE_S = 0.3                # sim time after the controller starts before the experiment's time zero
+
+
+def isolate_ros_domain() -> str:
+    """Default to a random domain on localhost when the user has not chosen one."""
+    notes = []
+    if "ROS_DOMAIN_ID" not in os.environ:
+        os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
+        notes.append(f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (random, set ROS_DOMAIN_ID to choose)")
+    else:
+        notes.append(f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (yours)")
+    if "ROS_AUTOMATIC_DISCOVERY_RANGE" not in os.environ and "ROS_LOCALHOST_ONLY" not in os.environ:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        notes.append("discovery LOCALHOST")
+    else:
+        notes.append(f"discovery {os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOCALHOST_ONLY')}")
+    return ", ".join(notes)
+
+
+def crop(run: RunData, t0: float) -> RunData:
+    """The run from ``t0`` on (the experiment's time zero)."""
+    def cut(series: TimeSeries | None) -> TimeSeries | None:
+        if series is None:
+            return None
+        keep = series.time_s >= t0
+        return TimeSeries(series.time_s[keep], series.values[keep], series.labels)
+    return replace(run, joint_positions=cut(run.joint_positions), joint_velocities=cut(run.joint_velocities),
+                   energy=cut(run.energy), flange=cut(run.flange), goal=cut(run.goal),
+                   constraints=cut(run.constraints),
+                   wrench_pushes={k: cut(v) for k, v in run.wrench_pushes.items()},
+                   joint_torque_pushes=cut(run.joint_torque_pushes))
+
+
+class Progress:
+    def __init__(self, stream=sys.stdout):
+        self.stream = stream
+        self.started = time.monotonic()
+
+    def line(self, text: str) -> None:
+        print(f"[{time.monotonic() - self.started:6.1f} s] {text}", file=self.stream, flush=True)
+
+
+class PushPlayer:
+    """The runner's rclpy node: follows /clock, publishes the experiment's pushes."""
+
+    def __init__(self, experiment: Experiment):
+        import rclpy
+        from geometry_msgs.msg import WrenchStamped
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import Float64MultiArray, String
+
+        self._rclpy = rclpy
+        self._wrench_type, self._array_type, self._string_type = WrenchStamped, Float64MultiArray, String
+        self.experiment = experiment
+        self.node = rclpy.create_node("experiment_runner")
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.info_pub = self.node.create_publisher(String, "/experiment", latched)
+        self.wrench_pub = self.node.create_publisher(WrenchStamped, "external_wrench", 50)
+        self.torque_pub = self.node.create_publisher(Float64MultiArray, "external_joint_torques", 10)
+        self.node.create_subscription(Clock, "/clock", self._on_clock, 10)
+        self.sim_time_s: float | None = None
+        self.t0: float | None = None
+        self._next_push_s = 0.0
+        self._cleared = False
+        from rclpy.experimental import EventsExecutor
+        self.executor = EventsExecutor()
+        self.executor.add_node(self.node)
+
+    def spin(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=min(0.05, max(deadline - time.monotonic(), 0.001)))
+
+    def publish_info(self, info: dict) -> None:
+        self.info_pub.publish(self._string_type(data=json.dumps(info)))
+
+    def subscribed(self, topic: str, node_name: str) -> bool:
+        return any(info.node_name == node_name for info in self.node.get_subscriptions_info_by_topic(topic))
+
+    def _on_clock(self, msg) -> None:
+        now = msg.clock.sec + msg.clock.nanosec * 1e-9
+        self.sim_time_s = now
+        if self.t0 is None or now < self._next_push_s:
+            return
+        self._next_push_s = now + PUSH_PERIOD_S
+        t = now - self.t0
+        stamp = msg.clock
+        active = t < self.experiment.pushes_end_s + 2 * PUSH_PERIOD_S
+        if not active and self._cleared:
+            return
+        for link, force in self.experiment.external_wrenches(t).items():
+            wrench = self._wrench_type()
+            wrench.header.stamp = stamp
+            wrench.header.frame_id = link
+            wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = (float(v) for v in force)
+            self.wrench_pub.publish(wrench)
+        if self.experiment.joint_pushes:
+            self.torque_pub.publish(self._array_type(data=[float(v) for v in
+                                                           self.experiment.external_joint_torques(t)]))
+        self._cleared = not active
+
+    def destroy(self) -> None:
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+def _write_overrides(experiment: Experiment, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    document = {"/**/controller": {"ros__parameters": dict(experiment.controller_overrides)}}
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path
+
+
+def run_experiment(experiment: Experiment, output: Path, progress: Progress,
+                   wall_timeout_s: float | None = None) -> tuple[Path, float]:
+    """Run one experiment with the real nodes; returns (recording, experiment time zero)."""
+    import rclpy
+
+    tag = f"exp{experiment.number}"
+    work = output / "run"
+    mcap = output / f"{tag}_{experiment.key}.mcap"
+    overrides = _write_overrides(experiment, work / f"{tag}_controller_overrides.yaml")
+    sim_time = ["-p", "use_sim_time:=true"]
+    wall_timeout_s = wall_timeout_s or 60.0 + 30.0 * experiment.duration_s
+    rclpy.init()
+    player = PushPlayer(experiment)
+    try:
+        with Children(work / "logs") as children:
+            topics = "[" + ", ".join(RECORDED_TOPICS) + "]"
+            children.start("recorder", ["--ros-args", "-r", "__node:=recorder", *sim_time,
+                                        "-p", f"output_path:={mcap}", "-p", "overwrite:=true",
+                                        "-p", f"topics:={topics}"], f"{tag}-recorder")
+            q0 = "[" + ", ".join(f"{v:.6f}" for v in experiment.initial_positions_rad) + "]"
+            sim = children.start("sim", ["--ros-args", "-p", "clock_mode:=lockstep",
+                                         "-p", f"initial_positions_rad:={q0}"], f"{tag}-sim")
+            player.publish_info({"key": experiment.key, "number": experiment.number,
+                                 "time_scale": experiment.time_scale, "t0": None})
+            progress.line(f"experiment {experiment.number} ({experiment.title}): started recorder and sim")
+            deadline = time.monotonic() + 60.0
+            while not (player.subscribed("/joint_states", "recorder") and player.subscribed("/experiment", "recorder")):
+                player.spin(0.1)
+                if time.monotonic() > deadline or not sim.alive():
+                    raise RuntimeError(f"recorder/sim not ready after 60 s; logs in {work / 'logs'}")
+            controller = children.start("controller", ["--ros-args", "--params-file", str(config_path("iiwa7.yaml")),
+                                                       "--params-file", str(overrides), *sim_time],
+                                        f"{tag}-controller")
+            deadline = time.monotonic() + 60.0
+            while not all(player.subscribed(t, "recorder") for t in READY_TOPICS):
+                player.spin(0.1)
+                if time.monotonic() > deadline or not controller.alive():
+                    raise RuntimeError(f"controller not ready or not recorded after 60 s; logs in {work / 'logs'}")
+            while player.sim_time_s is None:
+                player.spin(0.05)
+            t0 = player.sim_time_s + SETTLE_S
+            if experiment.trajectory:
+                from ..trajectory.pose_trajectory import named_trajectory_path
+                document = scaled_trajectory_document(named_trajectory_path(experiment.trajectory),
+                                                      experiment.time_scale)
+                trajectory_file = work / f"{tag}_trajectory.yaml"
+                trajectory_file.write_text(yaml.safe_dump(document, sort_keys=False))
+                children.start("trajectory", ["--ros-args", *sim_time, "-p", f"trajectory_file:={trajectory_file}"],
+                               f"{tag}-trajectory")
+            while player.sim_time_s < t0:
+                player.spin(0.05)
+            player.t0 = t0
+            player.publish_info({"key": experiment.key, "number": experiment.number,
+                                 "time_scale": experiment.time_scale, "t0": t0})
+            progress.line(f"experiment {experiment.number}: running {experiment.duration_s:.1f} s of sim time "
+                          f"from t0 = {t0:.2f} s")
+            end = t0 + experiment.duration_s
+            wall_deadline = time.monotonic() + wall_timeout_s
+            next_report = 0.1
+            while player.sim_time_s < end:
+                player.spin(0.2)
+                done = (player.sim_time_s - t0) / experiment.duration_s
+                if done >= next_report:
+                    progress.line(f"experiment {experiment.number}: {100 * min(done, 1):3.0f} % "
+                                  f"(sim {player.sim_time_s - t0:5.1f} s)")
+                    next_report += 0.1
+                if time.monotonic() > wall_deadline:
+                    raise RuntimeError(f"experiment {experiment.number} did not finish in {wall_timeout_s:.0f} s "
+                                       f"of wall time; logs in {work / 'logs'}")
+                for child in (sim, controller):
+                    if not child.alive():
+                        raise RuntimeError(f"{child.name} exited early; see {child.log_path}")
+            progress.line(f"experiment {experiment.number}: done, closing the recording")
+    finally:
+        player.destroy()
+        rclpy.try_shutdown()
+    return mcap, t0
+
+
+def analyse_recording(mcap: Path, experiment: Experiment, output: Path, t0: float | None = None):
+    from .analysis import analyse
+    from .mcap_input import read_experiment_info, read_run
+
+    run = read_run(mcap)
+    if t0 is None:
+        info = read_experiment_info(mcap) or {}
+        t0 = info.get("t0")
+    if t0 is not None:
+        run = crop(run, t0)
+    return analyse(run, experiment, output)
+
+
+def parse_experiments(text: str) -> list[int]:
+    try:
+        numbers = sorted({int(part) for part in text.split(",") if part.strip()})
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--experiments takes numbers like 1,3, got {text!r}") from None
+    bad = [n for n in numbers if not 1 <= n <= len(EXPERIMENT_KEYS)]
+    if bad or not numbers:
+        raise argparse.ArgumentTypeError(f"experiments are 1..{len(EXPERIMENT_KEYS)}, got {text!r}")
+    return numbers
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description="Run the paper's experiments headless in lockstep simulation, "
+                                                 "record them to MCAP, write figures and a pass/fail summary.")
+    parser.add_argument("--experiments", type=parse_experiments, default=[1, 2, 3], help="e.g. 1,3 (default: all)")
+    parser.add_argument("--quick", action="store_true", help="shortened form (every time scaled, see the YAML)")
+    parser.add_argument("--output", type=Path, default=Path("results"), help="output directory (default results/)")
+    args = parser.parse_args(argv)
+    from .summary import write_summary
+
+    progress = Progress()
+    progress.line(f"ROS isolation: {isolate_ros_domain()}")
+    output = args.output.resolve()
+    output.mkdir(parents=True, exist_ok=True)
+    results = []
+    try:
+        for number in args.experiments:
+            experiment = load_experiment(experiment_path(EXPERIMENT_KEYS[number - 1]))
+            if args.quick:
+                experiment = experiment.quick()
+            mcap, t0 = run_experiment(experiment, output, progress)
+            progress.line(f"experiment {number}: analysing {mcap.name}")
+            result = analyse_recording(mcap, experiment, output, t0)
+            results.append(result)
+            progress.line(f"experiment {number}: {'PASS' if result.passed else 'FAIL'}; figures "
+                          + ", ".join(p.name for p in result.figures))
+    except KeyboardInterrupt:
+        progress.line("interrupted")
+        return 130
+    except RuntimeError as exc:
+        progress.line(f"error: {exc}")
+        return 1
+    finally:
+        if results:
+            md, js = write_summary(results, output, "Shortened runs (--quick)." if args.quick else "")
+            progress.line(f"wrote {md} and {js}")
+    return 0 if all(r.passed for r in results) else 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
