@@ -162,7 +162,6 @@ class EnergyAwareController:
                                     [pt.radius_m for pt in config.points])
         self._used_points = self.wall_field.used_points
         self._point_has_offset = [bool(pt.offset_in_link_m.any()) for pt in config.points]
-        self._point_positions = np.zeros((len(config.points), 3))
         base_frame = robot.model.frames[self._base_frame_id]
         self._base_is_world = bool(base_frame.parentJoint == 0 and base_frame.placement.isIdentity())
 
@@ -282,23 +281,30 @@ class EnergyAwareController:
 
     def _wall_torque(self, state: RobotState):
         """(τ_CC or None when no field is active, per-point smallest signed distances, contacts)."""
-        if not self._used_points.size:
-            return None, np.full(len(self.points), np.inf), ()
-        positions = self._point_positions
-        for i in self._used_points:
-            positions[i] = state.frame_translation(self._point_frame_ids[i])
+        point_distances = np.full(len(self.points), np.inf)
+        used = self._used_points
+        if not used.size:
+            return None, point_distances, ()
+        frame_ids = self._point_frame_ids
+        positions = np.array([state.frame_translation(frame_ids[i]) for i in used])
+        for row, i in enumerate(used):
             if self._point_has_offset[i]:
-                positions[i] += state.frame_rotation(self._point_frame_ids[i]) @ self.points[i].offset_in_link_m
-        point_distances, pushes = self.wall_field.evaluate(
-            positions, lambda i: state.frame_rotation(self._point_frame_ids[i]))
+                positions[row] += state.frame_rotation(frame_ids[i]) @ self.points[i].offset_in_link_m
+        distances, pushes = self.wall_field.evaluate(positions, lambda i: state.frame_rotation(frame_ids[i]))
+        point_distances[used] = distances
         if not pushes:
             return None, point_distances, ()
-        wall_torque = np.zeros(self.n_joints)
-        contacts = []
+        # sum the wrenches per point, then one Jacobian transpose per point (eq. 22)
+        wrench_per_point: dict[int, np.ndarray] = {}
         for push in pushes:
             i = push.point_index
-            jacobian = state.point_jacobian_in_link(self._point_frame_ids[i], self.points[i].offset_in_link_m)
-            wall_torque += jacobian.T @ push.wrench_in_point
-            force_world = -(state.frame_rotation(self._point_frame_ids[i]) @ push.wrench_in_point[:3])
-            contacts.append(WallContact(push.wall, push.point, push.signed_distance_m, push.sigma, force_world))
-        return wall_torque, point_distances, tuple(contacts)
+            wrench_per_point[i] = wrench_per_point[i] + push.wrench_in_point if i in wrench_per_point \
+                else push.wrench_in_point
+        wall_torque = np.zeros(self.n_joints)
+        for i, wrench in wrench_per_point.items():
+            jacobian = state.point_jacobian_in_link(frame_ids[i], self.points[i].offset_in_link_m)
+            wall_torque += jacobian.T @ wrench
+        contacts = tuple(WallContact(p.wall, p.point, p.signed_distance_m, p.sigma,
+                                     state.frame_rotation(frame_ids[p.point_index]) @ -p.wrench_in_point[:3])
+                         for p in pushes)
+        return wall_torque, point_distances, contacts

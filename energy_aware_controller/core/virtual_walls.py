@@ -148,36 +148,24 @@ class VirtualWall:
 
     def signed_distance_m(self, point_world_m, radius_m: float = 0.0) -> float:
         """Distance from a point's sphere to the rectangle; negative on the forbidden side."""
-        distance = _wall_distances(self.center_m[None], self.axes[None], self.half_extents_m[None],
-                                   np.asarray(point_world_m, dtype=float)[None], np.array([radius_m]))[0]
-        return float(distance[0])
+        local = self.axes @ (np.asarray(point_world_m, dtype=float) - self.center_m)
+        distance, _, _ = _rectangle_distance(local, self.half_extents_m)
+        return float(distance) - radius_m
 
 
-def _wall_distances(centers_m, axes, half_extents_m, points_m, radii_m):
-    """Vectorised over K (wall, point) pairs: signed distances (K,) and, in each wall's
-    frame, the unit direction from the wall to the point (K, 3) along which it is pushed.
+def _rectangle_distance(local, half_extents_m):
+    """Signed distance from points given in a wall's frame (..., 3) to its rectangle.
 
-    Inside the rectangle's extent the direction is the normal (so it never flips on
-    crossing the wall); outside, the line from the nearest edge point.
+    Inside the rectangle's lateral extent it is the normal coordinate (negative on the
+    forbidden side); outside, the Euclidean distance to the nearest edge point.
+    Returns (distance, squared lateral excess, lateral excess (..., 2)).
     """
-    local = np.einsum("kij,kj->ki", axes, points_m - centers_m)
-    lateral = local[:, :2]
-    clamped = np.minimum(np.maximum(lateral, -half_extents_m), half_extents_m)
-    inside = (clamped == lateral).all(axis=1)
-    offset = local.copy()
-    offset[:, :2] -= clamped
-    edge_distance = np.sqrt((offset * offset).sum(axis=1))
-    distance = np.where(inside, local[:, 2], edge_distance) - radii_m
-    return distance, local, clamped, inside, edge_distance
-
-
-def _push_direction_in_wall(local, clamped, inside: bool, edge_distance: float) -> np.ndarray:
-    """Unit vector (wall frame) from the wall towards the allowed side for one pair."""
-    if inside or edge_distance <= 1e-12:
-        return np.array([0.0, 0.0, 1.0])
-    offset = local.copy()
-    offset[:2] -= clamped
-    return offset / edge_distance
+    lateral = local[..., :2]
+    excess = np.maximum(np.abs(lateral) - half_extents_m, 0.0)
+    excess_sq = (excess * excess).sum(axis=-1)
+    normal = local[..., 2]
+    distance = np.where(excess_sq == 0.0, normal, np.sqrt(excess_sq + normal * normal))
+    return distance, excess_sq, excess
 
 
 @dataclass(slots=True)
@@ -195,49 +183,57 @@ class WallPush:
 class WallField:
     """All enabled walls acting on their points, evaluated together each tick (eqs. 16–22).
 
-    ``point_names`` fixes the order of the point positions passed to :meth:`evaluate`.
+    Distances are computed on a dense (point, wall) grid with one matrix product (pairs
+    a wall does not act on are masked with +inf); only the active pairs then build
+    their spring. ``point_names`` fixes the point order; :attr:`used_points` are the
+    indices whose positions :meth:`evaluate` needs, in that order.
     """
 
     def __init__(self, walls, point_names, point_radii_m):
-        index = {name: i for i, name in enumerate(point_names)}
-        pairs = [(w, index[p]) for w in walls if w.enabled for p in w.point_names]
         self.walls = tuple(w for w in walls if w.enabled)
         self.point_names = tuple(point_names)
-        self._pair_walls = tuple(w for w, _ in pairs)
-        self._pair_points = np.array([i for _, i in pairs], dtype=int)
-        self._centers = np.array([w.center_m for w, _ in pairs]).reshape(-1, 3)
-        self._axes = np.array([w.axes for w, _ in pairs]).reshape(-1, 3, 3)
-        self._half = np.array([w.half_extents_m for w, _ in pairs]).reshape(-1, 2)
-        self._activation = np.array([w.activation_distance_m for w, _ in pairs])
-        self._radii = np.asarray(point_radii_m, dtype=float)[self._pair_points] if pairs else np.zeros(0)
+        index = {name: i for i, name in enumerate(point_names)}
+        used = sorted({index[p] for w in self.walls for p in w.point_names})
+        self.used_points = np.array(used, dtype=int)
+        n_used, n_walls = len(used), len(self.walls)
+        if not n_used:
+            return
+        self._stacked_axes_t = np.vstack([w.axes for w in self.walls]).T               # 3 × 3W
+        self._stacked_offsets = np.concatenate([w.axes @ w.center_m for w in self.walls])  # 3W
+        self._half = np.array([w.half_extents_m for w in self.walls])                   # W × 2
+        acts = np.array([[self.point_names[u] in w.point_names for w in self.walls] for u in used])
+        self._mask = np.where(acts, 0.0, np.inf)                                        # U × W
+        self._radii = np.asarray(point_radii_m, dtype=float)[self.used_points][:, None]  # U × 1
+        self._activation = np.array([w.activation_distance_m for w in self.walls])      # W
+        self._shape = (n_used, n_walls, 3)
 
-    @property
-    def used_points(self) -> np.ndarray:
-        """Indices of the points some enabled wall acts on."""
-        return np.unique(self._pair_points)
+    def evaluate(self, used_positions_m: np.ndarray, rotation_of_point) -> tuple[np.ndarray, list[WallPush]]:
+        """(smallest signed distance of each used point to an enabled wall acting on it,
+        the active pairs' pushes).
 
-    def evaluate(self, points_world_m: np.ndarray, rotation_of_point) -> tuple[np.ndarray, list[WallPush]]:
-        """(each point's smallest signed distance to an enabled wall — inf for points no wall
-        acts on —, the active pairs' pushes).
-
+        ``used_positions_m`` are the world positions of :attr:`used_points` (U × 3);
         ``rotation_of_point(i)`` returns R^0_i of point i (asked only for active pairs).
         """
-        point_distances = np.full(len(self.point_names), np.inf)
-        if not self._pair_walls:
-            return point_distances, []
-        distance, local, clamped, inside, edge_distance = _wall_distances(
-            self._centers, self._axes, self._half, points_world_m[self._pair_points], self._radii)
-        np.minimum.at(point_distances, self._pair_points, distance)
+        if not self.used_points.size:
+            return np.zeros(0), []
+        local = (used_positions_m @ self._stacked_axes_t - self._stacked_offsets).reshape(self._shape)
+        distance, excess_sq, excess = _rectangle_distance(local, self._half)
+        distance = distance - self._radii + self._mask
         pushes = []
-        for k in np.flatnonzero(distance <= self._activation):
-            direction = _push_direction_in_wall(local[k], clamped[k], bool(inside[k]), float(edge_distance[k]))
-            wall = self._pair_walls[k]
-            point = int(self._pair_points[k])
-            field_distance = max(float(distance[k]), wall.saturation_distance_m)
+        for u, w in np.argwhere(distance <= self._activation):
+            wall = self.walls[w]
+            point = int(self.used_points[u])
+            signed = float(distance[u, w])
+            if excess_sq[u, w] == 0.0:  # inside the extent: along the normal, never flips
+                direction = np.array([0.0, 0.0, 1.0])
+            else:  # beyond an edge: from the nearest edge point
+                offset = np.append(np.sign(local[u, w, :2]) * excess[u, w], local[u, w, 2])
+                direction = offset / np.sqrt(excess_sq[u, w] + local[u, w, 2] ** 2)
+            field_distance = max(signed, wall.saturation_distance_m)
             sigma = repulsive_potential(field_distance, wall.activation_distance_m, wall.gamma)
             # wall frame at the projection, z = normal: R^C_i and p^C_i of eq. (17)
             rotation_point_in_wall = wall.axes @ rotation_of_point(point)
             wrench = translational_spring_wrench(wall.repulsive_stiffness_n_per_m, wall.co_stiffness_q,
                                                  rotation_point_in_wall, direction * field_distance, sigma)
-            pushes.append(WallPush(wall.name, self.point_names[point], float(distance[k]), sigma, wrench, point))
-        return point_distances, pushes
+            pushes.append(WallPush(wall.name, self.point_names[point], signed, sigma, wrench, point))
+        return distance.min(axis=1), pushes
