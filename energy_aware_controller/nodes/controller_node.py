@@ -21,8 +21,8 @@ messages → plain arrays → :class:`~energy_aware_controller.core.control_loop
   ``base_frame``), ``~/constraints`` (Float64MultiArray: ``distance:<point>`` and
   ``sigma:<point>`` per constrained point, ``tau_jla:<joint>`` and ``tau_cc:<joint>``
   per joint), ``/diagnostics`` (~10 Hz: OK; WARN while λ < 1, β > 1, a wall or
-  joint-limit field is active, or torques are rate-limited/saturated; ERROR while
-  ``joint_states`` are stale or bad), ``~/walls`` (visualization_msgs/MarkerArray,
+  joint-limit field is active, torques are rate-limited/saturated, or states came late
+  (a gap over half the watchdog time); ERROR while ``joint_states`` are stale), ``~/walls`` (visualization_msgs/MarkerArray,
   transient local, republished when wall parameters change).
 
 Watchdog: when ``joint_states`` stop for longer than ``watchdog_timeout_s`` (wall time,
@@ -90,6 +90,7 @@ class ControllerNode(Node):
         self._last_problem = "no joint_states received yet"
         self._counts = {"ticks": 0, "refused_states": 0, "refused_goals": 0, "goals": 0, "watchdog_stops": 0}
         self._tick_times_s: list[float] = []
+        self._max_state_gap_s = 0.0  # largest wall-time gap between states this diagnostics period
 
         self._effort_pub = self.create_publisher(Float64MultiArray, "effort_commands", COMMAND_QOS)
         self._energy_pub = self.create_publisher(Float64MultiArray, "~/energy", COMMAND_QOS)
@@ -184,6 +185,8 @@ class ControllerNode(Node):
             return
         set_float64_data(self._effort_msg, torque)
         self._effort_pub.publish(self._effort_msg)
+        if self._last_state_arrival is not None and not was_stale:
+            self._max_state_gap_s = max(self._max_state_gap_s, arrival - self._last_state_arrival)
         self._last_state_arrival = arrival
         self._stale = False
         if step.activated:
@@ -255,10 +258,15 @@ class ControllerNode(Node):
         values = {k: str(v) for k, v in self._counts.items()}
         times = np.asarray(self._tick_times_s)
         self._tick_times_s = []
+        gap_s, self._max_state_gap_s = self._max_state_gap_s, 0.0
+        values["max_state_gap_ms"] = f"{1000 * gap_s:.1f}"
         if times.size:
             values["tick_time_median_us"] = f"{1e6 * np.median(times):.0f}"
             values["tick_time_max_us"] = f"{1e6 * times.max():.0f}"
         warnings = []
+        if gap_s > 0.5 * self._local["watchdog_timeout_s"]:
+            warnings.append(f"joint_states late: {1000 * gap_s:.0f} ms gap (watchdog "
+                            f"{1000 * self._local['watchdog_timeout_s']:.0f} ms)")
         if step is not None:
             tick = step.tick
             values.update({label: f"{value:.6g}" for label, value in zip(ENERGY_LABELS, tick.energy)})
