@@ -47,7 +47,8 @@ def analyse(run: RunData, experiment: Experiment, output_dir: Path,
     lower = dict(zip(config.joint_names, _limits(config)[0]))
     upper = dict(zip(config.joint_names, _limits(config)[1]))
     joint_activation = float(np.min(config.joint_limits.activation_distance_rad))
-    criteria = evaluate(run, experiment, activation, lower, upper, joint_activation)
+    distances = _point_distances(run, config, walls, experiment.criteria.points)
+    criteria = evaluate(run, experiment, activation, lower, upper, joint_activation, distances)
     t0 = run.start_s
     window = experiment.push_window_s
     window = (window[0] - 0.0, window[1]) if window else None
@@ -88,6 +89,21 @@ def analyse(run: RunData, experiment: Experiment, output_dir: Path,
                                               _shift(window, t0, experiment), title + " (Fig. 7)"))
         out.append(figures.energy(run, output_dir / f"{prefix}_energy.png", t0, title + ": energy"))
     return ExperimentResult(experiment, criteria, out, run.source)
+
+
+def _point_distances(run, config, walls, points):
+    """Per point: one (joint-state times, signed distance) per wall acting on it."""
+    points = [p for p in points if any(p in w.point_names for w in walls)]
+    if not points or not len(run.joint_positions):
+        return {}
+    radius = {p.name: p.radius_m for p in config.points}
+    positions = PointKinematics(config).positions_m(run.joint_positions.values, points)
+    out = {}
+    for k, name in enumerate(points):
+        acting = [w for w in walls if name in w.point_names]
+        out[name] = [(run.joint_positions.time_s,
+                      np.array([w.signed_distance_m(x, radius[name]) for x in positions[:, k]])) for w in acting]
+    return out
 
 
 def _shift(window, t0, experiment):

@@ -137,11 +137,17 @@ def return_error_m(flange: TimeSeries, goal: TimeSeries, window_s: float = 0.5) 
 # -- the experiment's verdicts -----------------------------------------------------------------------
 def evaluate(run: RunData, experiment: Experiment, activation_distance_m: dict[str, float],
              joint_lower_rad: dict[str, float], joint_upper_rad: dict[str, float],
-             joint_activation_rad: float) -> list[Criterion]:
+             joint_activation_rad: float,
+             distances_m: dict[str, list[tuple[np.ndarray, np.ndarray]]] | None = None) -> list[Criterion]:
     """The criteria of ``experiment`` on ``run``.
 
     ``activation_distance_m`` maps each judged point to the activation distance of the
     walls acting on it; joint limits and the joint-limit field's activation by joint name.
+    ``distances_m`` (point -> one (time, distance) per wall acting on it), when given, is
+    used for the oscillation index instead of the ``distance:P`` topic: distances from the
+    stamped joint states (forward kinematics) have exact times, the topic only arrival
+    times, and one signal per wall keeps a switch of the nearest wall (in a corner) from
+    counting as a reversal. The worst wall counts.
     """
     spec = experiment.criteria
     results: list[Criterion] = []
@@ -162,7 +168,10 @@ def evaluate(run: RunData, experiment: Experiment, activation_distance_m: dict[s
             results.append(Criterion(f"{point} reaches the activation zone", f"distance < {activation} m",
                                      float(distance.min()), activation, "m",
                                      bool(distance.min() < activation), judged=False))
-        wobble = oscillation_index(constraints.time_s, distance, activation, WALL_SPEED_DEAD_BAND_M_PER_S)
+        signals = (distances_m or {}).get(point) or [(constraints.time_s, distance)]
+        wobbles = [oscillation_index(t, d, activation, WALL_SPEED_DEAD_BAND_M_PER_S) for t, d in signals]
+        wobble = Oscillation(max(w.reversals for w in wobbles), max(w.high_frequency_share for w in wobbles),
+                             sum(w.samples_in_zone for w in wobbles))
         results.append(Criterion(f"wall-normal velocity reversals {point}", "no oscillation near the walls",
                                  wobble.reversals, spec.max_reversals, "count",
                                  wobble.reversals <= spec.max_reversals))

@@ -39,6 +39,8 @@ RECORDED_TOPICS = ["/joint_states", "/effort_commands", "/goal_pose", "/controll
 READY_TOPICS = ["/joint_states", "/controller/energy", "/controller/current_pose", "/controller/constraints",
                 "/experiment"]
 PUSH_PERIOD_S = 0.01          # sim time between push messages
+TRAJECTORY_DELAY_S = 1.0     # the first goal pose holds this long: the trajectory node's time zero
+                              # comes before the controller and recorder hear its first goals
 SETTLE_S = 0.3                # sim time after the controller starts before the experiment's time zero
 
 
@@ -198,7 +200,7 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
             if experiment.trajectory:
                 from ..trajectory.pose_trajectory import named_trajectory_path
                 document = scaled_trajectory_document(named_trajectory_path(experiment.trajectory),
-                                                      experiment.time_scale)
+                                                      experiment.time_scale, TRAJECTORY_DELAY_S)
                 trajectory_file = work / f"{tag}_trajectory.yaml"
                 trajectory_file.write_text(yaml.safe_dump(document, sort_keys=False))
                 children.start("trajectory", ["--ros-args", *sim_time, "-p", f"trajectory_file:={trajectory_file}"],
