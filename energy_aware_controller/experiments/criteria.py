@@ -77,10 +77,12 @@ def high_frequency_share(velocity: np.ndarray, rate_hz: float, mask: np.ndarray,
     rest does not turn rounding noise into a large share."""
     if not mask.any() or velocity.size < 4:
         return 0.0
-    spectrum = np.fft.rfft(velocity)
-    frequencies = np.fft.rfftfreq(velocity.size, 1.0 / rate_hz)
-    spectrum[frequencies < cutoff_hz] = 0.0
-    high = np.fft.irfft(spectrum, n=velocity.size)
+    # high-pass = signal minus its centred moving average over one period of the cutoff
+    # (no FFT: a non-periodic record would leak its end-to-start jump into every band)
+    width = max(int(round(rate_hz / cutoff_hz)), 1)
+    padded = np.pad(velocity, (width, width), mode="reflect")
+    low = np.convolve(padded, np.ones(width) / width, mode="same")[width:-width]
+    high = velocity - low
     total = max(float(np.sum(velocity[mask] ** 2)), dead_band ** 2 * int(mask.sum()))
     return float(np.sum(high[mask] ** 2) / total)
 
