@@ -128,11 +128,14 @@ def joint_limit_distance(q: np.ndarray, lower: float, upper: float) -> np.ndarra
 
 
 def return_error_m(flange: TimeSeries, goal: TimeSeries, window_s: float = 0.5) -> float:
-    """Mean flange-goal distance over the last ``window_s`` of the flange series."""
-    if not len(flange) or not len(goal):
+    """Mean flange-goal distance over the last ``window_s`` of the flange series. Without
+    goal messages the goal is the first flange pose (the controller holds the pose it
+    found at start until a goal arrives)."""
+    if not len(flange):
         return float("nan")
     tail = flange.time_s >= flange.time_s[-1] - window_s
-    error = flange.values[tail] - goal.at(flange.time_s[tail])
+    target = goal.at(flange.time_s[tail]) if len(goal) else flange.values[:1]
+    error = flange.values[tail] - target
     return float(np.mean(np.linalg.norm(error, axis=1)))
 
 

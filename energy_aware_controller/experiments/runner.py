@@ -41,6 +41,9 @@ READY_TOPICS = ["/joint_states", "/controller/energy", "/controller/current_pose
 PUSH_PERIOD_S = 0.01          # sim time between push messages
 TRAJECTORY_DELAY_S = 1.0     # the first goal pose holds this long: the trajectory node's time zero
                               # comes before the controller and recorder hear its first goals
+# The controller's watchdog runs on wall time; in lockstep on a loaded machine a 50 ms
+# pause between states is normal, and a re-activation would drop the goal mid-experiment.
+WATCHDOG_TIMEOUT_S = 2.0
 SETTLE_S = 0.3                # sim time after the controller starts before the experiment's time zero
 
 
@@ -187,7 +190,8 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
                 if time.monotonic() > deadline or not sim.alive():
                     raise RuntimeError(f"recorder/sim not ready after 60 s; logs in {work / 'logs'}")
             controller = children.start("controller", ["--ros-args", "--params-file", str(config_path("iiwa7.yaml")),
-                                                       "--params-file", str(overrides), *sim_time],
+                                                       "--params-file", str(overrides), *sim_time,
+                                                       "-p", f"watchdog_timeout_s:={WATCHDOG_TIMEOUT_S}"],
                                         f"{tag}-controller")
             deadline = time.monotonic() + 60.0
             while not all(player.subscribed(t, "recorder") for t in READY_TOPICS):

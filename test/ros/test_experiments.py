@@ -1,0 +1,86 @@
+"""The experiment runner end to end: the shortened form of each experiment through the
+real nodes (sim in lockstep, controller, recorder, trajectory), its pass criteria, and
+each recording read back with rosbags' AnyReader."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+EXPECTED_TOPICS = {"/joint_states", "/effort_commands", "/controller/energy", "/controller/current_pose",
+                   "/controller/constraints", "/experiment"}
+
+
+@pytest.fixture(scope="module")
+def quick_results(tmp_path_factory):
+    from energy_aware_controller.experiments.processes import executable
+    output = tmp_path_factory.mktemp("experiments")
+    completed = subprocess.run([str(executable("experiments")), "--quick", "--output", str(output)],
+                               capture_output=True, text=True, timeout=540)
+    sys.stdout.write(completed.stdout[-4000:])
+    assert completed.returncode in (0, 2), completed.stdout + completed.stderr  # 2 = ran, a criterion failed
+    assert (output / "summary.json").is_file(), completed.stdout
+    return output, json.loads((output / "summary.json").read_text()), completed.stdout
+
+
+def _criteria(summary, number):
+    experiment = next(e for e in summary["experiments"] if e["number"] == number)
+    return experiment, {c["name"]: c for c in experiment["criteria"]}
+
+
+def test_progress_is_shown_and_figures_written(quick_results):
+    output, summary, stdout = quick_results
+    assert "experiment 1" in stdout and "100 %" in stdout and "ROS_DOMAIN_ID" in stdout
+    for name in ("exp1_fig3_flange.png", "exp1_fig4_energy.png", "exp2_fig6_links.png", "exp3_fig7_joints.png"):
+        assert (output / name).stat().st_size > 10_000, name
+    assert "| criterion |" in (output / "summary.md").read_text()
+
+
+def test_experiment1_flange_never_crosses_and_energy_is_capped(quick_results):
+    _, summary, _ = quick_results
+    _, c = _criteria(summary, 1)
+    assert c["min distance flange to C1/C2"]["passed"], c["min distance flange to C1/C2"]
+    assert c["max stored energy T + lambda U"]["passed"], c["max stored energy T + lambda U"]
+
+
+def test_experiment2_links_never_cross_c3_and_the_arm_returns(quick_results):
+    _, summary, _ = quick_results
+    _, c = _criteria(summary, 2)
+    for point in ("link_4", "link_6", "link_7"):
+        assert c[f"min distance {point} to C3"]["passed"], c[f"min distance {point} to C3"]
+    for point in ("link_6", "link_7"):
+        assert c[f"{point} reaches the activation zone"]["passed"]
+    assert next(v for k, v in c.items() if k.startswith("return-to-goal"))["passed"]
+    assert c["max spring energy lambda U"]["passed"]
+
+
+def test_experiment3_joints_stay_off_their_limits_with_growing_torque(quick_results):
+    _, summary, _ = quick_results
+    _, c = _criteria(summary, 3)
+    assert c["max E_total (unscaled)"]["passed"], "the arm was not made compliant"
+    for joint in ("A2", "A4", "A6"):
+        assert c[f"min distance {joint} to its limit"]["passed"], c[f"min distance {joint} to its limit"]
+        assert c[f"rank correlation |tau_JLA| vs distance {joint}"]["passed"]
+
+
+def test_recordings_open_in_rosbags_with_the_expected_topics(quick_results):
+    from rosbags.highlevel import AnyReader
+    output, summary, _ = quick_results
+    for experiment in summary["experiments"]:
+        with AnyReader([Path(experiment["recording"])]) as reader:
+            topics = {c.topic for c in reader.connections}
+            assert EXPECTED_TOPICS <= topics, (experiment["key"], topics)
+            counts = {c.topic: c.msgcount for c in reader.connections}
+            assert counts["/joint_states"] > 1000
+            connection = next(c for c in reader.connections if c.topic == "/controller/energy")
+            _, _, raw = next(reader.messages(connections=[connection]))
+            assert len(reader.deserialize(raw, connection.msgtype).data) == 10
+        if experiment["number"] == 1:
+            assert "/goal_pose" in topics
+        if experiment["number"] == 2:
+            assert "/external_wrench" in topics
+        if experiment["number"] == 3:
+            assert "/external_joint_torques" in topics
