@@ -33,6 +33,7 @@ a dedicated FRI PC, not for a shared one.
 """
 from __future__ import annotations
 
+import select
 import socket
 import threading
 import time
@@ -66,7 +67,7 @@ class FriClientConfig:
     position_source: str = "measured"
     command_timeout_s: float = 0.05
     max_torque_rate_nm_per_s: float = 5000.0
-    velocity_cutoff_hz: float = 50.0
+    velocity_cutoff_hz: float = 200.0
     connection_timeout_s: float = 0.5
     busy_poll: bool = False
 
@@ -110,6 +111,7 @@ class FriClientCounters:
     bad_datagrams: int = 0
     foreign_datagrams: int = 0
     duplicates: int = 0
+    stale_skipped: int = 0
     send_errors: int = 0
     internal_errors: int = 0
     command_timeouts: int = 0
@@ -183,6 +185,7 @@ class FriClient:
         self._zeros = np.zeros(NUMBER_OF_JOINTS)
         self._events: list[tuple[str, str]] = []
         self._monitoring = self.schema.monitoring_message()
+        self._scratch = self.schema.monitoring_message()
         self._active_command = self.schema.command_message()
         self._active_command.header.messageIdentifier = COMMAND_MESSAGE_ID
         self._active_command.commandData.jointPosition.value.extend([0.0] * NUMBER_OF_JOINTS)
@@ -263,6 +266,8 @@ class FriClient:
 
     def _loop(self) -> None:
         sock = self._sock
+        self._poller = select.poll()
+        self._poller.register(sock, select.POLLIN)
         busy = self.config.busy_poll
         if busy:
             sock.setblocking(False)
@@ -284,6 +289,7 @@ class FriClient:
                 time.sleep(0.01)
                 continue
             t_rx_ns = time.perf_counter_ns()
+            data, address, t_rx_ns = self._newest(sock, data, address, t_rx_ns)
             try:
                 self.handle_datagram(data, address, t_rx_ns)
             except Exception as exc:  # the loop must survive anything a datagram can do
@@ -294,6 +300,39 @@ class FriClient:
                 except Exception:
                     pass
             idle_since = time.monotonic()
+
+    def _newest(self, sock, data, address, t_rx_ns):
+        """After a stall several datagrams may wait: answer only the newest monitoring
+        message (the others are stale; their replies would carry stale positions).
+        The older ones are still accounted: bad ones as bad, repeats as duplicates,
+        the rest as ``stale_skipped``."""
+        poller = self._poller
+        while poller.poll(0):
+            try:
+                newer, newer_address = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError, socket.timeout):
+                break
+            except OSError:
+                break
+            self._account_skipped(data, address, newer)
+            data, address, t_rx_ns = newer, newer_address, time.perf_counter_ns()
+        return data, address, t_rx_ns
+
+    def _account_skipped(self, data: bytes, address, newer: bytes) -> None:
+        counters = self.status.counters
+        if data == newer:
+            counters.duplicates += 1
+            return
+        try:
+            message = parse_monitoring(self.schema, data, self._scratch)
+        except InputError as exc:
+            self._bad_datagram(f"bad datagram from {address[0]}:{address[1]}: {exc}")
+            return
+        counters.received += 1
+        if message.header.sequenceCounter == self._last_robot_counter:
+            counters.duplicates += 1
+        else:
+            counters.stale_skipped += 1
 
     def _check_connection(self) -> None:
         if self.status.connected and time.monotonic() - self._last_rx_s > self.config.connection_timeout_s:

@@ -43,10 +43,14 @@ Every send period (1–10 ms of simulated time, paced by the wall clock) it
    positions), the simulated time stamp, robot and connection info.
 
 Safety (checked on every command in COMMANDING_WAIT / ACTIVE): a commanded
-position further than ``max_position_deviation_rad`` from the measured one,
-outside the joint limits, or moving faster than ``velocity_limit_factor`` × the
-joint velocity limit from the previous commanded one, or a non-finite torque,
-stops the session. A command without ``jointPosition`` (or without
+position further than ``max_position_deviation_rad`` from the position measured
+in the monitoring message it answers, outside the joint limits, or moving faster
+than ``velocity_limit_factor`` × the joint velocity limit from the previous
+commanded one (over the messages between the two), or a non-finite torque, stops
+the session. (Against the message answered rather than the position at arrival,
+so that a scheduling stall of this Python process or the client's — which a real
+controller never has — does not end the session; commands answering messages
+more than 256 cycles old get only the limit and finiteness checks.) A command without ``jointPosition`` (or without
 ``jointTorque`` in TORQUE mode) aborts the overlay.
 
 Impairments for tests: ``loss_probability`` drops each datagram (both ways),
@@ -238,6 +242,8 @@ class FriRobotEmulator:
             self._q_hold = self.data.qpos.copy()
             self._q_cmd = self.data.qpos.copy()
             self._q_cmd_prev: np.ndarray | None = None
+            self._q_cmd_prev_cycle = 0  # sequence counter the previous checked command reflected
+            self._sent_q: dict[int, np.ndarray] = {}
             self._tau_cmd = np.zeros(NUMBER_OF_JOINTS)
             self._tau_drive = self._gravity_nm(self.data.qpos)
             self._record_state()
@@ -395,11 +401,12 @@ class FriRobotEmulator:
             self._abort_request = "command without jointPosition" + (" / jointTorque" if self._torque_mode else "")
             return
         q_cmd = np.asarray(data.jointPosition.value, dtype=float)
-        q = self.data.qpos
+        reflected = command.header.reflectedSequenceCounter
+        q = self._sent_q.get(reflected)  # what the client saw when it answered
         if not np.all(np.isfinite(q_cmd)):
             self._stop_request = f"commanded position {q_cmd.tolist()} is not finite"
             return
-        deviation = np.abs(q_cmd - q)
+        deviation = np.abs(q_cmd - q) if q is not None else np.zeros(NUMBER_OF_JOINTS)
         if np.any(deviation > self.config.max_position_deviation_rad):
             joint = int(np.argmax(deviation))
             self._stop_request = (f"commanded position of A{joint + 1} {q_cmd[joint]:.4f} rad is "
@@ -412,12 +419,14 @@ class FriRobotEmulator:
             self._stop_request = (f"commanded position of A{joint + 1} {q_cmd[joint]:.4f} rad is outside "
                                   f"[{self._lower[joint]:.4f}, {self._upper[joint]:.4f}]")
             return
-        if self._q_cmd_prev is not None:
+        if self._q_cmd_prev is not None and q is not None:
+            cycles = max(1, reflected - self._q_cmd_prev_cycle)  # lost messages: more time passed
             step = np.abs(q_cmd - self._q_cmd_prev)
-            if np.any(step > self._max_step_rad):
-                joint = int(np.argmax(step - self._max_step_rad))
-                self._stop_request = (f"commanded position of A{joint + 1} jumped {step[joint]:.4f} rad in one "
-                                      f"cycle (limit {self._max_step_rad[joint]:.4f} rad)")
+            limit = self._max_step_rad * cycles
+            if np.any(step > limit):
+                joint = int(np.argmax(step - limit))
+                self._stop_request = (f"commanded position of A{joint + 1} jumped {step[joint]:.4f} rad in "
+                                      f"{cycles} cycle(s) (limit {limit[joint]:.4f} rad)")
                 return
         if self._torque_mode:
             tau = np.asarray(data.jointTorque.value, dtype=float)
@@ -426,7 +435,9 @@ class FriRobotEmulator:
                 return
             if self._state == self._states["COMMANDING_ACTIVE"]:
                 self._tau_cmd = tau
-        self._q_cmd_prev = q_cmd
+        if q is not None:
+            self._q_cmd_prev = q_cmd
+            self._q_cmd_prev_cycle = reflected
         if self._state == self._states["COMMANDING_ACTIVE"]:
             self._q_cmd = q_cmd
         else:
@@ -587,6 +598,8 @@ class FriRobotEmulator:
         payload = encode_monitoring(message)
 
         self.status.sequence_counter = self._sequence
+        self._sent_q[self._sequence] = q.copy()
+        self._sent_q.pop(self._sequence - 256, None)
         self.status.safety_state = self._safety
         expects_reply = self._state != self._states["IDLE"] and self._sequence % self._multiplier == 0
         if expects_reply:

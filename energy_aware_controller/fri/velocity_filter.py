@@ -23,7 +23,7 @@ from ..core.errors import ConfigError
 
 
 class VelocityFilter:
-    def __init__(self, size: int, cutoff_hz: float = 50.0, max_gap_s: float = 0.05):
+    def __init__(self, size: int, cutoff_hz: float = 200.0, max_gap_s: float = 0.05):
         if not (math.isfinite(cutoff_hz) and cutoff_hz > 0):
             raise ConfigError(f"velocity filter cut-off must be > 0 Hz, got {cutoff_hz!r}")
         if not (math.isfinite(max_gap_s) and max_gap_s > 0):

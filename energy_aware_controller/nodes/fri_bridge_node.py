@@ -81,7 +81,7 @@ PARAMETERS = {
     "max_torque_rate_nm_per_s": (5000.0, "slew limit of the sent torque per joint (N m/s)", (1.0, 1e6)),
     "position_source": ("measured", f"jointPosition sent in COMMANDING_ACTIVE, one of {list(POSITION_SOURCES)}",
                         None),
-    "velocity_filter_cutoff_hz": (50.0, "cut-off of the joint velocity low-pass (Hz)", (0.1, 1000.0)),
+    "velocity_filter_cutoff_hz": (200.0, "cut-off of the joint velocity low-pass (Hz)", (0.1, 1000.0)),
     "connection_timeout_s": (0.5, "no monitoring message for this long = connection lost (s)", (0.01, 60.0)),
     "busy_poll": (False, "poll the UDP socket without sleeping: lower turnaround, one CPU core "
                   "busy (for a dedicated FRI PC)", None),

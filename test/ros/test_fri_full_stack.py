@@ -1,0 +1,103 @@
+"""The whole hardware path: controller ⇄ ROS ⇄ fri_bridge ⇄ UDP (127.0.0.1) ⇄ fri_robot.
+
+Three node processes (the robot being the MuJoCo FRI emulator in TORQUE mode with
+zero joint stiffness, i.e. the arm floats on the robot's own gravity compensation
+plus what the bridge sends) and an in-test probe. Each case sends a goal 0.2 m
+away, which must be reached, then a goal 0.2 m beyond wall C1 (x = 0.5), which
+must not be crossed.
+
+The robot emulator here accepts a reply up to 20 send periods late before counting
+it as missed, and judges the quality over 1000 messages: four Python processes share
+two cores with other work on this machine, and the real robot's strictness (reply
+before the next message) would test the machine's scheduler rather than the
+protocol path (scripts/bench_fri measures that). The wire, the session walk, the
+1 and 2 ms send periods and the packet loss are the real ones.
+"""
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+import pytest
+import rclpy
+
+from process_harness import running_node
+from ros_probe import Probe
+
+pytestmark = pytest.mark.ros
+
+CONFIG = "config/iiwa7.yaml"
+START = "[0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0]"  # as test_closed_loop: clear of every wall
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture
+def stack(request):
+    period_ms, loss = request.param
+    port = free_udp_port()
+    rclpy.init()
+    robot_args = ["--ros-args", "-p", f"client_port:={port}", "-p", f"send_period_ms:={period_ms}",
+                  "-p", f"loss_probability:={loss}", "-p", "seed:=7", "-p", "reply_deadline_cycles:=20",
+                  "-p", "quality_window:=1000",
+                  "-p", f"initial_positions_rad:={START}"]
+    bridge_args = ["--ros-args", "-p", "bind_host:=127.0.0.1", "-p", f"port:={port}",
+                   "-p", "gravity_check_period_s:=0.5"]
+    with running_node("fri_robot", robot_args) as robot, \
+            running_node("fri_bridge", bridge_args) as bridge, \
+            running_node("controller", ["--ros-args", "--params-file", CONFIG]) as controller:
+        probe = Probe(f"fri_probe_{period_ms}")
+        fri = {}
+
+        def on_diagnostics(msg):
+            for status in msg.status:
+                if status.name.startswith(("fri_bridge", "fri_robot")):
+                    fri[status.name.split(":")[0]] = {kv.key: kv.value for kv in status.values}
+
+        from diagnostic_msgs.msg import DiagnosticArray
+        probe.node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+        ready = probe.spin_until(
+            lambda: len(probe.poses) > 200
+            and fri.get("fri_robot", {}).get("session_state") == "COMMANDING_ACTIVE"
+            and fri.get("fri_bridge", {}).get("torque_enabled") == "True", 40.0)
+        logs = lambda: "\n".join(p.output()[-3000:] for p in (robot, bridge, controller))  # noqa: E731
+        assert ready, f"{fri}\n{logs()}"
+        yield probe, fri, logs, (robot, bridge, controller)
+        probe.close()
+    rclpy.try_shutdown()
+
+
+@pytest.mark.parametrize("stack", [(1, 0.0), (2, 0.0), (1, 0.05)], indirect=True,
+                         ids=["1ms", "2ms", "1ms-5%loss"])
+def test_goal_reached_and_walls_kept_over_fri(stack):
+    probe, fri, logs, processes = stack
+    aborts_at_start = int(fri["fri_robot"]["overlay_aborts"])
+    _, start, orientation = probe.poses[-1]
+    goal = start + np.array([0.0, 0.2, 0.0])
+    probe.send_goal(goal, orientation)
+    assert probe.spin_until(lambda: np.linalg.norm(probe.poses[-1][1] - goal) < 0.005, 12.0), \
+        f"flange {probe.poses[-1][1]} vs goal {goal}\n{fri}\n{logs()}"
+    assert probe.stored_energy().max() <= 2.0 * 1.01
+
+    wall_goal = np.array([0.7, goal[1], start[2]])  # 0.2 m beyond C1 (x = 0.5)
+    first = len(probe.constraints)
+    probe.send_goal(wall_goal, orientation)
+    columns = [i for i, label in enumerate(probe.constraint_labels) if label.startswith("distance:")]
+    # the energy and power budgets make the approach slow; the wall field takes over within 0.05 m
+    near = probe.spin_until(lambda: probe.constraints[-1][columns].min() < 0.05, 15.0)
+    probe.spin_for(1.0)  # and it stays out
+    distances = np.array([c[columns] for c in probe.constraints[first:]])
+    assert distances.min() > 0.0, f"a point crossed a wall: {distances.min():.4f} m"
+    assert near, f"closest point {distances.min():.3f} m from a wall\n{fri}\n{logs()}"
+    assert max(p[1][0] for p in probe.poses) < 0.5
+
+    robot = fri["fri_robot"]
+    assert robot["session_state"] == "COMMANDING_ACTIVE", f"{fri}\n{logs()}"
+    assert robot["safety_state"] == "NORMAL_OPERATION"
+    assert int(robot["overlay_aborts"]) == aborts_at_start, f"{fri}\n{logs()}"
+    assert int(fri["fri_bridge"]["bad_datagrams"]) == 0
+    assert all(p.alive() for p in processes)
