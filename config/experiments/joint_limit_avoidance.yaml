@@ -1,3 +1,20 @@
+# Experiment 3 of the paper, "Joint limit avoidance" (Section IV-B, Fig. 7).
+#
+# Joints A2, A4 and A6 are pushed towards their limits (A2, A6 upper +120 deg, A4 lower
+# -120 deg) by external joint torques; the walls are off (the paper's joint-limit test has
+# none). The spring first resists, then, as the arm creeps through its redundancy, the
+# stored energy passes E_max, lambda drops (compliant arm) and the joints run into their
+# limit fields, which stop them ~0.08-0.10 rad from the limits (tau_JLA 11-29 N m).
+#
+# Why these numbers (in-process runs, experiments/offline.py):
+# * start 0.34-0.39 rad from each limit (outside the 0.2 rad field), so the joints need
+#   to travel little once the spring gives way;
+# * torques 30 / -28 / 10 N m: the joint-limit field balances a torque tau at distance
+#   q with 0.025/q^2 (1/q - 5) = tau, i.e. ~0.08 rad for 30 N m and ~0.1 rad for 12 N m;
+#   -20 N m on A4 never got it into its field, -45 N m (and 25-35 N m from a pose 1.3 rad
+#   from the A2 limit) made the unpushed joints swing wildly once lambda -> 0 and A2/A4
+#   went past their limits, the field being capped by the torque limits.
+# * ramp 3 s, hold 7 s (the paper's ~7 s), ramp out 1.5 s, 5.5 s to settle.
 number: 3
 title: Joint limit avoidance
 duration_s: 17.0
@@ -12,4 +29,6 @@ joint_pushes:
 criteria:
   joints: [A2, A4, A6]
   require_compliance: true
-quick_time_scale: 0.6
+# --quick keeps the full timing: the spring gives way only after ~4 s of full push (the
+# arm creeps through the redundancy until E_max is exceeded), a shorter hold never gets there
+quick_time_scale: 1.0

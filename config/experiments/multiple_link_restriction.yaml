@@ -1,3 +1,26 @@
+# Experiment 2 of the paper, "Multiple link restriction" (Section IV-A2, Figs. 5-6).
+#
+# Links 4, 6 and 7 are pushed down towards C3 (z = 0.1 m) together (5.5 s at full force),
+# then released; the arm must not cross C3 and must return to its goal (the flange pose
+# the controller holds from the start). Only C3 acts, on link_4, link_6, link_7 and the flange.
+#
+# Why these numbers:
+# * the constrained point of link 4 is the far end of body 4 (the A5 joint centre, offset
+#   (0, -0.0105, 0.2075) m in the link_4 frame), not its origin: the link_4 origin is the
+#   elbow, which cannot come below z = 0.34 - 0.4 cos(60 deg) = 0.14 m (A2's 120 deg limit),
+#   so the origin could never reach C3's activation zone. Even the A5 point only reaches
+#   ~6 cm above C3 while links 6 and 7 rest on the field: with the elbow at most
+#   ~0.2 m high the forearm cannot put both it and the wrist within 5 cm of C3 without A2
+#   entering its joint-limit field (it ends ~0.12 rad from its limit).
+# * start pose: arm stretched along +y (A1 = 90 deg), A2 = 1.7 rad, forearm sloping down,
+#   links 6, 7 and the flange ~6 cm above C3, link_4's point 12 cm; every point outside
+#   the activation zone.
+# * forces (in-process runs, experiments/offline.py): 25 N on link 4 (origin) and 30 N
+#   down on links 6 and 7 bring links 6/7 to 2.5-4 cm from C3 (sigma ~ 50-200), where the
+#   walls' push (50 N at 25 mm) balances them; 45 N on link 4 only gains 4 mm and drives
+#   A2 to 0.1 rad from its limit; 40 N from the default start pose folded the elbow over
+#   and the arm did not return.
+# * ramp 2 s, hold 5.5 s (the paper's red zone), ramp out 1 s, then 4.5 s to return.
 number: 2
 title: Multiple link restriction
 duration_s: 14.0
@@ -11,6 +34,8 @@ wrench_pushes:
   - {link: link_6, force_n: [0.0, 0.0, -30.0], start_s: 1.0, ramp_in_s: 2.0, hold_s: 5.5, ramp_out_s: 1.0}
   - {link: link_7, force_n: [0.0, 0.0, -30.0], start_s: 1.0, ramp_in_s: 2.0, hold_s: 5.5, ramp_out_s: 1.0}
 criteria:
+  max_reversals: 4
+  max_high_frequency_energy: 0.05
   walls: [C3]
   points: [link_4, link_6, link_7]
   return_error_m: 0.01

@@ -15,7 +15,7 @@ Pure functions of arrays, then :func:`evaluate` which applies the ones an
 * **return to goal** — the flange-goal distance averaged over the last 0.5 s;
 * **joint limit distance** — the smallest distance of each judged joint to its limit;
   passes when > 0; and the rank correlation of |τ_JLA| with that distance inside the
-  field (the torque grows as the distance shrinks: ≤ −0.9).
+  field (the torque grows as the distance shrinks: ≤ −0.9, over 10 distance bins).
 """
 from __future__ import annotations
 
@@ -121,6 +121,24 @@ def spearman(a: np.ndarray, b: np.ndarray) -> float:
     rank_a = np.argsort(np.argsort(a)).astype(float)
     rank_b = np.argsort(np.argsort(b)).astype(float)
     return float(np.corrcoef(rank_a, rank_b)[0, 1])
+
+
+def binned_trend(distance: np.ndarray, torque: np.ndarray, bins: int = 10) -> float:
+    """Rank correlation of the mean torque per distance bin with the bin's distance.
+
+    Binning first makes it robust to the topics' arrival-time jitter while a joint rests
+    at one distance (many samples, tiny spread, random ranks)."""
+    if distance.size < 3 or np.ptp(distance) == 0:
+        return float("nan")
+    edges = np.linspace(distance.min(), distance.max(), bins + 1)
+    index = np.clip(np.digitize(distance, edges) - 1, 0, bins - 1)
+    centres, means = [], []
+    for k in range(bins):
+        hit = index == k
+        if hit.any():
+            centres.append(0.5 * (edges[k] + edges[k + 1]))
+            means.append(float(torque[hit].mean()))
+    return spearman(np.array(centres), np.array(means))
 
 
 def joint_limit_distance(q: np.ndarray, lower: float, upper: float) -> np.ndarray:
@@ -230,7 +248,7 @@ def evaluate(run: RunData, experiment: Experiment, activation_distance_m: dict[s
             d_at = joint_limit_distance(positions.at(constraints.time_s)[:, positions.labels.index(joint)],
                                         joint_lower_rad[joint], joint_upper_rad[joint])
             inside = d_at < joint_activation_rad
-            rho = spearman(d_at[inside], torque[inside])
+            rho = binned_trend(d_at[inside], torque[inside])
             results.append(Criterion(f"rank correlation |tau_JLA| vs distance {joint}",
                                      "torque grows as the distance shrinks", rho, -0.9, "",
                                      bool(np.isfinite(rho) and rho <= -0.9)))

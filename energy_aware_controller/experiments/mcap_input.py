@@ -2,7 +2,11 @@
 (``mcap.reader`` + ``mcap_ros2.decoder``), independent of our writer code.
 
 Time axes: the header stamp where the message has one (joint states, poses, wrenches),
-else the log time (the recorder's clock, simulation time in lockstep runs).
+else the log time (the recorder's clock, simulation time in lockstep runs). The
+recorder's clock follows ``/clock`` only as fast as it processes it, so under load its
+log times lag and bunch; the controller's ``~/energy`` and ``~/constraints`` come one per
+joint state (one per tick), so when there are no more of them than joint states they get
+the stamps of the last joint states instead (the controller starts after the sim).
 The runner's ``/experiment`` message (std_msgs/String, JSON) says which experiment
 the file holds; files without it can still be read.
 """
@@ -116,6 +120,10 @@ def read_run(path: str | Path, joint_names: tuple[str, ...] | None = None) -> Ru
         order = np.argsort(np.asarray(times), kind="stable")
         return TimeSeries(np.asarray(times)[order], np.asarray(values, dtype=float)[order], labels)
 
+    q_t_sorted = np.sort(np.asarray(q_t))
+    for times in (energy_t, c_t):
+        if 0 < len(times) <= len(q_t_sorted):
+            times[:] = list(q_t_sorted[len(q_t_sorted) - len(times):])
     return RunData(
         joint_names=names,
         joint_positions=series(q_t, q, names),
