@@ -1,0 +1,103 @@
+"""A shortened safety Monte Carlo (issue 6): random goals and shoves against walls C1–C3
+in MuJoCo with the core ControlLoop in-process. The full run is scripts/safety_monte_carlo
+(docs/safety.md)."""
+import numpy as np
+import pytest
+
+from dataclasses import replace
+
+from energy_aware_controller.core import InputError
+from energy_aware_controller.safety.monte_carlo import (
+    DEFAULT_SEED, SHOVE_DURATION_S, SHOVE_LINKS, SHOVE_MAX_FORCE_N, CaseRunner, RunSettings, aggregate,
+    make_case, run_cases)
+
+pytestmark = pytest.mark.integration
+
+SEEDS = list(range(DEFAULT_SEED, DEFAULT_SEED + 8))
+SECONDS = 3.5
+PENETRATION_TOLERANCE_M = 0.001
+ENERGY_TOLERANCE = 0.01   # stored energy ≤ E_max (+1 %) outside the shoves, once T is back at E_max
+SETTINGS = RunSettings(seconds=SECONDS)
+# the same cases with the wall and joint-limit fields exempt from the rate limit: the
+# shaping the Monte Carlo shows safe (docs/safety.md); not what the core does yet
+FIELDS_EXEMPT = replace(SETTINGS, shaping="fields_exempt")
+RATE_LIMIT_DELAYS_FIELDS = (
+    "core finding (docs/safety.md): the 1 N m/ms rate limit on the whole sum delays the wall and "
+    "joint-limit fields; seed 20207 (a 78 N shove on link_7 towards C1/C3) then puts link_6 "
+    "25 mm behind C1 and 46 mm behind C3. Remove this mark when the core exempts the fields.")
+
+
+@pytest.fixture(scope="module")
+def results():
+    return run_cases(SEEDS, SETTINGS, jobs=1)
+
+
+@pytest.fixture(scope="module")
+def summary(results):
+    return aggregate(results, e_max_j=2.0)
+
+
+def test_start_pose_is_inside_every_wall():
+    runner = CaseRunner(SETTINGS)
+    assert runner.start_clearance_m > 0.05  # outside every activation zone too
+
+
+def test_cases_are_drawn_from_their_seed_within_the_stated_ranges():
+    rotation = np.eye(3)
+    for seed in range(200):
+        case = make_case(seed, 6.0, rotation)
+        assert case == make_case(seed, 6.0, rotation)
+        shove = case.shove
+        assert shove.link in SHOVE_LINKS
+        assert 0.0 <= shove.peak_force_n <= SHOVE_MAX_FORCE_N
+        assert SHOVE_DURATION_S[0] <= shove.duration_s <= SHOVE_DURATION_S[1]
+        assert shove.start_s >= 1.0 and shove.end_s <= 6.0 - 0.5
+        assert np.linalg.norm(shove.direction) == pytest.approx(1.0)
+        assert np.linalg.norm(shove.force_world_n(shove.start_s + shove.duration_s / 2)) == pytest.approx(
+            shove.peak_force_n)
+        assert not shove.force_world_n(shove.start_s).any() and not shove.force_world_n(shove.end_s).any()
+    kinds = {make_case(seed, 6.0, rotation).goal_kind for seed in range(200)}
+    assert kinds == {"inside", "beyond_C1", "beyond_C2", "beyond_C3"}
+    with pytest.raises(InputError, match="-1"):
+        make_case(-1, 6.0, rotation)
+    with pytest.raises(InputError, match="1.0"):
+        make_case(1, 1.0, rotation)
+
+
+def test_no_case_fails_and_every_torque_is_finite_and_within_limits(results, summary):
+    assert summary["failed_cases"] == []
+    assert summary["all_torques_finite"]
+    assert max(summary["max_torque_over_limit_per_joint"]) <= 1.0 + 1e-9
+    assert all(r["simulated_s"] == pytest.approx(SECONDS) for r in results)
+
+
+def assert_no_penetration(summary):
+    worst = {wall: v["value"] for wall, v in summary["max_penetration_m"].items()}
+    assert set(worst) == {"C1", "C2", "C3"}
+    assert max(worst.values()) <= PENETRATION_TOLERANCE_M, (
+        f"penetration {worst} m; cases {summary['penetrating_cases']}")
+
+
+@pytest.mark.xfail(strict=True, reason=RATE_LIMIT_DELAYS_FIELDS)
+def test_no_constrained_point_gets_through_a_wall(summary):
+    assert_no_penetration(summary)
+
+
+def test_no_point_gets_through_a_wall_with_the_fields_exempt_from_the_rate_limit():
+    results = run_cases(SEEDS, FIELDS_EXEMPT, jobs=1)
+    summary = aggregate(results, e_max_j=2.0)
+    assert_no_penetration(summary)
+    assert summary["failed_cases"] == [] and summary["all_torques_finite"]
+    assert max(summary["max_torque_over_limit_per_joint"]) <= 1.0 + 1e-9
+    assert summary["max_stored_energy_after_recovery_j"]["value"] <= 2.0 * (1.0 + ENERGY_TOLERANCE)
+
+
+def test_stored_energy_stays_within_e_max_outside_the_shoves(summary):
+    worst = summary["max_stored_energy_after_recovery_j"]
+    assert worst["value"] <= summary["e_max_j"] * (1.0 + ENERGY_TOLERANCE), worst
+
+
+def test_replaying_a_seed_reproduces_its_numbers(results):
+    seed = SEEDS[3]
+    replay = run_cases([seed], SETTINGS, jobs=1)[0]
+    assert replay == results[SEEDS.index(seed)]
