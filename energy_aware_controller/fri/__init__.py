@@ -1,0 +1,11 @@
+"""KUKA FRI (Fast Robot Interface) without ROS: wire schema, client core, robot emulator.
+
+* :mod:`.schema` — FRI 1.15 and 2.7 proto2 message classes built from FRI.md's tables;
+* :mod:`.wire` — encode/decode with the required-field, identifier and 7-value checks;
+* :mod:`.commands` — what the client sends in each session state;
+* :mod:`.torque_guard` — validate, clip and rate-limit every torque before it is sent;
+* :mod:`.velocity_filter` — the joint velocity estimate (FRI sends none);
+* :mod:`.gravity` — g(q) for the loops and the gravity-configuration rule;
+* :mod:`.client` — the UDP client core the ``fri_bridge`` node wraps;
+* :mod:`.robot_emulator` — a MuJoCo-backed KUKA controller for tests (``fri_robot``).
+"""

@@ -4,14 +4,21 @@ ROS-free; :mod:`energy_aware_controller.nodes.fri_bridge_node` wraps it. One
 thread (:meth:`FriClient.start`) blocks on the socket; for every monitoring
 message it
 
-1. checks the source (a configured remote host/port only), decodes and checks it
-   (:mod:`.wire`), drops duplicates (same sequence counter as the previous one);
+1. takes the newest datagram waiting (after a stall of this process the older
+   ones are only accounted, not answered), checks the source (a configured
+   remote host/port only), parses it and checks what the reply needs (required
+   fields, identifier, 7 positions; :mod:`.wire`), drops duplicates (same
+   sequence counter as the previous one);
 2. if the message is one to answer (``sequenceCounter % receiveMultiplier == 0``;
-   0 or 1 = every message) builds the command for the session state
-   (:mod:`.commands`) from the **latest** torque command handed in with
-   :meth:`set_torque_command` — it never waits for one — and sends it at once;
-3. only then does the slower work: velocity filter, the sample callback (the
-   node publishes ``joint_states`` from it), session/quality change events.
+   0 or 1 = every message) builds the command for the session state from the
+   **latest** torque command handed in with :meth:`set_torque_command` — it never
+   waits for one — and sends it at once. COMMANDING_ACTIVE / TORQUE fills a
+   preallocated message (byte-identical to :func:`.commands.build_command`,
+   tested); the other states use :func:`.commands.build_command`;
+3. only then does the slower work: the 7-value check of every other field (a
+   failing message is counted as bad and not published), log events, velocity
+   filter, the sample callback (the node publishes ``joint_states`` from it),
+   session/quality change events.
 
 The overlay torque in COMMANDING_ACTIVE / TORQUE mode is::
 

@@ -17,7 +17,7 @@ output is always finite: NaN can never be sent.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -268,3 +268,13 @@ def test_velocity_filter_tracks_a_ramp_and_restarts_on_gaps():
         out = fil.update(velocity * k * 0.001, k * 0.001)
     np.testing.assert_allclose(out, velocity, atol=1e-9)
     np.testing.assert_array_equal(fil.update(np.ones(7), 10.0), np.zeros(7))  # 9.8 s gap: restart
+
+
+# --- gravity configuration rule ---
+
+@pytest.mark.parametrize("remove, compensate, words", [(True, True, ""), (False, False, ""),
+                                                        (True, False, "not at all"), (False, True, "twice")])
+def test_gravity_configuration_rule(remove, compensate, words):
+    from energy_aware_controller.fri.gravity import gravity_configuration_error
+    error = gravity_configuration_error(remove, compensate)
+    assert (words in error and error) if words else error == ""

@@ -216,3 +216,37 @@ def _header_only(pair):
     message.header.sequenceCounter = 1
     message.header.reflectedSequenceCounter = 1
     return message
+
+
+def test_torque_fast_path_matches_the_reference_builder():
+    """The client's preallocated COMMANDING_ACTIVE command vs commands.build_command (slow reference)."""
+    from energy_aware_controller.fri.commands import build_command
+    from energy_aware_controller.fri.schema import schema_for
+    from energy_aware_controller.fri.wire import MONITORING_MESSAGE_ID, decode_command, encode_command
+    for version in ("1.15", "2.7"):
+        schema = schema_for(version)
+        for position_source in ("measured", "ipo"):
+            client = FriClient(FriClientConfig(torque_limit_nm=tuple(ROBOT.limits.effort_nm), fri_version=version,
+                                               bind_host="127.0.0.1", bind_port=0, position_source=position_source),
+                               gravity_nm=gravity_function(ROBOT))
+            client.open()
+            client.set_torque_enabled(True)
+            client.set_torque_command(np.linspace(1.0, 7.0, 7))
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as robot:
+                robot.bind(("127.0.0.1", 0))
+                monitoring = schema.monitoring_message()
+                monitoring.header.messageIdentifier = MONITORING_MESSAGE_ID
+                monitoring.header.sequenceCounter = 41
+                monitoring.header.reflectedSequenceCounter = 3
+                monitoring.connectionInfo.sessionState = schema.enum_value("FRISessionState", "COMMANDING_ACTIVE")
+                monitoring.connectionInfo.quality = schema.enum_value("FRIConnectionQuality", "EXCELLENT")
+                monitoring.connectionInfo.sendPeriod = 1
+                monitoring.monitorData.measuredJointPosition.value.extend([0.1, 0.5, 0.0, -1.0, 0.2, 0.8, 0.3])
+                monitoring.ipoData.jointPosition.value.extend([0.11, 0.51, 0.01, -1.01, 0.21, 0.81, 0.31])
+                monitoring.ipoData.clientCommandMode = schema.enum_value("ClientCommandMode", "TORQUE")
+                sent = client.handle_datagram(monitoring.SerializeToString(), robot.getsockname())
+            client.stop()
+            overlay = list(decode_command(schema, sent).commandData.jointTorque.value)
+            assert any(overlay)
+            reference = encode_command(build_command(schema, monitoring, 0, overlay, position_source))
+            assert sent == reference, (version, position_source)
