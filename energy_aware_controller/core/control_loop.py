@@ -95,6 +95,8 @@ class ControlLoop:
         """
         if not np.isfinite(time_s):
             raise InputError(f"state time must be finite, got {time_s!r}")
+        q_rad = self.controller.checked_joint_vector(q_rad, "joint positions q")
+        dq_rad_per_s = self.controller.checked_joint_vector(dq_rad_per_s, "joint velocities dq")
         activated = False
         if self._last_time_s is not None and self._active:
             if time_s < self._last_time_s - self.restart_jump_s:

@@ -187,13 +187,14 @@ class EnergyAwareController:
     # -- queries ------------------------------------------------------------------------------
     def ee_pose(self, q_rad) -> Pose:
         """Forward kinematics of the end-effector frame, in the base frame."""
-        q = self._checked_vector(q_rad, "joint positions q")
+        q = self.checked_joint_vector(q_rad, "joint positions q")
         data = self.robot.model.createData()
         pin.framesForwardKinematics(self.robot.model, data, q)
         relative = data.oMf[self._base_frame_id].actInv(data.oMf[self._ee_frame_id])
         return Pose(np.array(relative.translation), np.array(relative.rotation))
 
-    def _checked_vector(self, values, name: str) -> np.ndarray:
+    def checked_joint_vector(self, values, name: str) -> np.ndarray:
+        """``values`` as a float array of one finite value per joint. Raises InputError."""
         array = np.asarray(values, dtype=float)
         if array.shape != (self.n_joints,):
             raise InputError(f"{name} must have {self.n_joints} values, got shape {array.shape}")
@@ -210,8 +211,8 @@ class EnergyAwareController:
         Raises:
             InputError: wrong sizes or non-finite q, q̇ (the goal is a validated :class:`Pose`).
         """
-        q = self._checked_vector(q_rad, "joint positions q")
-        dq = self._checked_vector(dq_rad_per_s, "joint velocities dq")
+        q = self.checked_joint_vector(q_rad, "joint positions q")
+        dq = self.checked_joint_vector(dq_rad_per_s, "joint velocities dq")
         if not (0.0 <= stiffness_scale <= 1.0):
             raise InputError(f"stiffness_scale must be in [0, 1], got {stiffness_scale!r}")
         state = RobotState(self.robot.model, self._data, q, dq)

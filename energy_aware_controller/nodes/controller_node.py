@@ -233,6 +233,12 @@ class ControllerNode(Node):
             self._counts["refused_goals"] += 1
             self._error("goal-input:" + str(exc).split(",")[0], f"goal_pose refused: {exc}")
             return
+        o = message.pose.orientation
+        norm = float(np.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w))
+        if abs(norm - 1.0) > 1e-3:
+            line = self._throttle("goal-norm", f"goal_pose quaternion has norm {norm:.6g}: normalised")
+            if line:
+                self._log.warn(line)
         first = not self._loop.has_user_goal
         self._loop.set_goal(goal)
         self._counts["goals"] += 1

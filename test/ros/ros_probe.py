@@ -94,7 +94,7 @@ class Probe:
         msg = JointState()
         msg.header.stamp.sec = int(t_s)
         msg.header.stamp.nanosec = int(round((t_s - int(t_s)) * 1e9))
-        msg.name = list(names or JOINTS)
+        msg.name = list(JOINTS if names is None else names)
         msg.position = [float(v) for v in q]
         msg.velocity = [float(v) for v in dq]
         msg.effort = [float(v) for v in (effort if effort is not None else [])]
