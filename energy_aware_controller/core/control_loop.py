@@ -111,7 +111,7 @@ class ControlLoop:
             self._activated_at_s = time_s
             self._last_torque_nm = None
             activated = True
-        tick = self.controller.compute(q_rad, dq_rad_per_s, self._goal, self.stiffness_scale(time_s))
+        tick = self.controller.compute_checked(q_rad, dq_rad_per_s, self._goal, self.stiffness_scale(time_s))
         torque = tick.torque_unsaturated_nm
         rate_limited = np.zeros(torque.shape, dtype=bool)
         rate = self.controller.config.torque_rate_limit_nm_per_s

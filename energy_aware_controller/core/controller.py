@@ -129,6 +129,8 @@ class EnergyAwareController:
                               f"{list(robot.joint_names)}")
         self.joint_names = tuple(joint_names)
         self.n_joints = n
+        self._zeros = np.zeros(n)
+        self._zeros.setflags(write=False)  # shared by every tick for the terms that are off
         self._base_frame_id = robot.frame_id(config.base_frame)
         self._ee_frame_id = robot.frame_id(config.ee_frame)
         self._co_stiffness = config.stiffness.co_stiffnesses()
@@ -215,6 +217,11 @@ class EnergyAwareController:
         dq = self.checked_joint_vector(dq_rad_per_s, "joint velocities dq")
         if not (0.0 <= stiffness_scale <= 1.0):
             raise InputError(f"stiffness_scale must be in [0, 1], got {stiffness_scale!r}")
+        return self.compute_checked(q, dq, goal, stiffness_scale)
+
+    def compute_checked(self, q: np.ndarray, dq: np.ndarray, goal: Pose, stiffness_scale: float) -> ControllerTick:
+        """:meth:`compute` for inputs already validated (float arrays of n finite values,
+        scale in [0, 1]): the control loop's hot path."""
         state = RobotState(self.robot.model, self._data, q, dq)
         ee_rotation, ee_position = self._ee_in_base(state)
 
@@ -244,18 +251,20 @@ class EnergyAwareController:
         min_distance = float(point_distances.min()) if point_distances.size else NO_WALL_DISTANCE_M
 
         # joint limit avoidance, eqs. (23)-(24)
-        if self.config.joint_limits.enabled:
-            jla = self.joint_limit_field.torque_nm(q)
-        else:
-            jla = np.zeros(self.n_joints)
+        jla = self.joint_limit_field.active_torque_nm(q) if self.config.joint_limits.enabled else None
 
-        total = motion - damping + jla
+        total = motion - damping
+        if jla is not None:
+            total += jla
+            max_jla = float(np.abs(jla).max())
+        else:
+            jla, max_jla = self._zeros, 0.0
         if wall_torque is not None:
             total -= wall_torque
         else:
-            wall_torque = np.zeros(self.n_joints)
-        coriolis = state.coriolis_nm if self.config.compensate_coriolis else np.zeros(self.n_joints)
-        gravity = state.gravity_nm if self.config.compensate_gravity else np.zeros(self.n_joints)
+            wall_torque = self._zeros
+        coriolis = state.coriolis_nm if self.config.compensate_coriolis else self._zeros
+        gravity = state.gravity_nm if self.config.compensate_gravity else self._zeros
         total += coriolis
         total += gravity
         torque, saturated = saturate_torque_nm(total, self.torque_limits_nm)
@@ -265,7 +274,7 @@ class EnergyAwareController:
             joint_limit_torque_nm=jla, coriolis_torque_nm=coriolis, gravity_torque_nm=gravity,
             e_total_j=t_kinetic + u_spring, t_kinetic_j=t_kinetic, u_spring_j=u_spring, e_max_j=e_max,
             lam=lam, p_motion_w=p_motion, p_max_w=p_max, beta=beta,
-            min_wall_distance_m=min_distance, max_jla_torque_nm=float(np.abs(jla).max()),
+            min_wall_distance_m=min_distance, max_jla_torque_nm=max_jla,
             ee_pose=Pose.trusted(ee_position, ee_rotation), wall_contacts=contacts,
             stiffness_scale=stiffness_scale, point_distances_m=point_distances,
         )

@@ -62,9 +62,15 @@ class JointLimitField:
 
     def torque_nm(self, q_rad: np.ndarray) -> np.ndarray:
         """τ_JLA (eq. 23) for every joint."""
+        torque = self.active_torque_nm(q_rad)
+        return np.zeros(q_rad.shape[0]) if torque is None else torque
+
+    def active_torque_nm(self, q_rad: np.ndarray) -> np.ndarray | None:
+        """τ_JLA, or None when every joint is outside its activation zone (the common case,
+        checked on Python floats: cheaper than the array expression)."""
         lower_edge, upper_edge = self._inactive_band
         if all(lo < qi < hi for qi, lo, hi in zip(q_rad.tolist(), lower_edge, upper_edge)):
-            return np.zeros(q_rad.shape[0])  # the common case, checked on floats (cheap)
+            return None
         dist_lower = np.maximum(q_rad - self.lower_rad, self.saturation_distance_rad)
         dist_upper = np.maximum(self.upper_rad - q_rad, self.saturation_distance_rad)
         act = self.activation_distance_rad
