@@ -11,7 +11,6 @@ IIWA_CONFIG = REPO / "config" / "iiwa7.yaml"
 
 def panda_urdf() -> Path:
     """example-robot-data's Panda, installed by the cmeel wheel."""
-    import cmeel  # noqa: F401  (the wheel that carries example-robot-data's prefix)
     import site
 
     for base in [*site.getsitepackages()]:

@@ -40,13 +40,10 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -58,7 +55,7 @@ from ..core.control_loop import ControlLoop
 from ..core.controller import ENERGY_LABELS, EnergyAwareController
 from ..core.errors import ConfigError, InputError
 from .controller_parameters import NODE_PARAMETERS, declare_controller_parameters
-from .node_support import Throttle, contained, spin
+from .node_support import Throttle, contained, run_node
 from .ros_conversions import fill_pose_message, labelled_array, pose_from_message, seconds_to_time, \
     set_float64_data, time_to_seconds
 from .wall_markers import wall_markers
@@ -338,21 +335,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, FileNotFoundError, ParameterException) as exc:
-        rclpy.logging.get_logger("controller").fatal(f"cannot start: {exc}")
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(ControllerNode, "controller", args)
 
 
 if __name__ == "__main__":

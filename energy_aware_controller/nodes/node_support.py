@@ -69,3 +69,32 @@ def contained(callback):
         return None
 
     return wrapper
+
+
+def run_node(node_class, name: str, args=None) -> int:
+    """The ``main()`` of a node: init, build, spin on the EventsExecutor, always clean up.
+
+    A configuration problem at start-up (ConfigError, a missing file, a parameter of
+    the wrong type or out of range) is one FATAL line naming it and exit code 1, not a
+    traceback; Ctrl-C / shutdown exit 0.
+    """
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException
+
+    from ..core.errors import ConfigError
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_class()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, FileNotFoundError, ParameterException) as exc:
+        rclpy.logging.get_logger(name).fatal(f"cannot start: {exc}")
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

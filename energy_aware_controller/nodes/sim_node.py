@@ -47,12 +47,10 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -63,7 +61,7 @@ from ..core.errors import ConfigError, InputError
 from ..description import resolve_urdf
 from ..sim.mujoco_plant import PlantOptions
 from ..sim.simulation import IIWA7_START_POSE_RAD, Simulation
-from .node_support import Throttle, contained, spin
+from .node_support import Throttle, contained, run_node
 
 CLOCK_MODES = ("realtime", "lockstep")
 IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
@@ -519,21 +517,7 @@ class _Stats:
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, FileNotFoundError) as exc:
-        rclpy.logging.get_logger("sim").fatal(f"cannot start: {exc}")
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimNode, "sim", args)
 
 
 if __name__ == "__main__":

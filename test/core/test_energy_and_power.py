@@ -7,7 +7,7 @@ from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.damping_injection import damping_scaling_factor, motion_power_w
 from energy_aware_controller.core.energy_scaling import energy_scaling_factor, kinetic_energy_j
 from energy_aware_controller.core.pose import Pose
-from helpers import IIWA_CONFIG, random_configuration
+from helpers import random_configuration
 
 pytestmark = pytest.mark.core
 

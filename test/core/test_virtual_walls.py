@@ -5,7 +5,6 @@ import pytest
 
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.pose import Pose
 from energy_aware_controller.core.virtual_walls import VirtualWall, WallField, repulsive_potential
 from helpers import IIWA_CONFIG
 

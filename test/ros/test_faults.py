@@ -9,7 +9,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -74,7 +73,7 @@ def test_sim_restarted_while_the_controller_runs(ros):
 
 
 def test_controller_restarted_while_the_sim_runs(ros):
-    with running_node("sim", SIM_ARGS) as sim:
+    with running_node("sim", SIM_ARGS):
         probe = Probe("restart_probe_2")
         controller = start_node("controller", CONTROLLER_ARGS)
         try:
