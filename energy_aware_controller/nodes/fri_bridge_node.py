@@ -17,7 +17,9 @@ Topics (relative, so namespaces and remapping work):
   (backward difference over the robot's time stamps + first-order low-pass at
   ``velocity_filter_cutoff_hz``), effort = measured torque; stamp = this host's clock.
 * publishes ``~/external_torque`` (sensor_msgs/JointState, effort = the robot's
-  external torque estimate, N m).
+  external torque estimate, N m) with every ``external_torque_every_n``-th
+  ``joint_states`` (default 10: 100 Hz at 1 ms; each publish costs the socket
+  thread ~0.1 ms of a shared CPU).
 * publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
   ``diagnostics_period_s``: session state, quality, safety state, command mode,
   gravity check, command freshness, counters, turnaround p50/p99/max (µs, whole run).
@@ -82,6 +84,7 @@ PARAMETERS = {
                         None),
     "velocity_filter_cutoff_hz": (200.0, "cut-off of the joint velocity low-pass (Hz)", (0.1, 1000.0)),
     "connection_timeout_s": (0.5, "no monitoring message for this long = connection lost (s)", (0.01, 60.0)),
+    "external_torque_every_n": (10, "publish ~/external_torque with every N-th joint_states", (1, 1000)),
     "busy_poll": (False, "poll the UDP socket without sleeping: lower turnaround, one CPU core "
                   "busy (for a dedicated FRI PC)", None),
     "diagnostics_period_s": (0.1, "period of /diagnostics (s)", (0.02, 5.0)),
@@ -119,6 +122,8 @@ class FriBridgeNode(Node):
             connection_timeout_s=float(values["connection_timeout_s"]),
             busy_poll=bool(values["busy_poll"]),
         )
+        self._external_every_n = int(values["external_torque_every_n"])
+        self._samples = 0
         self._state_msg = JointState(name=list(self.joint_names))
         self._external_msg = JointState(name=list(self.joint_names))
         self._state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
@@ -224,7 +229,8 @@ class FriBridgeNode(Node):
         msg.velocity = sample.velocity_rad_per_s.tolist()
         msg.effort = sample.measured_torque_nm.tolist() if sample.measured_torque_nm is not None else []
         self._state_pub.publish(msg)
-        if sample.external_torque_nm is not None:
+        self._samples += 1
+        if sample.external_torque_nm is not None and self._samples % self._external_every_n == 0:
             external = self._external_msg
             external.header.stamp = stamp
             external.effort = sample.external_torque_nm.tolist()

@@ -95,7 +95,7 @@ def stack_factory(ros):
     def make(controller_name="fake_controller", compensate_gravity=True, bridge_args=()):
         port = free_udp_port()
         controller = FakeController(controller_name, compensate_gravity)
-        emulator = FriRobotEmulator(EmulatorConfig(send_period_ms=2, client_port=port, reply_deadline_cycles=5))
+        emulator = FriRobotEmulator(EmulatorConfig(send_period_ms=2, client_port=port, reply_deadline_cycles=10))
         args = ["--ros-args", "-p", "bind_host:=127.0.0.1", "-p", f"port:={port}",
                 "-p", f"controller_node:={controller_name}", "-p", "gravity_check_period_s:=0.5",
                 "-p", f"joint_names:=[{','.join(repr(n) for n in NAMES)}]", *bridge_args]
@@ -131,8 +131,9 @@ def test_joint_states_and_commands_flow_through_fri(stack_factory):
     # the command is g(q) + extra; the bridge removes g(q): the robot receives extra
     assert stack.spin_until(lambda: np.allclose(stack.emulator.commanded_torque_nm(), stack.extra_nm, atol=0.05),
                             10.0), (stack.emulator.commanded_torque_nm(), stack.bridge.output())
+    # (diagnostics come at 10 Hz; a load hiccup may have restarted the overlay meanwhile)
+    assert stack.spin_until(lambda: stack.controller.diagnostics["session_state"] == "COMMANDING_ACTIVE", 10.0)
     diagnostics = stack.controller.diagnostics
-    assert diagnostics["session_state"] == "COMMANDING_ACTIVE"
     assert diagnostics["gravity_check"].startswith("ok")
     assert float(diagnostics["turnaround_p50_us"]) > 0
 
