@@ -13,6 +13,11 @@
 * **Time.** Each step carries a time stamp (s). A step whose time does not advance
   (a duplicate or out-of-order state) is refused; a jump backwards by more than
   ``restart_jump_s`` (a restarted simulator) re-activates the loop.
+* **Suspension.** :meth:`suspend` (the node's watchdog) pauses the loop. If the next
+  state continues the state clock (it advanced by no more than the gap given to
+  ``suspend``: a simulator that merely stalled, its time stopped with it) the loop
+  carries on unchanged. Otherwise (robot time passed without states, or a restart)
+  it re-activates: the goal is dropped and the pose it finds is held.
 """
 from __future__ import annotations
 
@@ -49,6 +54,7 @@ class ControlLoop:
         self._activated_at_s = 0.0
         self._last_time_s: float | None = None
         self._last_torque_nm: np.ndarray | None = None
+        self._resume_within_s: float | None = None  # set while suspended
 
     # -- configuration changes keep the loop's state ----------------------------------------
     def replace_controller(self, controller: EnergyAwareController) -> None:
@@ -77,9 +83,19 @@ class ControlLoop:
         return self._active
 
     def deactivate(self) -> None:
-        """Stop (e.g. the watchdog fired): the next step re-activates, holding the pose it finds."""
+        """Stop: the next step re-activates, holding the pose it finds (the goal is dropped)."""
         self._active = False
         self._goal_from_user = False
+        self._resume_within_s = None
+
+    def suspend(self, resume_within_s: float) -> None:
+        """Pause (inputs stopped): see the module docstring."""
+        if self._active:
+            self._resume_within_s = resume_within_s
+
+    @property
+    def suspended(self) -> bool:
+        return self._resume_within_s is not None
 
     def stiffness_scale(self, time_s: float) -> float:
         ramp = self.controller.config.stiffness_ramp_s
@@ -98,6 +114,11 @@ class ControlLoop:
         q_rad = self.controller.checked_joint_vector(q_rad, "joint positions q")
         dq_rad_per_s = self.controller.checked_joint_vector(dq_rad_per_s, "joint velocities dq")
         activated = False
+        if self._resume_within_s is not None:
+            gap_s = time_s - self._last_time_s
+            if not (0.0 < gap_s <= self._resume_within_s):
+                self.deactivate()  # robot time passed without states, or a restart
+            self._resume_within_s = None
         if self._last_time_s is not None and self._active:
             if time_s < self._last_time_s - self.restart_jump_s:
                 self.deactivate()  # the source restarted: start over from its pose

@@ -26,9 +26,11 @@ messages → plain arrays → :class:`~energy_aware_controller.core.control_loop
   transient local, republished when wall parameters change).
 
 Watchdog: when ``joint_states`` stop for longer than ``watchdog_timeout_s`` (wall time,
-so it also fires when a simulator's clock stops) the node stops commanding, reports
-ERROR and, when states return, re-activates: it holds the pose it then finds and ramps
-the stiffness in again (a goal sent before the stop must be sent again).
+so it also fires when a simulator's clock stops) the node stops commanding and reports
+ERROR. When states return: if their stamps continue the state clock (advanced by at
+most ``watchdog_timeout_s``: a lockstep simulator that stalled) it carries on with the
+same goal; otherwise (robot time passed without states, or a restart) it re-activates,
+holding the pose it finds and ramping the stiffness in (send the goal again).
 
 Parameters: every setting of the core (config/iiwa7.yaml; ``core/config.py`` lists
 type, unit, range and description) plus the node's own (``controller_parameters.py``).
@@ -191,6 +193,9 @@ class ControllerNode(Node):
             self._log.info(f"{verb}: holding {'the goal' if self._loop.has_user_goal else 'the current pose'} "
                            f"{np.round(self._loop.goal.position_m, 4).tolist()} m, stiffness ramping in over "
                            f"{self.controller.config.stiffness_ramp_s} s")
+        elif was_stale:
+            self._log.info("resuming: the state clock continued across the gap (the source stalled, no robot "
+                           "time was lost), keeping the goal")
         tick = step.tick
         set_float64_data(self._energy_msg, tick.energy)
         self._energy_pub.publish(self._energy_msg)
@@ -249,7 +254,7 @@ class ControllerNode(Node):
         age_s = time.monotonic() - self._last_state_arrival
         if age_s > self._local["watchdog_timeout_s"]:
             self._stale = True
-            self._loop.deactivate()
+            self._loop.suspend(resume_within_s=self._local["watchdog_timeout_s"])
             self._counts["watchdog_stops"] += 1
             self._error("watchdog", f"joint_states stopped {1000 * age_s:.0f} ms ago (watchdog "
                         f"{1000 * self._local['watchdog_timeout_s']:.0f} ms): stopped commanding")
