@@ -25,6 +25,6 @@ criteria:
   walls: [C1, C2]
   points: [flange]
   max_reversals: 4
-  max_high_frequency_energy: 0.05
+  max_wall_high_frequency_rms_m_per_s: 0.005   # 0.1 mm at 10 Hz is ~4.4 mm/s
 # --quick: every time x 0.6 (12.6 s; the goal moves 1.7x faster)
 quick_time_scale: 0.6

@@ -35,7 +35,7 @@ wrench_pushes:
   - {link: link_7, force_n: [0.0, 0.0, -30.0], start_s: 1.0, ramp_in_s: 2.0, hold_s: 5.5, ramp_out_s: 1.0}
 criteria:
   max_reversals: 4
-  max_high_frequency_energy: 0.05
+  max_wall_high_frequency_rms_m_per_s: 0.005   # 0.1 mm at 10 Hz is ~4.4 mm/s
   walls: [C3]
   points: [link_4, link_6, link_7]
   return_error_m: 0.01

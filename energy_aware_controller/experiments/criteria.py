@@ -10,8 +10,8 @@ Pure functions of arrays, then :func:`evaluate` which applies the ones an
   puts in is the push's, so there the spring's ``λ U`` is judged;
 * **oscillation index** near a constraint, from the velocity along its normal (the
   time derivative of the distance) inside the activation zone: the number of
-  reversals (sign changes beyond a dead band) and the share of that velocity's energy
-  above 5 Hz; passes when both are small;
+  reversals (sign changes beyond a dead band) and the RMS of that velocity above 5 Hz;
+  passes when both are small;
 * **return to goal** — the flange-goal distance averaged over the last 0.5 s;
 * **joint limit distance** — the smallest distance of each judged joint to its limit;
   passes when > 0; and the rank correlation of |τ_JLA| with that distance inside the
@@ -70,11 +70,13 @@ def count_reversals(velocity: np.ndarray, dead_band: float) -> int:
     return int(np.count_nonzero(sign[1:] != sign[:-1]))
 
 
-def high_frequency_share(velocity: np.ndarray, rate_hz: float, mask: np.ndarray, dead_band: float,
-                         cutoff_hz: float = HIGH_FREQUENCY_HZ) -> float:
-    """Energy of ``velocity`` above ``cutoff_hz`` over its total energy, both summed where
-    ``mask`` holds. The total is floored at the dead band's energy so that a point at
-    rest does not turn rounding noise into a large share."""
+def high_frequency_rms(velocity: np.ndarray, rate_hz: float, mask: np.ndarray,
+                       cutoff_hz: float = HIGH_FREQUENCY_HZ) -> float:
+    """RMS of ``velocity`` above ``cutoff_hz``, over the samples where ``mask`` holds
+    (in the velocity's unit). An absolute measure: a relative share of the energy would
+    call a point that barely moves (a link resting at a wall) "oscillating" whenever its
+    few µm/s are not smooth. For scale: 0.1 mm of vibration at 10 Hz is ~4.4 mm/s RMS.
+    """
     if not mask.any() or velocity.size < 4:
         return 0.0
     # high-pass = signal minus its centred moving average over one period of the cutoff
@@ -83,14 +85,13 @@ def high_frequency_share(velocity: np.ndarray, rate_hz: float, mask: np.ndarray,
     padded = np.pad(velocity, (width, width), mode="reflect")
     low = np.convolve(padded, np.ones(width) / width, mode="same")[width:-width]
     high = velocity - low
-    total = max(float(np.sum(velocity[mask] ** 2)), dead_band ** 2 * int(mask.sum()))
-    return float(np.sum(high[mask] ** 2) / total)
+    return float(np.sqrt(np.mean(high[mask] ** 2)))
 
 
 @dataclass(frozen=True)
 class Oscillation:
     reversals: int
-    high_frequency_share: float
+    high_frequency_rms: float
     samples_in_zone: int
 
 
@@ -110,8 +111,7 @@ def oscillation_index(time_s: np.ndarray, distance: np.ndarray, activation_dista
     edges = np.flatnonzero(np.diff(np.concatenate(([0], inside.astype(int), [0]))))
     for start, stop in zip(edges[::2], edges[1::2]):
         reversals += count_reversals(velocity[start:stop], dead_band)
-    share = high_frequency_share(velocity, rate_hz, inside, dead_band)
-    return Oscillation(reversals, share, int(inside.sum()))
+    return Oscillation(reversals, high_frequency_rms(velocity, rate_hz, inside), int(inside.sum()))
 
 
 def spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -193,15 +193,15 @@ def evaluate(run: RunData, experiment: Experiment, activation_distance_m: dict[s
                                      bool(distance.min() < activation), judged=False))
         signals = (distances_m or {}).get(point) or [(constraints.time_s, distance)]
         wobbles = [oscillation_index(t, d, activation, WALL_SPEED_DEAD_BAND_M_PER_S) for t, d in signals]
-        wobble = Oscillation(max(w.reversals for w in wobbles), max(w.high_frequency_share for w in wobbles),
+        wobble = Oscillation(max(w.reversals for w in wobbles), max(w.high_frequency_rms for w in wobbles),
                              sum(w.samples_in_zone for w in wobbles))
         results.append(Criterion(f"wall-normal velocity reversals {point}", "no oscillation near the walls",
                                  wobble.reversals, spec.max_reversals, "count",
                                  wobble.reversals <= spec.max_reversals))
-        results.append(Criterion(f"wall-normal velocity energy above 5 Hz {point}",
-                                 "no oscillation near the walls", wobble.high_frequency_share,
-                                 spec.max_high_frequency_energy, "share",
-                                 wobble.high_frequency_share <= spec.max_high_frequency_energy))
+        results.append(Criterion(f"wall-normal velocity above 5 Hz (RMS) {point}",
+                                 "no oscillation near the walls", wobble.high_frequency_rms,
+                                 spec.max_wall_high_frequency_rms_m_per_s, "m/s",
+                                 wobble.high_frequency_rms <= spec.max_wall_high_frequency_rms_m_per_s))
     energy = run.energy
     if len(energy):
         e_max = float(energy.column("E_max").max())
@@ -239,9 +239,9 @@ def evaluate(run: RunData, experiment: Experiment, activation_distance_m: dict[s
         results.append(Criterion(f"velocity reversals {joint} in the field", "no oscillation",
                                  wobble.reversals, spec.max_reversals, "count",
                                  wobble.reversals <= spec.max_reversals))
-        results.append(Criterion(f"velocity energy above 5 Hz {joint}", "no oscillation",
-                                 wobble.high_frequency_share, spec.max_high_frequency_energy, "share",
-                                 wobble.high_frequency_share <= spec.max_high_frequency_energy))
+        results.append(Criterion(f"velocity above 5 Hz (RMS) {joint}", "no oscillation",
+                                 wobble.high_frequency_rms, spec.max_joint_high_frequency_rms_rad_per_s, "rad/s",
+                                 wobble.high_frequency_rms <= spec.max_joint_high_frequency_rms_rad_per_s))
         label = f"tau_jla:{joint}"
         if constraints.has(label):
             torque = np.abs(constraints.column(label))

@@ -126,7 +126,8 @@ class Criteria:
     walls: tuple[str, ...] = ()                # walls whose distances are judged
     points: tuple[str, ...] = ()               # constrained points judged against those walls
     max_reversals: int = 4                     # wall-normal velocity reversals inside the zone
-    max_high_frequency_energy: float = 0.05    # share of wall-normal velocity energy above 5 Hz
+    max_wall_high_frequency_rms_m_per_s: float = 0.005    # wall-normal velocity above 5 Hz, RMS
+    max_joint_high_frequency_rms_rad_per_s: float = 0.02  # joint velocity above 5 Hz, RMS
     return_error_m: float | None = None        # flange-goal distance after release
     return_after_s: float = 3.0                # ... measured this long after the last push ends
     joints: tuple[str, ...] = ()               # joints judged against their limits

@@ -26,7 +26,7 @@ def test_clean_approach_has_zero_oscillation_index():
     t = np.arange(0.0, 5.0, 1.0 / RATE_HZ)
     result = criteria.oscillation_index(t, approach(t), 0.05, 5e-3)
     assert result.reversals == 0
-    assert result.high_frequency_share < 0.01
+    assert result.high_frequency_rms < 1e-3  # 1 mm/s, vs ~0.2 m/s for the wobble below
     assert result.samples_in_zone > 0
 
 
@@ -35,7 +35,7 @@ def test_oscillating_contact_has_high_oscillation_index():
     wobble = approach(t) + 0.004 * np.sin(2 * np.pi * 12.0 * t) * (t > 1.0)
     result = criteria.oscillation_index(t, wobble, 0.05, 5e-3)
     assert result.reversals > 50          # 12 Hz for 4 s: ~96 reversals
-    assert result.high_frequency_share > 0.5
+    assert result.high_frequency_rms > 0.1   # 4 mm at 12 Hz: ~0.21 m/s RMS
 
 
 def test_slow_drift_outside_the_zone_is_not_counted():
