@@ -31,42 +31,8 @@ import numpy as np
 import psutil
 
 from ..description import config_path
+from ..processes import Children
 from .stats import machine_info, summarize_us, write_json
-
-PACKAGE = "energy_aware_controller"
-
-
-def _executable(name: str) -> list[str]:
-    from ament_index_python.packages import get_package_prefix
-
-    return [str(Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE / name)]
-
-
-class _Processes:
-    """Children in their own process groups; always stopped (SIGINT, then SIGKILL)."""
-
-    def __init__(self):
-        self.children: list[subprocess.Popen] = []
-
-    def start(self, command: list[str], log: Path) -> psutil.Process:
-        handle = open(log, "wb")
-        child = subprocess.Popen(command, stdout=handle, stderr=subprocess.STDOUT, start_new_session=True)
-        handle.close()
-        self.children.append(child)
-        return psutil.Process(child.pid)
-
-    def stop_all(self) -> None:
-        for child in self.children:
-            if child.poll() is None:
-                os.killpg(child.pid, signal.SIGINT)
-        for child in self.children:
-            try:
-                child.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(child.pid, signal.SIGKILL)
-                child.wait()
-        self.children.clear()
-
 
 def analyse(log: dict, period_s: float) -> dict:
     """Match commands to states (see module docstring)."""
@@ -103,15 +69,13 @@ def _cpu_seconds(process: psutil.Process) -> float:
 
 def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 3.0) -> dict:
     log_path = work / f"latency-{mode}.json"
-    processes = _Processes()
-    try:
-        sim = processes.start(_executable("sim") + ["--ros-args", "-p", f"clock_mode:={mode}",
-                                                    "-p", f"latency_log_file:={log_path}",
-                                                    "-p", "lockstep_timeout_s:=1.0",
-                                                    "-p", "command_timeout_s:=1.0"], work / f"sim-{mode}.log")
-        controller = processes.start(_executable("controller") + [
+    with Children(work) as children:
+        sim = psutil.Process(children.start("sim", [
+            "--ros-args", "-p", f"clock_mode:={mode}", "-p", f"latency_log_file:={log_path}",
+            "-p", "lockstep_timeout_s:=1.0", "-p", "command_timeout_s:=1.0"], tag=f"sim-{mode}").pid)
+        controller = psutil.Process(children.start("controller", [
             "--ros-args", "--params-file", str(config_path("iiwa7.yaml")), "-p", "use_sim_time:=true",
-            "-p", "watchdog_timeout_s:=1.0"], work / f"controller-{mode}.log")
+            "-p", "watchdog_timeout_s:=1.0"], tag=f"controller-{mode}").pid)
         time.sleep(warmup_s)
         cpu_start = {"sim": _cpu_seconds(sim), "controller": _cpu_seconds(controller)}
         wall_start = time.monotonic()
@@ -119,8 +83,6 @@ def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 3.0) -> di
         wall = time.monotonic() - wall_start
         cpu = {name: 100.0 * (_cpu_seconds(p) - cpu_start[name]) / wall
                for name, p in (("sim", sim), ("controller", controller))}
-    finally:
-        processes.stop_all()
     log = json.loads(log_path.read_text())
     # keep the measurement window only (drop warm-up)
     states = np.asarray(log["states"])
@@ -136,16 +98,21 @@ def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 3.0) -> di
 
 def run_floor(seconds: float, work: Path) -> dict:
     out = work / "latency-floor.json"
-    processes = _Processes()
     module = [sys.executable, "-m", "energy_aware_controller.bench.dds_echo"]
+    echo = subprocess.Popen(module + ["--role", "echo"], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                            start_new_session=True)
     try:
-        processes.start(module + ["--role", "echo"], work / "echo.log")
         ping = subprocess.run(module + ["--role", "ping", "--seconds", str(seconds), "--output", str(out)],
                               timeout=seconds + 60, capture_output=True, start_new_session=True)
         if ping.returncode != 0:
             raise RuntimeError(f"dds_echo ping failed: {ping.stderr.decode()[-2000:]}")
     finally:
-        processes.stop_all()
+        os.killpg(echo.pid, signal.SIGINT)
+        try:
+            echo.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(echo.pid, signal.SIGKILL)
+            echo.wait()
     return analyse(json.loads(out.read_text()), 0.001)
 
 

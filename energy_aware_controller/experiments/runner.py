@@ -25,11 +25,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from ..description import config_path
-from .processes import Children
+from ..processes import Children
 from .run_data import RunData, TimeSeries
 from .scenario import EXPERIMENT_KEYS, Experiment, experiment_path, load_experiment, scaled_trajectory_document
 

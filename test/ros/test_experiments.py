@@ -16,7 +16,7 @@ EXPECTED_TOPICS = {"/joint_states", "/effort_commands", "/controller/energy", "/
 
 @pytest.fixture(scope="module")
 def quick_results(tmp_path_factory):
-    from energy_aware_controller.experiments.processes import executable
+    from energy_aware_controller.processes import executable
     output = tmp_path_factory.mktemp("experiments")
     completed = subprocess.run([str(executable("experiments")), "--quick", "--output", str(output)],
                                capture_output=True, text=True, timeout=540)
