@@ -13,7 +13,11 @@ Every send period (1–10 ms of simulated time, paced by the wall clock) it
    expects; the socket is drained first, so the emulator's own scheduling
    jitter is not held against the client). Larger values let tests on a loaded
    machine keep a 1 ms send period without Python scheduling hiccups ending
-   the session. A reply after its deadline counts as missed and as late;
+   the session; a timely reply to a newer message also covers the older ones
+   still waiting (a client that skipped stale messages is keeping up:
+   ``superseded_replies``) — except those whose monitoring message or reply the
+   loss impairment dropped, which are missed at once. A reply after its
+   deadline counts as missed and as late;
 2. updates the connection quality from the share of timely replies over the
    last ``quality_window`` messages that expected one: ≥ 98 % EXCELLENT,
    ≥ 80 % GOOD, ≥ 50 % FAIR, else POOR (KUKA's thresholds are not public);
@@ -155,6 +159,7 @@ class EmulatorCounters:
     timely_replies: int = 0
     late_replies: int = 0
     missed_replies: int = 0
+    superseded_replies: int = 0
     overruns: int = 0
     overlay_aborts: int = 0
     safety_stops: int = 0
@@ -360,12 +365,24 @@ class FriRobotEmulator:
         counters = self.status.counters
         if self._loss and self._rng.random() < self._loss:
             counters.commands_dropped += 1
+            self._lost_reply(data)
             return
         now_s = time.monotonic() if now_s is None else now_s
         if self._delay_s > 0:
             self._pending.append((now_s + self._delay_s, data))
             return
         self._process_command(data)
+
+    def _lost_reply(self, data: bytes) -> None:
+        """A reply the impairment dropped is missed for sure (no later reply may cover it)."""
+        try:
+            reflected = decode_command(self.schema, data).header.reflectedSequenceCounter
+        except InputError:
+            return
+        with self._lock:
+            if self._outstanding.pop(reflected, None) is not None:
+                self.status.counters.missed_replies += 1
+                self._window.append(False)
 
     def _release_delayed(self) -> None:
         now_s = time.monotonic()
@@ -385,11 +402,19 @@ class FriRobotEmulator:
         counters.commands_received += 1
         header = command.header
         self._reflected = header.sequenceCounter
-        outstanding = self._outstanding.pop(header.reflectedSequenceCounter, None)
+        reflected = header.reflectedSequenceCounter
+        outstanding = self._outstanding.pop(reflected, None)
         if outstanding is not None:
             counters.timely_replies += 1
             self._window.append(True)
             self.latency.add(time.perf_counter_ns() - outstanding[1])
+            # a client that skipped older waiting messages to answer this newer one in
+            # time is keeping up: those count as answered (only possible when
+            # reply_deadline_cycles > 1)
+            for seq in [seq for seq in self._outstanding if seq < reflected]:
+                del self._outstanding[seq]
+                counters.superseded_replies += 1
+                self._window.append(True)
         else:
             counters.late_replies += 1
         if self._state in (self._states["COMMANDING_WAIT"], self._states["COMMANDING_ACTIVE"]):
@@ -602,12 +627,15 @@ class FriRobotEmulator:
         self._sent_q.pop(self._sequence - 256, None)
         self.status.safety_state = self._safety
         expects_reply = self._state != self._states["IDLE"] and self._sequence % self._multiplier == 0
-        if expects_reply:
-            self._outstanding[self._sequence] = (self._cycle_index, time.perf_counter_ns())
         counters = self.status.counters
         if self._loss and self._rng.random() < self._loss:
             counters.monitoring_dropped += 1
+            if expects_reply:  # dropped by the impairment: its reply is missed for sure
+                counters.missed_replies += 1
+                self._window.append(False)
             return
+        if expects_reply:
+            self._outstanding[self._sequence] = (self._cycle_index, time.perf_counter_ns())
         copies = 2 if self._duplicate and self._rng.random() < self._duplicate else 1
         for _ in range(copies):
             try:
