@@ -614,12 +614,19 @@ def main(argv=None) -> int:
                         help="core = the ControlLoop's; fields_exempt = walls and joint limits bypass the rate limit")
     parser.add_argument("--compare-rate-limit", action="store_true",
                         help="run every case again with the rate limit off and with the fields exempt from it")
+    parser.add_argument("--seeds", type=int, nargs="+", default=None, metavar="SEED",
+                        help="run exactly these seeds (e.g. the penetrating cases of a report)")
     parser.add_argument("--replay", type=int, default=None, metavar="SEED", help="run only this seed's case")
     parser.add_argument("--output", default=str(DEFAULT_OUTPUT), help="report directory")
     args = parser.parse_args(argv)
     if args.cases < 1:
         parser.error(f"--cases must be >= 1, got {args.cases}")
-    seeds = [args.replay] if args.replay is not None else list(range(args.seed, args.seed + args.cases))
+    if args.replay is not None:
+        seeds = [args.replay]
+    elif args.seeds:
+        seeds = list(args.seeds)
+    else:
+        seeds = list(range(args.seed, args.seed + args.cases))
     try:
         settings = RunSettings(seconds=args.seconds, config_file=args.config,
                                torque_rate_limit_nm_per_s=args.rate_limit, shaping=args.shaping)
