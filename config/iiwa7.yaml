@@ -23,6 +23,7 @@
       enabled: true
       activation_distance_rad: [0.2]  # q_J
       gain: 0.025                     # Omega
+      damping_ratio: 0.7              # extension: damping inside the zones (0 = the paper)
       saturation_distance_rad: 0.02
     points:
       names: [link_2, link_3, link_4, link_5, link_6, link_7, flange]
@@ -42,6 +43,7 @@
         activation_distance_m: 0.05
         gamma: 2.0
         repulsive_stiffness_n_per_m: [10.0]
+        damping_ratio: 0.7            # extension: damping along the push (0 = the paper)
       C2:                             # z = 0.9 plane, robot stays below
         # Table I prints the second corner as (0.5, 1, 0.9) again: a typo for (0.5, -1, 0.9)
         corners_m: [0.5, 1.0, 0.9,  0.5, -1.0, 0.9,  -1.0, -1.0, 0.9,  -1.0, 1.0, 0.9]
@@ -50,6 +52,7 @@
         activation_distance_m: 0.05
         gamma: 2.0
         repulsive_stiffness_n_per_m: [10.0]
+        damping_ratio: 0.7            # extension: damping along the push (0 = the paper)
       C3:                             # z = 0.1 plane, robot stays above
         corners_m: [0.5, 1.0, 0.1,  0.5, -1.0, 0.1,  -1.0, -1.0, 0.1,  -1.0, 1.0, 0.1]
         allowed_direction: [0.0, 0.0, 1.0]
@@ -57,3 +60,4 @@
         activation_distance_m: 0.05
         gamma: 2.0
         repulsive_stiffness_n_per_m: [10.0]
+        damping_ratio: 0.7            # extension: damping along the push (0 = the paper)

@@ -97,6 +97,9 @@ _STATIC = [
     ParameterSpec("joint_limits.activation_distance_rad", "double[]", [0.2],
                   "q̲_J = q̄_J of eq. (23): 1 or n values, > 0", "rad"),
     ParameterSpec("joint_limits.gain", "double", 0.025, "Ω of eq. (23)", "N m rad^2", 0.0, 1e3),
+    ParameterSpec("joint_limits.damping_ratio", "double", 0.7,
+                  "ζ of the damping added inside the joint-limit zones (an extension to the paper, "
+                  "core/field_damping.py); 0 = the paper's undamped field", "", 0.0, 10.0),
     ParameterSpec("joint_limits.saturation_distance_rad", "double", 0.02,
                   "closer to (or past) a limit the torque stays at its value at this distance", "rad",
                   1e-6, 1.0),
@@ -132,6 +135,9 @@ def _wall_specs(name: str) -> list[ParameterSpec]:
         ParameterSpec(prefix + "gamma", "double", 2.0, f"γ of eq. (19) for wall {name}", "", 1e-3, 10.0),
         ParameterSpec(prefix + "repulsive_stiffness_n_per_m", "double[]", [10.0],
                       f"L of eq. (17) for wall {name}: 1, 3 or 9 values, positive definite", "N/m"),
+        ParameterSpec(prefix + "damping_ratio", "double", 0.7,
+                      f"ζ of the damping along the push of wall {name} inside its zone (an extension to the "
+                      "paper, core/field_damping.py); 0 = the paper's undamped field", "", 0.0, 10.0),
         ParameterSpec(prefix + "saturation_distance_m", "double", 0.005,
                       f"closer to (or behind) wall {name} the push stays at its value at this distance", "m",
                       1e-5, 1.0),
@@ -158,6 +164,7 @@ class JointLimitSettings:
     activation_distance_rad: tuple[float, ...]
     gain: float
     saturation_distance_rad: float
+    damping_ratio: float
 
 
 @dataclass(frozen=True)
@@ -320,6 +327,7 @@ def controller_config_from_parameters(values: Mapping[str, Any]) -> ControllerCo
                                                             prefix + "repulsive_stiffness_n_per_m"),
             saturation_distance_m=p[prefix + "saturation_distance_m"],
             enabled=p[prefix + "enabled"],
+            damping_ratio=p[prefix + "damping_ratio"],
         ))
     return ControllerConfig(
         robot_description_file=p["robot_description_file"],
@@ -345,6 +353,7 @@ def controller_config_from_parameters(values: Mapping[str, Any]) -> ControllerCo
             activation_distance_rad=tuple(p["joint_limits.activation_distance_rad"]),
             gain=p["joint_limits.gain"],
             saturation_distance_rad=p["joint_limits.saturation_distance_rad"],
+            damping_ratio=p["joint_limits.damping_ratio"],
         ),
         points=tuple(points),
         walls=tuple(walls),

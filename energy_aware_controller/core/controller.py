@@ -7,6 +7,8 @@
 * τ_Damping = β B q̇ with β ≥ 1 capping the motion power at P_max (eqs. 13–15);
 * τ_CC: repulsive fields of the virtual walls on every constrained point (16–22);
 * τ_JLA: joint limit avoidance (23–24);
+* the field damping inside the wall and joint-limit zones (an extension, ζ = 0 turns
+  it off: :mod:`.field_damping`);
 * Coriolis and gravity compensation, each switchable (the KUKA FRI note, DESIGN §3);
 
 then saturated to the per-joint torque limits. Torques reach the joints only through
@@ -29,6 +31,7 @@ from .config import ControllerConfig, controller_config_from_parameters, load_co
 from .damping_injection import damping_scaling_factor_from_powers
 from .energy_scaling import energy_scaling_factor
 from .errors import ConfigError, InputError
+from .field_damping import joint_limit_damping_torque_nm, wall_damping_torque_nm
 from .joint_limit_field import JointLimitField
 from .pose import Pose
 from .robot_model import RobotModel
@@ -68,6 +71,8 @@ class ControllerTick:
     damping_torque_nm: np.ndarray         # τ_Damping = β B q̇
     wall_torque_nm: np.ndarray            # τ_CC (enters eq. 2 with a minus)
     joint_limit_torque_nm: np.ndarray     # τ_JLA
+    field_damping_torque_nm: np.ndarray   # damping inside the wall and joint-limit zones (added;
+    #                                       an extension to the paper, core/field_damping.py)
     coriolis_torque_nm: np.ndarray        # C(q, q̇) q̇ (zero when not compensated)
     gravity_torque_nm: np.ndarray         # g(q) (zero when not compensated)
     e_total_j: float                      # T + U before scaling
@@ -247,7 +252,7 @@ class EnergyAwareController:
         damping = beta * damping_dq
 
         # virtual walls, eqs. (16)-(22): every constrained point, every enabled wall
-        wall_torque, point_distances, contacts = self._wall_torque(state)
+        wall_torque, point_distances, contacts, field_damping = self._wall_torque(state, dq)
         min_distance = float(point_distances.min()) if point_distances.size else NO_WALL_DISTANCE_M
 
         # joint limit avoidance, eqs. (23)-(24)
@@ -257,12 +262,21 @@ class EnergyAwareController:
         if jla is not None:
             total += jla
             max_jla = float(np.abs(jla).max())
+            ratio = self.config.joint_limits.damping_ratio
+            if ratio > 0.0:
+                jla_damping = joint_limit_damping_torque_nm(self.joint_limit_field.stiffness_nm_per_rad(q),
+                                                            state.mass_diagonal, dq, ratio)
+                field_damping = jla_damping if field_damping is None else field_damping + jla_damping
         else:
             jla, max_jla = self._zeros, 0.0
         if wall_torque is not None:
             total -= wall_torque
         else:
             wall_torque = self._zeros
+        if field_damping is not None:
+            total += field_damping
+        else:
+            field_damping = self._zeros
         coriolis = state.coriolis_nm if self.config.compensate_coriolis else self._zeros
         gravity = state.gravity_nm if self.config.compensate_gravity else self._zeros
         total += coriolis
@@ -271,7 +285,7 @@ class EnergyAwareController:
         return ControllerTick(
             torque_nm=torque, torque_unsaturated_nm=total, saturated_joints=saturated,
             motion_torque_nm=motion, damping_torque_nm=damping, wall_torque_nm=wall_torque,
-            joint_limit_torque_nm=jla, coriolis_torque_nm=coriolis, gravity_torque_nm=gravity,
+            joint_limit_torque_nm=jla, field_damping_torque_nm=field_damping, coriolis_torque_nm=coriolis, gravity_torque_nm=gravity,
             e_total_j=t_kinetic + u_spring, t_kinetic_j=t_kinetic, u_spring_j=u_spring, e_max_j=e_max,
             lam=lam, p_motion_w=p_motion, p_max_w=p_max, beta=beta,
             min_wall_distance_m=min_distance, max_jla_torque_nm=max_jla,
@@ -289,12 +303,13 @@ class EnergyAwareController:
         return (base_rotation_t @ rotation,
                 base_rotation_t @ (position - state.frame_translation(self._base_frame_id)))
 
-    def _wall_torque(self, state: RobotState):
-        """(τ_CC or None when no field is active, per-point smallest signed distances, contacts)."""
+    def _wall_torque(self, state: RobotState, dq: np.ndarray):
+        """(τ_CC or None when no field is active, per-point smallest signed distances, contacts,
+        the walls' field damping torque or None)."""
         point_distances = np.full(len(self.points), np.inf)
         used = self._used_points
         if not used.size:
-            return None, point_distances, ()
+            return None, point_distances, (), None
         frame_ids = self._point_frame_ids
         positions = np.array([state.frame_translation(frame_ids[i]) for i in used])
         for row, i in enumerate(used):
@@ -303,7 +318,7 @@ class EnergyAwareController:
         distances, pushes = self.wall_field.evaluate(positions, lambda i: state.frame_rotation(frame_ids[i]))
         point_distances[used] = distances
         if not pushes:
-            return None, point_distances, ()
+            return None, point_distances, (), None
         # sum the wrenches per point, then one Jacobian transpose per point (eq. 22)
         wrench_per_point: dict[int, np.ndarray] = {}
         for push in pushes:
@@ -311,10 +326,20 @@ class EnergyAwareController:
             wrench_per_point[i] = wrench_per_point[i] + push.wrench_in_point if i in wrench_per_point \
                 else push.wrench_in_point
         wall_torque = np.zeros(self.n_joints)
+        jacobians = {}
         for i, wrench in wrench_per_point.items():
-            jacobian = state.point_jacobian_in_link(frame_ids[i], self.points[i].offset_in_link_m)
-            wall_torque += jacobian.T @ wrench
+            jacobians[i] = state.point_jacobian_in_link(frame_ids[i], self.points[i].offset_in_link_m)
+            wall_torque += jacobians[i].T @ wrench
+        damping = None
+        for push in pushes:
+            if push.damping_ratio <= 0.0:
+                continue
+            i = push.point_index
+            jacobian_world = state.frame_rotation(frame_ids[i]) @ jacobians[i][:3]
+            term = wall_damping_torque_nm(jacobian_world, push.normal_world, push.stiffness_n_per_m,
+                                          state.inverse_mass_matrix, dq, push.damping_ratio)
+            damping = term if damping is None else damping + term
         contacts = tuple(WallContact(p.wall, p.point, p.signed_distance_m, p.sigma,
                                      state.frame_rotation(frame_ids[p.point_index]) @ -p.wrench_in_point[:3])
                          for p in pushes)
-        return wall_torque, point_distances, contacts
+        return wall_torque, point_distances, contacts, damping

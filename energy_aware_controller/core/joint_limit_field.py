@@ -80,6 +80,17 @@ class JointLimitField:
                              self.gain_omega / dist_upper**2 * (1.0 / dist_upper - 1.0 / act), 0.0)
         return push_up - push_down
 
+    def stiffness_nm_per_rad(self, q_rad: np.ndarray) -> np.ndarray:
+        """|dτ_JLA/dq| per joint: Ω (3/q̲⁴ − 2/(q̲_J q̲³)) inside a zone (at the saturation
+        distance closer in), 0 outside (for the field damping, :mod:`.field_damping`)."""
+        act = self.activation_distance_rad
+        stiffness = np.zeros(q_rad.shape[0])
+        for distance in (np.maximum(q_rad - self.lower_rad, self.saturation_distance_rad),
+                         np.maximum(self.upper_rad - q_rad, self.saturation_distance_rad)):
+            inside = distance <= act
+            stiffness += np.where(inside, self.gain_omega * (3.0 / distance**4 - 2.0 / (act * distance**3)), 0.0)
+        return stiffness
+
     def distance_to_limits_rad(self, q_rad: np.ndarray) -> np.ndarray:
         """min(q̲, q̄) per joint (negative when past a limit)."""
         return np.minimum(q_rad - self.lower_rad, self.upper_rad - q_rad)

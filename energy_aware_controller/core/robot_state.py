@@ -22,7 +22,7 @@ class RobotState:
     """
 
     __slots__ = ("_model", "_data", "q_rad", "dq_rad_per_s", "gravity_nm", "coriolis_nm",
-                 "kinetic_energy_j")
+                 "kinetic_energy_j", "_inverse_mass")
 
     def __init__(self, model: pin.Model, data: pin.Data, q_rad: np.ndarray, dq_rad_per_s: np.ndarray):
         self._model = model
@@ -36,6 +36,20 @@ class RobotState:
         nonlinear = data.nle.copy()
         self.gravity_nm = pin.computeGeneralizedGravity(model, data, q_rad).copy()
         self.coriolis_nm = nonlinear - self.gravity_nm
+        self._inverse_mass = None
+
+    @property
+    def mass_diagonal(self) -> np.ndarray:
+        """diag M(q)."""
+        return self._data.M.diagonal().copy()
+
+    @property
+    def inverse_mass_matrix(self) -> np.ndarray:
+        """M(q)⁻¹ (computed on first use: only active wall fields need it)."""
+        if self._inverse_mass is None:
+            upper = pin.computeMinverse(self._model, self._data, self.q_rad)
+            self._inverse_mass = np.triu(upper) + np.triu(upper, 1).T
+        return self._inverse_mass
 
     @property
     def mass_matrix(self) -> np.ndarray:

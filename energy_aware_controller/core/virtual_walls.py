@@ -39,6 +39,16 @@ def repulsive_potential(distance_m: float, activation_distance_m: float, gamma: 
     return (1.0 / gamma) * (1.0 / distance_m - 1.0 / activation_distance_m) ** gamma
 
 
+def push_stiffness_n_per_m(distance_m: float, activation_distance_m: float, gamma: float,
+                           stiffness_n_per_m: float) -> float:
+    """|dF/dd| of the push F(d) = l σ(d) d along the normal: l |(1/γ) u^γ − u^(γ−1)/d|,
+    u = 1/d − 1/x (for the field damping, :mod:`.field_damping`)."""
+    if distance_m > activation_distance_m:
+        return 0.0
+    u = 1.0 / distance_m - 1.0 / activation_distance_m
+    return stiffness_n_per_m * abs(u ** gamma / gamma - u ** (gamma - 1.0) / distance_m)
+
+
 @dataclass(frozen=True)
 class ConstrainedPoint:
     """A point on a link: ``offset_in_link_m`` in the link frame, sphere ``radius_m``."""
@@ -71,6 +81,7 @@ class VirtualWall:
     repulsive_stiffness_n_per_m: np.ndarray = field(default_factory=lambda: 10.0 * np.eye(3))
     saturation_distance_m: float = 0.005
     enabled: bool = True
+    damping_ratio: float = 0.0  # ζ of the field damping along the normal (field_damping.py); 0 = the paper
     # derived (set in __post_init__)
     center_m: np.ndarray = field(init=False, repr=False)
     axes: np.ndarray = field(init=False, repr=False)          # rows: u, v, n (n to the allowed side)
@@ -133,6 +144,8 @@ class VirtualWall:
                 and 0.0 < self.saturation_distance_m < self.activation_distance_m):
             raise ConfigError(f"wall {self.name!r}: saturation distance must be in (0, activation distance "
                               f"{self.activation_distance_m}) m, got {self.saturation_distance_m!r}")
+        if not (np.isfinite(self.damping_ratio) and 0.0 <= self.damping_ratio <= 10.0):
+            raise ConfigError(f"wall {self.name!r}: damping_ratio must be in [0, 10], got {self.damping_ratio!r}")
         stiffness = validated_stiffness(self.repulsive_stiffness_n_per_m,
                                         f"wall {self.name!r} repulsive stiffness L", positive_definite=True)
         if not self.point_names and self.enabled:
@@ -178,6 +191,9 @@ class WallPush:
     sigma: float
     wrench_in_point: np.ndarray  # eqs. (17)–(18): the attracting spring, subtracted in eq. (2)
     point_index: int
+    normal_world: np.ndarray     # unit vector from the wall towards the allowed side, at the point
+    stiffness_n_per_m: float     # |dF/dd| of the push along that direction
+    damping_ratio: float
 
 
 class WallField:
@@ -235,5 +251,9 @@ class WallField:
             rotation_point_in_wall = wall.axes @ rotation_of_point(point)
             wrench = translational_spring_wrench(wall.repulsive_stiffness_n_per_m, wall.co_stiffness_q,
                                                  rotation_point_in_wall, direction * field_distance, sigma)
-            pushes.append(WallPush(wall.name, self.point_names[point], signed, sigma, wrench, point))
+            normal_stiffness = float(direction @ wall.repulsive_stiffness_n_per_m @ direction)
+            pushes.append(WallPush(
+                wall.name, self.point_names[point], signed, sigma, wrench, point, wall.axes.T @ direction,
+                push_stiffness_n_per_m(field_distance, wall.activation_distance_m, wall.gamma, normal_stiffness),
+                wall.damping_ratio))
         return distance.min(axis=1), pushes

@@ -38,7 +38,8 @@ def test_sum_of_terms_is_the_command(controller):
     dq = np.array([0.1, -0.2, 0.05, 0.1, 0.3, -0.1, 0.2])
     t = controller.compute(Q_BENT, dq, goal)
     total = (t.motion_torque_nm - t.damping_torque_nm - t.wall_torque_nm + t.joint_limit_torque_nm
-             + t.coriolis_torque_nm + t.gravity_torque_nm)
+             + t.field_damping_torque_nm + t.coriolis_torque_nm + t.gravity_torque_nm)
+    assert t.field_damping_torque_nm.any()  # Q_BENT has links behind C1, and moves
     np.testing.assert_allclose(t.torque_unsaturated_nm, total, rtol=1e-12)
     np.testing.assert_allclose(t.torque_nm, np.clip(total, -controller.torque_limits_nm,
                                                      controller.torque_limits_nm))

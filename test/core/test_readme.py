@@ -19,6 +19,13 @@ def test_every_controller_parameter_is_in_the_readme():
         assert f"`{spec.name}`" in readme, f"README.md does not document {spec.name}"
 
 
+def test_parameter_table_is_the_generated_one():
+    from energy_aware_controller.core.parameters_doc import table
+
+    assert table() in (REPO / "README.md").read_text(), \
+        "README.md's parameter table is stale: python -m energy_aware_controller.core.parameters_doc --write README.md"
+
+
 def test_every_executable_is_in_the_readme():
     readme = (REPO / "README.md").read_text()
     setup = (REPO / "setup.py").read_text()
