@@ -18,13 +18,9 @@ SECONDS = 3.5
 PENETRATION_TOLERANCE_M = 0.001
 ENERGY_TOLERANCE = 0.01   # stored energy ≤ E_max (+1 %) outside the shoves, once T is back at E_max
 SETTINGS = RunSettings(seconds=SECONDS)
-# the same cases with the wall and joint-limit fields exempt from the rate limit: the
-# shaping the Monte Carlo shows safe (docs/safety.md); not what the core does yet
+# the same cases with the wall and joint-limit fields exempt from the rate limit (an
+# alternative shaping the Monte Carlo evaluates, docs/safety.md)
 FIELDS_EXEMPT = replace(SETTINGS, shaping="fields_exempt")
-RATE_LIMIT_DELAYS_FIELDS = (
-    "core finding (docs/safety.md): the 1 N m/ms rate limit on the whole sum delays the wall and "
-    "joint-limit fields; seed 20207 (a 78 N shove on link_7 towards C1/C3) then puts link_6 "
-    "25 mm behind C1 and 46 mm behind C3. Remove this mark when the core exempts the fields.")
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +74,6 @@ def assert_no_penetration(summary):
         f"penetration {worst} m; cases {summary['penetrating_cases']}")
 
 
-@pytest.mark.xfail(strict=True, reason=RATE_LIMIT_DELAYS_FIELDS)
 def test_no_constrained_point_gets_through_a_wall(summary):
     assert_no_penetration(summary)
 
