@@ -2,8 +2,10 @@
 
 This is also the example of how a node of your own feeds goals to the controller: publish
 ``geometry_msgs/PoseStamped`` on ``goal_pose``, ``header.frame_id`` the robot's base frame,
-at a steady rate, from a timer on the node clock (so that ``use_sim_time`` and a simulator
-running faster than real time just work). The trajectory logic itself (YAML loading,
+at a steady rate on the node clock: from a timer in real time; with ``use_sim_time``
+from the ``/clock`` messages themselves (a goal whenever simulated time reaches the next
+sample), so that a lockstep simulator running faster than real time gets its goals on
+time, not when a sim-time timer happens to be serviced. The trajectory logic itself (YAML loading,
 interpolation) is ROS-free, in ``energy_aware_controller/trajectory``.
 """
 from __future__ import annotations
@@ -15,8 +17,11 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 
 from energy_aware_controller.core.errors import ConfigError
+from energy_aware_controller.nodes.node_support import spin
 from energy_aware_controller.nodes.parameters import declare_parameters
 from energy_aware_controller.trajectory import (PoseTrajectory, load_trajectory,
                                                 named_trajectory_path)
@@ -47,14 +52,24 @@ class TrajectoryNode(Node):
         self.start_ns: int | None = None
         self.holding = False
         self.publisher = self.create_publisher(PoseStamped, "goal_pose", 10)
-        self.create_timer(1.0 / p["rate_hz"], self.publish_goal)
+        self.period_ns = int(round(1e9 / p["rate_hz"]))
+        self.next_due_ns = 0
+        if self.get_parameter("use_sim_time").value:
+            self.create_subscription(Clock, "/clock", self.on_clock, 10)
+        else:
+            self.create_timer(1.0 / p["rate_hz"], lambda: self.publish_goal(self.get_clock().now()))
         self.get_logger().info(
             f"playing {str(path)!r} ({self.trajectory.duration_s:g} s, "
             f"{len(self.trajectory.waypoints)} waypoints) on goal_pose at {p['rate_hz']:g} Hz"
             + (", looping" if self.loop else ""))
 
-    def publish_goal(self) -> None:
-        now = self.get_clock().now()
+    def on_clock(self, message: Clock) -> None:
+        now = Time.from_msg(message.clock)
+        if now.nanoseconds >= self.next_due_ns:
+            self.next_due_ns = max(self.next_due_ns + self.period_ns, now.nanoseconds)
+            self.publish_goal(now)
+
+    def publish_goal(self, now: Time) -> None:
         if now.nanoseconds == 0:
             return  # simulation time, no /clock received yet
         if self.start_ns is None:
@@ -78,7 +93,7 @@ def main(args=None) -> int:
     node = None
     try:
         node = TrajectoryNode()
-        rclpy.spin(node)
+        spin(node)
     except (ConfigError, ParameterException) as exc:
         rclpy.logging.get_logger("trajectory").error(str(exc))
         return 1
