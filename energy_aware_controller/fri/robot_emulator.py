@@ -37,7 +37,9 @@ Every send period (1–10 ms of simulated time, paced by the wall clock) it
        τ = g(q) + K (q_cmd − q) − D q̇ + τ_FRI      (clipped to the drive limits)
 
    with the joint impedance K, D of the "Java application" (default 0, 0) and
-   ``τ_ext`` (:meth:`set_external_torque`) added to the plant. In every other
+   ``τ_ext`` (:meth:`set_external_torque`) added to the plant. τ_FRI is the
+   newest command's torque, but never one older than ``reply_deadline_cycles``
+   (then zero: the arm floats on the robot's gravity compensation). In every other
    state the arm is position-held (brakes / the application's position hold):
    the plant is not stepped and q̇ = 0;
 5. sends the monitoring message: measured q, measured torque (the drive
@@ -160,6 +162,7 @@ class EmulatorCounters:
     late_replies: int = 0
     missed_replies: int = 0
     superseded_replies: int = 0
+    stale_torque_dropped: int = 0
     overruns: int = 0
     overlay_aborts: int = 0
     safety_stops: int = 0
@@ -250,6 +253,7 @@ class FriRobotEmulator:
             self._q_cmd_prev_cycle = 0  # sequence counter the previous checked command reflected
             self._sent_q: dict[int, np.ndarray] = {}
             self._tau_cmd = np.zeros(NUMBER_OF_JOINTS)
+            self._tau_cmd_cycle = 0
             self._tau_drive = self._gravity_nm(self.data.qpos)
             self._record_state()
 
@@ -460,6 +464,7 @@ class FriRobotEmulator:
                 return
             if self._state == self._states["COMMANDING_ACTIVE"]:
                 self._tau_cmd = tau
+                self._tau_cmd_cycle = self._cycle_index
         if q is not None:
             self._q_cmd_prev = q_cmd
             self._q_cmd_prev_cycle = reflected
@@ -571,6 +576,10 @@ class FriRobotEmulator:
             self._tau_drive = self._gravity_nm(data.qpos) - external
             self._sim_time_s += self._period_s
             return
+        stale = self._cycle_index - self._tau_cmd_cycle > self.config.reply_deadline_cycles
+        if stale and self._tau_cmd.any():
+            self._tau_cmd = np.zeros(NUMBER_OF_JOINTS)  # never apply a torque older than the reply deadline
+            self.status.counters.stale_torque_dropped += 1
         tau_fri = self._tau_cmd if self._torque_mode else np.zeros(NUMBER_OF_JOINTS)
         for _ in range(self._steps_per_cycle):
             q, qd = data.qpos, data.qvel
