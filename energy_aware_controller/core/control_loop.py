@@ -6,10 +6,16 @@
   is kept; a goal set before a deactivation is dropped (send it again).
 * **Stiffness ramp.** On (re-)activation the spring stiffness ramps linearly from 0 to
   full over ``stiffness_ramp_s``.
-* **Torque shaping**, in this order: sum of eq. (2) → rate limit (each joint's command
-  changes by at most ``torque_rate_limit_nm_per_s · dt`` per tick; the first command
-  after activation is not limited, it is the holding torque since the spring starts at
-  zero) → per-joint saturation to the torque limits.
+* **Torque shaping**, in this order: the task part of eq. (2) (motion, damping,
+  Coriolis, gravity) → rate limit (each joint's task torque changes by at most
+  ``torque_rate_limit_nm_per_s · dt`` per tick; the first command after activation is
+  not limited, it is the holding torque since the spring starts at zero) → plus the
+  constraint fields, never rate-limited (−τ_CC + τ_JLA and their damping) → per-joint
+  saturation to the torque limits. The fields are exempt because a field that stiffens
+  as 1/d³ but reaches the joints at only 1 N m per ms lets a shoved link deeper than
+  the field allows and then throws it back: the safety Monte Carlo showed walls crossed
+  by up to 0.19 m with the rate limit on the whole sum, none without
+  (docs/safety.md).
 * **Time.** Each step carries a time stamp (s). A step whose time does not advance
   (a duplicate or out-of-order state) is refused; a jump backwards by more than
   ``restart_jump_s`` (a restarted simulator) re-activates the loop.
@@ -53,7 +59,7 @@ class ControlLoop:
         self._active = False
         self._activated_at_s = 0.0
         self._last_time_s: float | None = None
-        self._last_torque_nm: np.ndarray | None = None
+        self._last_task_nm: np.ndarray | None = None  # the rate-limited task torque of the last step
         self._resume_within_s: float | None = None  # set while suspended
 
     # -- configuration changes keep the loop's state ----------------------------------------
@@ -130,19 +136,20 @@ class ControlLoop:
                 self._goal = self.controller.ee_pose(q_rad)
             self._active = True
             self._activated_at_s = time_s
-            self._last_torque_nm = None
+            self._last_task_nm = None
             activated = True
         tick = self.controller.compute_checked(q_rad, dq_rad_per_s, self._goal, self.stiffness_scale(time_s))
-        torque = tick.torque_unsaturated_nm
-        rate_limited = np.zeros(torque.shape, dtype=bool)
+        fields = tick.joint_limit_torque_nm + tick.field_damping_torque_nm - tick.wall_torque_nm
+        task = tick.torque_unsaturated_nm - fields
+        rate_limited = np.zeros(task.shape, dtype=bool)
         rate = self.controller.config.torque_rate_limit_nm_per_s
-        if rate > 0.0 and self._last_torque_nm is not None:
+        if rate > 0.0 and self._last_task_nm is not None:
             max_change = rate * (time_s - self._last_time_s)
-            change = torque - self._last_torque_nm
+            change = task - self._last_task_nm
             rate_limited = np.abs(change) > max_change
             if rate_limited.any():
-                torque = self._last_torque_nm + np.clip(change, -max_change, max_change)
-        torque, saturated = saturate_torque_nm(torque, self.controller.torque_limits_nm)
-        self._last_torque_nm = torque
+                task = self._last_task_nm + np.clip(change, -max_change, max_change)
+        torque, saturated = saturate_torque_nm(task + fields, self.controller.torque_limits_nm)
+        self._last_task_nm = task
         self._last_time_s = time_s
         return LoopStep(torque, tick, rate_limited, saturated, activated)

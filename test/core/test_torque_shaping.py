@@ -1,0 +1,55 @@
+"""Torque shaping order: task part → rate limit → + constraint fields (never delayed) → saturation."""
+import numpy as np
+import pytest
+
+from energy_aware_controller.core.control_loop import ControlLoop
+from energy_aware_controller.core.controller import EnergyAwareController
+from energy_aware_controller.core.pose import Pose
+from helpers import IIWA_CONFIG
+
+pytestmark = pytest.mark.core
+
+Q_CLEAR = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])   # every point far from every wall
+Q_IN_C1 = np.array([0.2, 0.6, -0.1, -1.5, 0.2, 0.9, 0.1])   # links 6, 7, flange behind C1
+
+
+def loop(**overrides):
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"stiffness_ramp_s": 0.0, **overrides})
+    return ControlLoop(controller), controller
+
+
+def fields_of(step):
+    tick = step.tick
+    return tick.joint_limit_torque_nm + tick.field_damping_torque_nm - tick.wall_torque_nm
+
+
+def test_task_torque_changes_at_most_rate_times_dt():
+    control, controller = loop()
+    control.step(Q_CLEAR, np.zeros(7), 0.0)
+    ee = controller.ee_pose(Q_CLEAR)
+    control.set_goal(Pose(ee.position_m + [0.0, 0.3, 0.0], ee.rotation))
+    before = control.step(Q_CLEAR, np.zeros(7), 0.001)
+    after = control.step(Q_CLEAR, np.zeros(7), 0.002)
+    assert before.rate_limited_joints.any()
+    assert np.abs(after.torque_nm - before.torque_nm).max() <= 1000.0 * 0.001 + 1e-9
+    assert not before.tick.wall_contacts
+
+
+def test_wall_and_joint_limit_fields_are_never_delayed():
+    control, controller = loop(torque_limits_nm=[1e4] * 7)  # no saturation: see the shaping alone
+    first = control.step(Q_CLEAR, np.zeros(7), 0.0)
+    # the state jumps into C1's field: the field torque arrives in full on this very tick
+    second = control.step(Q_IN_C1, np.zeros(7), 0.001)
+    assert second.tick.wall_contacts and not first.tick.wall_contacts
+    fields = fields_of(second)
+    assert np.abs(fields).max() > 10.0
+    task_change = (second.torque_nm - fields) - (first.torque_nm - fields_of(first))
+    assert np.abs(task_change).max() <= 1000.0 * 0.001 + 1e-9   # the task part is rate-limited
+    np.testing.assert_allclose(second.torque_nm, first.torque_nm - fields_of(first) + task_change + fields)
+
+
+def test_saturation_comes_last():
+    control, controller = loop()
+    control.step(Q_CLEAR, np.zeros(7), 0.0)
+    step = control.step(Q_IN_C1, np.zeros(7), 0.001)
+    assert np.all(np.abs(step.torque_nm) <= controller.torque_limits_nm + 1e-12)
