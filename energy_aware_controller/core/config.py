@@ -87,8 +87,9 @@ _STATIC = [
     ParameterSpec("torque_limits_nm", "double[]", [], "per-joint |τ| limits; empty = the URDF effort limits",
                   "N m"),
     ParameterSpec("torque_rate_limit_nm_per_s", "double", 1000.0,
-                  "largest change of a joint torque command per second (1 N m per ms); 0 = off "
-                  "(order: sum, rate limit, per-joint saturation)", "N m/s", 0.0, 1e7),
+                  "largest change per second of a joint's task torque (motion, damping, Coriolis, gravity; "
+                  "1 N m per ms); the wall and joint-limit fields are added after it, never delayed; "
+                  "then per-joint saturation; 0 = off", "N m/s", 0.0, 1e7),
     ParameterSpec("stiffness_ramp_s", "double", 0.5,
                   "on (re-)activation the spring stiffness ramps from 0 to full over this time", "s", 0.0, 60.0),
     ParameterSpec("joint_limits.enabled", "bool", True, "joint limit avoidance (eq. 23) on/off"),

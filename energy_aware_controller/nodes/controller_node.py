@@ -15,7 +15,8 @@ messages → plain arrays → :class:`~energy_aware_controller.core.control_loop
   goal is accepted: the energy budget makes the jump safe. Until the first goal, and
   after every re-activation, the controller holds the flange pose it found.
 * publishes ``effort_commands`` (std_msgs/Float64MultiArray): one torque (N m) per joint
-  in ``joint_names`` order; shaped sum → rate limit → saturation (core/control_loop.py).
+  in ``joint_names`` order; shaped: task torques → rate limit → + constraint fields
+  (never delayed) → saturation (core/control_loop.py).
 * publishes ``~/energy`` (Float64MultiArray, every tick, DESIGN §2.1 layout; the labels
   are in ``layout.dim[0].label``), ``~/current_pose`` (PoseStamped of ``ee_frame`` in
   ``base_frame``), ``~/constraints`` (Float64MultiArray: ``distance:<point>`` and
