@@ -70,7 +70,7 @@ OSCILLATION_DEADBAND_M_PER_S = 0.005   # wall-normal speeds below this are not a
 HIGH_FREQUENCY_HZ = 5.0
 DEFAULT_SEED = 20200
 DEFAULT_OUTPUT = Path("results") / "safety"
-SHAPINGS = ("core", "fields_exempt")
+SHAPINGS = ("core", "whole_sum")
 
 
 # ---------------------------------------------------------------------------------- the cases
@@ -168,9 +168,9 @@ class RunSettings:
     torque_rate_limit_nm_per_s: float | None = None   # None = the config's
     plant: PlantOptions = field(default_factory=PlantOptions)
     shaping: str = "core"
-    """``core``: the ControlLoop's shaping (sum → rate limit → saturation). ``fields_exempt``:
-    an alternative evaluated here, not in the core — the wall and joint-limit fields bypass
-    the rate limit (rate-limit the rest of the sum, add −τ_CC + τ_JLA, then saturate)."""
+    """``core``: the ControlLoop's shaping (task torques → rate limit, + constraint fields →
+    saturation). ``whole_sum``: the shaping the core had before the Monte Carlo's finding,
+    reproduced here for comparison — the rate limit on the whole sum, fields included."""
 
     def __post_init__(self) -> None:
         if self.shaping not in SHAPINGS:
@@ -192,8 +192,8 @@ class CaseRunner:
             overrides["torque_rate_limit_nm_per_s"] = settings.torque_rate_limit_nm_per_s
         self.controller = EnergyAwareController.from_yaml(settings.resolved_config(), overrides=overrides)
         self.rate_limit_nm_per_s = self.controller.config.torque_rate_limit_nm_per_s
-        if settings.shaping == "fields_exempt":
-            # the loop's own rate limit off; run() applies it to the sum without the fields
+        if settings.shaping == "whole_sum":
+            # the loop's own rate limit off; run() applies it to the whole sum
             self.controller = EnergyAwareController(
                 replace(self.controller.config, torque_rate_limit_nm_per_s=0.0), self.controller.robot)
         self.sim = Simulation.from_urdf(iiwa7_urdf_path(), settings.plant,
@@ -249,8 +249,8 @@ class CaseRunner:
         wall_active = np.zeros(n_steps, dtype=bool)
         error = None
         goal_sent = False
-        exempt = settings.shaping == "fields_exempt" and self.rate_limit_nm_per_s > 0.0
-        last_base = None
+        whole_sum = settings.shaping == "whole_sum" and self.rate_limit_nm_per_s > 0.0
+        last_command = None
         k = 0
         try:
             for k in range(n_steps):
@@ -265,16 +265,15 @@ class CaseRunner:
                 kinetic[k] = tick.t_kinetic_j
                 torque = step.torque_nm
                 rate_limited[k] = step.rate_limited_joints.any()
-                if exempt:
-                    fields = tick.joint_limit_torque_nm - tick.wall_torque_nm
-                    base = tick.torque_unsaturated_nm - fields
-                    if last_base is not None and not step.activated:
+                if whole_sum:
+                    command = tick.torque_unsaturated_nm
+                    if last_command is not None and not step.activated:
                         max_change = self.rate_limit_nm_per_s * dt
-                        change = base - last_base
+                        change = command - last_command
                         rate_limited[k] = bool(np.any(np.abs(change) > max_change))
-                        base = last_base + np.clip(change, -max_change, max_change)
-                    last_base = base
-                    torque, _ = saturate_torque_nm(base + fields, self.controller.torque_limits_nm)
+                        command = last_command + np.clip(change, -max_change, max_change)
+                    torque, _ = saturate_torque_nm(command, self.controller.torque_limits_nm)
+                    last_command = torque
                 torques[k] = torque
                 if not np.all(np.isfinite(torque)):
                     raise InputError(f"non-finite torque command {torque.tolist()} at t = {time_s:.3f} s")
@@ -575,7 +574,7 @@ def _print_summary(label: str, summary: dict) -> None:
 
 VARIANTS = {
     "rate_limit_off": {"torque_rate_limit_nm_per_s": 0.0},
-    "fields_exempt": {"shaping": "fields_exempt"},
+    "whole_sum": {"shaping": "whole_sum"},
 }
 """What ``--compare-rate-limit`` runs besides the configured shaping."""
 
@@ -611,9 +610,9 @@ def main(argv=None) -> int:
     parser.add_argument("--rate-limit", type=float, default=None,
                         help="torque_rate_limit_nm_per_s override (0 = off; default: the config's)")
     parser.add_argument("--shaping", choices=SHAPINGS, default="core",
-                        help="core = the ControlLoop's; fields_exempt = walls and joint limits bypass the rate limit")
+                        help="core = the ControlLoop's; whole_sum = the rate limit on the whole sum (the old shaping)")
     parser.add_argument("--compare-rate-limit", action="store_true",
-                        help="run every case again with the rate limit off and with the fields exempt from it")
+                        help="run every case again with the rate limit off and with it on the whole sum")
     parser.add_argument("--seeds", type=int, nargs="+", default=None, metavar="SEED",
                         help="run exactly these seeds (e.g. the penetrating cases of a report)")
     parser.add_argument("--replay", type=int, default=None, metavar="SEED", help="run only this seed's case")
