@@ -18,9 +18,7 @@ SECONDS = 3.5
 PENETRATION_TOLERANCE_M = 0.001
 ENERGY_TOLERANCE = 0.01   # stored energy ≤ E_max (+1 %) outside the shoves, once T is back at E_max
 SETTINGS = RunSettings(seconds=SECONDS)
-# the same cases with the wall and joint-limit fields exempt from the rate limit (an
-# alternative shaping the Monte Carlo evaluates, docs/safety.md)
-FIELDS_EXEMPT = replace(SETTINGS, shaping="fields_exempt")
+RATE_LIMIT_OFF = replace(SETTINGS, torque_rate_limit_nm_per_s=0.0)
 
 
 @pytest.fixture(scope="module")
@@ -78,13 +76,16 @@ def test_no_constrained_point_gets_through_a_wall(summary):
     assert_no_penetration(summary)
 
 
-def test_no_point_gets_through_a_wall_with_the_fields_exempt_from_the_rate_limit():
-    results = run_cases(SEEDS, FIELDS_EXEMPT, jobs=1)
-    summary = aggregate(results, e_max_j=2.0)
-    assert_no_penetration(summary)
-    assert summary["failed_cases"] == [] and summary["all_torques_finite"]
-    assert max(summary["max_torque_over_limit_per_joint"]) <= 1.0 + 1e-9
-    assert summary["max_stored_energy_after_recovery_j"]["value"] <= 2.0 * (1.0 + ENERGY_TOLERANCE)
+def test_rate_limit_off_is_as_safe(summary):
+    """The rate limit must not cost safety: the same cases without it hold the walls too, and
+    the closest approach with it is not worse by more than 1 mm."""
+    off_summary = aggregate(run_cases(SEEDS, RATE_LIMIT_OFF, jobs=1), e_max_j=2.0)
+    assert_no_penetration(off_summary)
+    assert off_summary["failed_cases"] == [] and off_summary["all_torques_finite"]
+    for wall, off in off_summary["min_clearance_m"].items():
+        on = summary["min_clearance_m"][wall]
+        if off is not None and on is not None:
+            assert on["value"] >= off["value"] - 0.001, (wall, on, off)
 
 
 def test_stored_energy_stays_within_e_max_outside_the_shoves(summary):
