@@ -138,7 +138,9 @@ class ControlLoop:
             self._activated_at_s = time_s
             self._last_task_nm = None
             activated = True
-        tick = self.controller.compute_checked(q_rad, dq_rad_per_s, self._goal, self.stiffness_scale(time_s))
+        period_s = None if activated or self._last_time_s is None else time_s - self._last_time_s
+        tick = self.controller.compute_checked(q_rad, dq_rad_per_s, self._goal, self.stiffness_scale(time_s),
+                                               period_s)
         fields = tick.joint_limit_torque_nm + tick.field_damping_torque_nm - tick.wall_torque_nm
         task = tick.torque_unsaturated_nm - fields
         rate_limited = np.zeros(task.shape, dtype=bool)

@@ -28,7 +28,7 @@ import pinocchio as pin
 from ..description import resolve_urdf
 from .config import ControllerConfig, controller_config_from_parameters, load_controller_config, \
     square_from_values
-from .damping_injection import damping_scaling_factor_from_powers
+from .damping_injection import damping_scaling_factor_from_powers, stable_damping_scale
 from .energy_scaling import energy_scaling_factor
 from .errors import ConfigError, InputError
 from .field_damping import joint_limit_damping_torque_nm, wall_damping_torque_nm
@@ -83,6 +83,7 @@ class ControllerTick:
     p_motion_w: float
     p_max_w: float
     beta: float
+    beta_capped: bool                     # β held below eq. (15)'s value for digital stability
     min_wall_distance_m: float
     max_jla_torque_nm: float
     ee_pose: Pose
@@ -145,6 +146,7 @@ class EnergyAwareController:
         if float(np.linalg.eigvalsh(damping).min()) <= 0.0:
             raise ConfigError(f"damping_nms_per_rad must be positive definite, got {damping.tolist()}")
         self.damping_nms_per_rad = damping
+        self._damping_diagonal = np.maximum(np.diag(damping), 1e-12)
         if config.torque_limits_nm:
             limits = np.asarray(config.torque_limits_nm, dtype=float)
             if limits.shape != (n,) or np.any(limits <= 0.0):
@@ -224,9 +226,11 @@ class EnergyAwareController:
             raise InputError(f"stiffness_scale must be in [0, 1], got {stiffness_scale!r}")
         return self.compute_checked(q, dq, goal, stiffness_scale)
 
-    def compute_checked(self, q: np.ndarray, dq: np.ndarray, goal: Pose, stiffness_scale: float) -> ControllerTick:
+    def compute_checked(self, q: np.ndarray, dq: np.ndarray, goal: Pose, stiffness_scale: float,
+                        control_period_s: float | None = None) -> ControllerTick:
         """:meth:`compute` for inputs already validated (float arrays of n finite values,
-        scale in [0, 1]): the control loop's hot path."""
+        scale in [0, 1]): the control loop's hot path. With ``control_period_s`` the
+        damping scale β is capped for digital stability (:mod:`.damping_injection`)."""
         state = RobotState(self.robot.model, self._data, q, dq)
         ee_rotation, ee_position = self._ee_in_base(state)
 
@@ -249,6 +253,11 @@ class EnergyAwareController:
         damping_power = float(damping_dq @ dq)
         p_motion = spring_power - damping_power
         beta = damping_scaling_factor_from_powers(spring_power, damping_power, p_max)
+        beta_capped = False
+        if beta > 1.0 and control_period_s is not None and control_period_s > 0.0:
+            stable = max(1.0, stable_damping_scale(state.mass_diagonal, self._damping_diagonal, control_period_s))
+            if beta > stable:
+                beta, beta_capped = stable, True
         damping = beta * damping_dq
 
         # virtual walls, eqs. (16)-(22): every constrained point, every enabled wall
@@ -287,7 +296,7 @@ class EnergyAwareController:
             motion_torque_nm=motion, damping_torque_nm=damping, wall_torque_nm=wall_torque,
             joint_limit_torque_nm=jla, field_damping_torque_nm=field_damping, coriolis_torque_nm=coriolis, gravity_torque_nm=gravity,
             e_total_j=t_kinetic + u_spring, t_kinetic_j=t_kinetic, u_spring_j=u_spring, e_max_j=e_max,
-            lam=lam, p_motion_w=p_motion, p_max_w=p_max, beta=beta,
+            lam=lam, p_motion_w=p_motion, p_max_w=p_max, beta=beta, beta_capped=beta_capped,
             min_wall_distance_m=min_distance, max_jla_torque_nm=max_jla,
             ee_pose=Pose.trusted(ee_position, ee_rotation), wall_contacts=contacts,
             stiffness_scale=stiffness_scale, point_distances_m=point_distances,

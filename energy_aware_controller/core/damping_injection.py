@@ -4,6 +4,13 @@
 damping B. If ``P > P_max`` the damping is scaled by
 ``β = (τ_Motionᵀ q̇ − P_max) / (q̇ᵀ B q̇)`` (≥ 1 there), else β = 1, and
 ``τ_Damping = β B q̇`` — so the resulting power equals P_max.
+
+Digital stability (an addition to the paper): a controller sampling every Δt that
+applies a viscous torque ``β B_ii q̇_i`` to a joint of inertia ``M_ii`` rings, and
+beyond ``β B_ii Δt / M_ii = 2`` diverges (explicit damping). The light wrist joints
+hit this first when β is large (tens, right after the spring regains stiffness). When
+the loop's period is known, β is capped at ``min_i M_ii / (B_ii Δt)`` (half the
+bound); the power may then exceed P_max for those ticks, which is reported.
 """
 from __future__ import annotations
 
@@ -25,6 +32,11 @@ def damping_scaling_factor(motion_torque_nm: np.ndarray, damping_nms_per_rad: np
     return damping_scaling_factor_from_powers(float(motion_torque_nm @ dq_rad_per_s),
                                               float(dq_rad_per_s @ damping_nms_per_rad @ dq_rad_per_s),
                                               max_power_w)
+
+
+def stable_damping_scale(mass_diagonal: np.ndarray, damping_diagonal: np.ndarray, period_s: float) -> float:
+    """The largest β with ``β B_ii Δt ≤ M_ii`` on every joint (see the module docstring)."""
+    return float(np.min(mass_diagonal / (damping_diagonal * period_s)))
 
 
 def damping_scaling_factor_from_powers(spring_power_w: float, damping_power_w: float,

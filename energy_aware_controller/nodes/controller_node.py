@@ -284,7 +284,8 @@ class ControllerNode(Node):
             if tick.lam < 1.0:
                 warnings.append(f"energy limit active (lambda {tick.lam:.3f})")
             if tick.beta > 1.0:
-                warnings.append(f"power limit active (beta {tick.beta:.2f})")
+                warnings.append(f"power limit active (beta {tick.beta:.2f}"
+                                + (", capped for digital stability)" if tick.beta_capped else ")"))
             if tick.wall_contacts:
                 warnings.append("wall field active on " + ", ".join(sorted({c.point for c in tick.wall_contacts})))
             if tick.max_jla_torque_nm > 0.0:

@@ -112,3 +112,25 @@ def test_beta_finite_at_rest_and_full_matrix_damping():
     torque = np.array([30.0, 2.0])
     beta = damping_scaling_factor(torque, b, dq, 0.5)
     assert (torque - beta * b @ dq) @ dq == pytest.approx(0.5)
+
+
+def test_beta_capped_for_digital_stability_when_the_period_is_known(controller):
+    """β B_ii Δt ≤ M_ii with a 1 ms loop; uncapped (the paper's value) without a period."""
+    rng = np.random.default_rng(9)
+    lower, upper = controller.robot.limits.lower_rad, controller.robot.limits.upper_rad
+    capped = 0
+    model = controller.robot.model
+    for _ in range(200):
+        q = random_configuration(rng, lower, upper)
+        goal = random_goal(rng, controller, q)
+        pull = controller.compute(q, np.zeros(7), goal).motion_torque_nm
+        dq = rng.uniform(0.0, 0.5) * pull / max(np.linalg.norm(pull), 1e-9)
+        free = controller.compute_checked(q, dq, goal, 1.0)
+        limited = controller.compute_checked(q, dq, goal, 1.0, control_period_s=0.001)
+        mass_diagonal = np.diag(pin.crba(model, model.createData(), q))
+        bound = max(1.0, float(np.min(mass_diagonal / (5.0 * 0.001))))
+        assert limited.beta <= bound * (1 + 1e-12)
+        assert limited.beta == pytest.approx(min(free.beta, bound))
+        assert limited.beta_capped == (free.beta > bound)
+        capped += limited.beta_capped
+    assert capped > 0
