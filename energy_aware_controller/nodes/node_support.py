@@ -84,6 +84,15 @@ def run_node(node_class, name: str, args=None) -> int:
     from ..core.errors import ConfigError
 
     rclpy.init(args=args)
+    # SIGINT / SIGTERM end the spin between callbacks (a KeyboardInterrupt raised inside a
+    # callback would be logged by the executor as a FATAL callback failure)
+    import signal
+
+    def request_shutdown(signum, frame):
+        rclpy.try_shutdown()
+
+    signal.signal(signal.SIGINT, request_shutdown)
+    signal.signal(signal.SIGTERM, request_shutdown)
     node = None
     try:
         node = node_class()
