@@ -36,16 +36,15 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from .node_support import run_node
 from ..core.errors import ConfigError, InputError
 from ..core.robot_model import RobotModel
 from ..description import resolve_urdf
@@ -304,29 +303,12 @@ class FriBridgeNode(Node):
         super().destroy_node()
 
 
-def main(args=None) -> None:
+def main(args=None) -> int:
     # The socket thread must get the interpreter within microseconds of a datagram,
     # not after the default 5 ms switch interval of whatever the executor runs.
     sys.setswitchinterval(1e-4)
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = FriBridgeNode()
-        from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)  # never without a timeout (see the brief)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        print(f"fri_bridge: configuration error: {exc}", file=sys.stderr)
-        raise SystemExit(2)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(FriBridgeNode, "fri_bridge", args)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from .node_support import run_node
 from ..core.errors import ConfigError, InputError
 from ..fri.robot_emulator import DEFAULT_INITIAL_POSITION_RAD, EmulatorConfig, FriRobotEmulator
 from ..fri.schema import SUPPORTED_VERSIONS
@@ -165,27 +164,11 @@ class FriRobotNode(Node):
         super().destroy_node()
 
 
-def main(args=None) -> None:
-    sys.setswitchinterval(1e-4)  # the emulator thread keeps the send period; see fri_bridge
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = FriRobotNode()
-        from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        print(f"fri_robot: configuration error: {exc}", file=sys.stderr)
-        raise SystemExit(2)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    # the emulator thread keeps the send period; see fri_bridge
+    sys.setswitchinterval(1e-4)
+    return run_node(FriRobotNode, "fri_robot", args)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
