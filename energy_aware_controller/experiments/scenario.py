@@ -1,7 +1,7 @@
 """The paper's experiments as data: what runs, for how long, and who pushes where.
 
-One YAML file per experiment in ``config/experiments/`` (format in
-``docs/experiments.md``). This module reads and validates them into frozen value
+One YAML file per experiment in ``config/experiments/`` (each file comments its
+fields and numbers). This module reads and validates them into frozen value
 types and evaluates the "human" pushes over time; it knows nothing of ROS.
 
 A push is a trapezoid in time: zero before ``start_s``, rising linearly over
