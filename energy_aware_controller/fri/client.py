@@ -111,6 +111,9 @@ class RobotSample:
     replied: bool
 
 
+REORDER_WINDOW = 100  # a sequence counter at most this far behind the last one counts as reordered
+
+
 @dataclass
 class FriClientCounters:
     received: int = 0
@@ -119,6 +122,7 @@ class FriClientCounters:
     foreign_datagrams: int = 0
     duplicates: int = 0
     stale_skipped: int = 0
+    reordered: int = 0
     send_errors: int = 0
     internal_errors: int = 0
     command_timeouts: int = 0
@@ -378,6 +382,13 @@ class FriClient:
         robot_counter = monitoring.header.sequenceCounter
         if robot_counter == self._last_robot_counter:
             counters.duplicates += 1
+            return None
+        if self._last_robot_counter is not None \
+                and 0 < (self._last_robot_counter - robot_counter) % 2**32 <= REORDER_WINDOW:
+            # an older message overtaken by a newer one (reordered on the network): its
+            # positions are stale, so it is not answered (a jump back further than the
+            # window is a robot that restarted its counter, and is followed)
+            counters.reordered += 1
             return None
         self._last_robot_counter = robot_counter
         events = self._events = []
