@@ -257,7 +257,10 @@ class EnergyAwareController:
         if beta > 1.0 and control_period_s is not None and control_period_s > 0.0:
             stable = max(1.0, stable_damping_scale(state.mass_diagonal, self._damping_diagonal, control_period_s))
             if beta > stable:
+                # damping cannot rise further stably: scale the motion torque down instead,
+                # so that the power still equals P_max (τ_Mᵀq̇ s − β q̇ᵀBq̇ = P_max)
                 beta, beta_capped = stable, True
+                motion = motion * min(1.0, max(0.0, (p_max + beta * damping_power) / spring_power))
         damping = beta * damping_dq
 
         # virtual walls, eqs. (16)-(22): every constrained point, every enabled wall

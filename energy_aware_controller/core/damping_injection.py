@@ -10,7 +10,8 @@ applies a viscous torque ``β B_ii q̇_i`` to a joint of inertia ``M_ii`` rings,
 beyond ``β B_ii Δt / M_ii = 2`` diverges (explicit damping). The light wrist joints
 hit this first when β is large (tens, right after the spring regains stiffness). When
 the loop's period is known, β is capped at ``min_i M_ii / (B_ii Δt)`` (half the
-bound); the power may then exceed P_max for those ticks, which is reported.
+bound) and the motion torque is scaled down instead, by the factor that keeps the
+power at P_max (``s τ_Mᵀq̇ − β q̇ᵀBq̇ = P_max``); such ticks are reported.
 """
 from __future__ import annotations
 

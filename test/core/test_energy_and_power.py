@@ -132,5 +132,8 @@ def test_beta_capped_for_digital_stability_when_the_period_is_known(controller):
         assert limited.beta <= bound * (1 + 1e-12)
         assert limited.beta == pytest.approx(min(free.beta, bound))
         assert limited.beta_capped == (free.beta > bound)
+        if limited.beta_capped:  # the motion torque gives way instead: the power is still P_max
+            power = float((limited.motion_torque_nm - limited.damping_torque_nm) @ dq)
+            assert power == pytest.approx(limited.p_max_w, rel=1e-9)
         capped += limited.beta_capped
     assert capped > 0
