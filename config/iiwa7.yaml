@@ -19,6 +19,9 @@
     compensate_coriolis: true
     torque_rate_limit_nm_per_s: 1000.0
     stiffness_ramp_s: 0.5
+    velocity_limits:                  # extension: damping beyond 80 % of the data-sheet velocities
+      fraction: 0.8
+      gain_nms_per_rad: 30.0
     joint_limits:
       enabled: true
       activation_distance_rad: [0.2]  # q_J

@@ -101,6 +101,13 @@ _STATIC = [
     ParameterSpec("joint_limits.damping_ratio", "double", 0.7,
                   "ζ of the damping added inside the joint-limit zones (an extension to the paper, "
                   "core/field_damping.py); 0 = the paper's undamped field", "", 0.0, 10.0),
+    ParameterSpec("velocity_limits.fraction", "double", 0.8,
+                  "soft joint velocity limit as a fraction of the URDF (data-sheet) velocity limits; "
+                  "faster joints are damped (an extension to the paper, core/field_damping.py); 0 = off",
+                  "", 0.0, 1.0),
+    ParameterSpec("velocity_limits.gain_nms_per_rad", "double", 30.0,
+                  "damping beyond the soft velocity limit (capped at M_ii / loop period for stability)",
+                  "N m s/rad", 0.0, 1e4),
     ParameterSpec("joint_limits.saturation_distance_rad", "double", 0.02,
                   "closer to (or past) a limit the torque stays at its value at this distance", "rad",
                   1e-6, 1.0),
@@ -188,6 +195,8 @@ class ControllerConfig:
     torque_limits_nm: tuple[float, ...]
     torque_rate_limit_nm_per_s: float
     stiffness_ramp_s: float
+    velocity_limit_fraction: float
+    velocity_limit_gain_nms_per_rad: float
     joint_limits: JointLimitSettings
     points: tuple[ConstrainedPoint, ...]
     walls: tuple[VirtualWall, ...]
@@ -347,6 +356,8 @@ def controller_config_from_parameters(values: Mapping[str, Any]) -> ControllerCo
         torque_limits_nm=tuple(p["torque_limits_nm"]),
         torque_rate_limit_nm_per_s=p["torque_rate_limit_nm_per_s"],
         stiffness_ramp_s=p["stiffness_ramp_s"],
+        velocity_limit_fraction=p["velocity_limits.fraction"],
+        velocity_limit_gain_nms_per_rad=p["velocity_limits.gain_nms_per_rad"],
         joint_limits=JointLimitSettings(
             enabled=p["joint_limits.enabled"],
             lower_rad=tuple(p["joint_limits.lower_rad"]),

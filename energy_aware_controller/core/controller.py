@@ -31,7 +31,8 @@ from .config import ControllerConfig, controller_config_from_parameters, load_co
 from .damping_injection import damping_scaling_factor_from_powers, stable_damping_scale
 from .energy_scaling import energy_scaling_factor
 from .errors import ConfigError, InputError
-from .field_damping import joint_limit_damping_torque_nm, wall_damping_torque_nm
+from .field_damping import joint_limit_damping_torque_nm, velocity_limit_damping_torque_nm, \
+    wall_damping_torque_nm
 from .joint_limit_field import JointLimitField
 from .pose import Pose
 from .robot_model import RobotModel
@@ -71,8 +72,9 @@ class ControllerTick:
     damping_torque_nm: np.ndarray         # τ_Damping = β B q̇
     wall_torque_nm: np.ndarray            # τ_CC (enters eq. 2 with a minus)
     joint_limit_torque_nm: np.ndarray     # τ_JLA
-    field_damping_torque_nm: np.ndarray   # damping inside the wall and joint-limit zones (added;
-    #                                       an extension to the paper, core/field_damping.py)
+    field_damping_torque_nm: np.ndarray   # damping inside the wall and joint-limit zones and beyond
+    #                                       the soft velocity limits (added; an extension to the
+    #                                       paper, core/field_damping.py)
     coriolis_torque_nm: np.ndarray        # C(q, q̇) q̇ (zero when not compensated)
     gravity_torque_nm: np.ndarray         # g(q) (zero when not compensated)
     e_total_j: float                      # T + U before scaling
@@ -156,6 +158,13 @@ class EnergyAwareController:
             if np.any(limits <= 0.0):
                 raise ConfigError(f"the URDF gives non-positive effort limits {limits.tolist()}: set torque_limits_nm")
         self.torque_limits_nm = limits
+        velocity = robot.limits.velocity_rad_per_s
+        if config.velocity_limit_fraction > 0.0 and config.velocity_limit_gain_nms_per_rad > 0.0 \
+                and np.all(velocity > 0.0) and np.all(np.isfinite(velocity)):
+            self._soft_velocity_limit = config.velocity_limit_fraction * velocity
+            self._velocity_gain = np.full(n, config.velocity_limit_gain_nms_per_rad)
+        else:
+            self._soft_velocity_limit = None  # off, or the URDF gives no velocity limits
         jl = config.joint_limits
         lower = self._joint_vector(jl.lower_rad, robot.limits.lower_rad, "joint_limits.lower_rad")
         upper = self._joint_vector(jl.upper_rad, robot.limits.upper_rad, "joint_limits.upper_rad")
@@ -285,6 +294,13 @@ class EnergyAwareController:
             total -= wall_torque
         else:
             wall_torque = self._zeros
+        if self._soft_velocity_limit is not None:
+            gain = self._velocity_gain
+            if control_period_s is not None and control_period_s > 0.0:
+                gain = np.minimum(gain, state.mass_diagonal / control_period_s)
+            velocity_damping = velocity_limit_damping_torque_nm(dq, self._soft_velocity_limit, gain)
+            if velocity_damping is not None:
+                field_damping = velocity_damping if field_damping is None else field_damping + velocity_damping
         if field_damping is not None:
             total += field_damping
         else:

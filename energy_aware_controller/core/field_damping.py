@@ -11,7 +11,12 @@ Here each active field gets the damping of a mass–spring system with ratio ζ:
   with ``k = |dF/dd|`` of the push, ``m = 1/(nᵀ J_v M⁻¹ J_vᵀ n)`` the arm's effective
   mass at the point along n, ``v = J_v q̇``; ``τ = J_vᵀ F``.
 
-Both only dissipate (``τᵀ q̇ ≤ 0``), so they never add energy.
+* a joint faster than its soft velocity limit ``v_soft = f · v_max`` (the URDF's
+  data-sheet velocity): ``τ_i = −d_i (q̇_i − clip(q̇_i, ±v_soft))`` — the energy budget
+  alone lets a light joint (A3, the wrist) spin past what the robot's own safety
+  accepts; ``d_i`` is capped at ``M_ii / Δt`` when the loop period is known.
+
+All only dissipate (``τᵀ q̇ ≤ 0``), so they never add energy.
 """
 from __future__ import annotations
 
@@ -34,3 +39,12 @@ def wall_damping_torque_nm(jacobian_linear_world: np.ndarray, normal_world: np.n
         return np.zeros(dq_rad_per_s.shape[0])
     damping = 2.0 * damping_ratio * np.sqrt(stiffness_n_per_m / mobility)
     return -damping * float(row @ dq_rad_per_s) * row
+
+
+def velocity_limit_damping_torque_nm(dq_rad_per_s: np.ndarray, soft_limit_rad_per_s: np.ndarray,
+                                     gain_nms_per_rad: np.ndarray) -> np.ndarray | None:
+    """τ of the soft velocity limit (None when every joint is below its soft limit)."""
+    excess = dq_rad_per_s - np.clip(dq_rad_per_s, -soft_limit_rad_per_s, soft_limit_rad_per_s)
+    if not excess.any():
+        return None
+    return -gain_nms_per_rad * excess

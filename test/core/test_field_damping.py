@@ -88,3 +88,24 @@ def test_wall_damping_resists_the_normal_velocity_only():
     along = damped.compute(q, dq_along, damped.ee_pose(q))
     towards = damped.compute(q, dq_towards, damped.ee_pose(q))
     assert np.linalg.norm(towards.field_damping_torque_nm) > 10 * np.linalg.norm(along.field_damping_torque_nm)
+
+
+def test_soft_velocity_limit_damps_only_the_excess():
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG)
+    q = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])  # clear of every field
+    soft = 0.8 * controller.robot.limits.velocity_rad_per_s
+    dq = np.zeros(7)
+    dq[2] = soft[2] * 0.99
+    assert not controller.compute(q, dq, controller.ee_pose(q)).field_damping_torque_nm.any()
+    dq[2] = soft[2] + 1.0
+    tick = controller.compute(q, dq, controller.ee_pose(q))
+    expected = np.zeros(7)
+    expected[2] = -30.0 * 1.0
+    np.testing.assert_allclose(tick.field_damping_torque_nm, expected, atol=1e-12)
+    # with a 1 ms loop the gain is capped at M_ii / dt for digital stability
+    model = controller.robot.model
+    m33 = pin.crba(model, model.createData(), q)[2, 2]
+    capped = controller.compute_checked(q, dq, controller.ee_pose(q), 1.0, control_period_s=0.001)
+    assert capped.field_damping_torque_nm[2] == pytest.approx(-min(30.0, m33 / 0.001) * 1.0)
+    off = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"velocity_limits.fraction": 0.0})
+    assert not off.compute(q, dq, off.ee_pose(q)).field_damping_torque_nm.any()
