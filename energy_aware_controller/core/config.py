@@ -20,9 +20,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
 from .errors import ConfigError
+from .yaml_file import read_yaml_mapping
 from .spatial_spring import SpatialStiffness
 from .virtual_walls import ConstrainedPoint, VirtualWall
 
@@ -392,14 +392,7 @@ def read_parameter_file(path: str | Path, node_name: str = "controller") -> dict
     of increasing precedence), each holding ``ros__parameters``.
     """
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"cannot read configuration file {str(path)!r}: {exc}") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"configuration file {str(path)!r} is not valid YAML: {exc}") from exc
-    if not isinstance(document, Mapping):
-        raise ConfigError(f"configuration file {str(path)!r} must be a mapping of node names")
+    document = read_yaml_mapping(path, "configuration")
     flat: dict = {}
     found = False
     for key in ("/**", f"/**/{node_name}", node_name, f"/{node_name}"):

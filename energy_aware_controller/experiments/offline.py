@@ -15,7 +15,7 @@ from ..core.control_loop import ControlLoop
 from ..core.pose import Pose
 from ..description import config_path, iiwa7_urdf_path
 from ..sim.simulation import Simulation
-from ..trajectory.pose_trajectory import PoseTrajectory, load_trajectory, named_trajectory_path
+from ..trajectory.pose_trajectory import PoseTrajectory, named_trajectory_path
 from .run_data import XYZ, RunData, TimeSeries
 from .scenario import Experiment, scaled_trajectory_document
 

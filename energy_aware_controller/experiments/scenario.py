@@ -20,9 +20,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
 from ..core.errors import ConfigError
+from ..core.yaml_file import read_yaml_mapping
 from ..description import config_path
 
 JOINT_COUNT = 7
@@ -209,14 +209,7 @@ def load_experiment(path: str | Path) -> Experiment:
     """
     path = Path(path)
     source = str(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"cannot read experiment file {source!r}: {exc}") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"experiment file {source!r} is not valid YAML: {exc}") from exc
-    if not isinstance(document, Mapping):
-        raise ConfigError(f"experiment file {source!r} must be a mapping")
+    document = read_yaml_mapping(path, "experiment")
     known = {"number", "title", "duration_s", "initial_positions_rad", "trajectory", "controller_overrides",
              "wrench_pushes", "joint_pushes", "criteria", "quick_time_scale", "description"}
     unknown = sorted(set(document) - known)
@@ -278,7 +271,7 @@ def packaged_experiments() -> list[Experiment]:
 def scaled_trajectory_document(trajectory_file: str | Path, factor: float, delay_s: float = 0.0) -> dict:
     """A trajectory YAML document with every waypoint time multiplied by ``factor`` and
     shifted by ``delay_s`` (the first pose holds before its time)."""
-    document = yaml.safe_load(Path(trajectory_file).read_text())
+    document = read_yaml_mapping(trajectory_file, "trajectory")
     waypoints = []
     for waypoint in document["waypoints"]:
         waypoint = dict(waypoint)

@@ -44,7 +44,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from .node_support import run_node
+from .node_support import Throttle, declare_read_only_parameters, run_node
 from ..core.errors import ConfigError, InputError
 from ..core.robot_model import RobotModel
 from ..description import resolve_urdf
@@ -53,7 +53,6 @@ from ..fri.commands import POSITION_SOURCES
 from ..fri.gravity import gravity_configuration_error, gravity_function
 from ..fri.schema import SUPPORTED_VERSIONS
 from ..fri.wire import NUMBER_OF_JOINTS
-from .fri_parameters import Throttle, declare_all
 
 IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -95,7 +94,7 @@ class FriBridgeNode(Node):
 
     def __init__(self):
         super().__init__("fri_bridge")
-        values = declare_all(self, PARAMETERS)
+        values = declare_read_only_parameters(self, PARAMETERS)
         self._log = self.get_logger()
         self._throttle = Throttle()
         self._values = values

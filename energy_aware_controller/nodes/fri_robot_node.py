@@ -27,11 +27,10 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .node_support import run_node
+from .node_support import Throttle, declare_read_only_parameters, run_node
 from ..core.errors import ConfigError, InputError
 from ..fri.robot_emulator import DEFAULT_INITIAL_POSITION_RAD, EmulatorConfig, FriRobotEmulator
 from ..fri.schema import SUPPORTED_VERSIONS
-from .fri_parameters import Throttle, declare_all
 
 PARAMETERS = {
     "fri_version": ("1.15", f"FRI wire schema spoken, one of {list(SUPPORTED_VERSIONS)}", None),
@@ -68,7 +67,7 @@ PARAMETERS = {
 class FriRobotNode(Node):
     def __init__(self):
         super().__init__("fri_robot")
-        values = declare_all(self, PARAMETERS)
+        values = declare_read_only_parameters(self, PARAMETERS)
         self._log = self.get_logger()
         self._throttle = Throttle()
         try:

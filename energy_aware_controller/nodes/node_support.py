@@ -5,6 +5,7 @@ import functools
 import time
 
 import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -33,7 +34,8 @@ class Throttle:
     """At most one log line per key per period; counts what it swallowed.
 
     Returns the line to log (or None): the caller logs it itself, because rclpy's
-    logger insists on one severity per call site.
+    logger insists on one severity per call site. Without a message it returns just
+    the suffix to append ("" or " (+N more like it)").
     """
 
     def __init__(self, period_s: float = 1.0):
@@ -41,7 +43,7 @@ class Throttle:
         self._last: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
 
-    def __call__(self, key: str, message: str) -> str | None:
+    def __call__(self, key: str, message: str = "") -> str | None:
         now = time.monotonic()
         if now - self._last.get(key, float("-inf")) < self.period_s:
             self._suppressed[key] = self._suppressed.get(key, 0) + 1
@@ -107,3 +109,34 @@ def run_node(node_class, name: str, args=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def read_only_descriptor(description: str, value_range=None) -> ParameterDescriptor:
+    """A read-only parameter descriptor; ``value_range`` = (low, high), ints or floats."""
+    result = ParameterDescriptor(description=description, read_only=True)
+    if value_range is not None:
+        low, high = value_range
+        if isinstance(low, int) and isinstance(high, int):
+            result.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+        else:
+            result.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+    return result
+
+
+def declare_read_only_parameters(node: Node, table: dict) -> dict:
+    """Declare every ``name: (default, description, range or None)`` of ``table``.
+
+    Returns ``{name: value}``.
+
+    Raises:
+        ConfigError: a value out of range or of the wrong type, naming the parameter.
+    """
+    from ..core.errors import ConfigError
+
+    values = {}
+    for name, (default, description, value_range) in table.items():
+        try:
+            values[name] = node.declare_parameter(name, default, read_only_descriptor(description, value_range)).value
+        except Exception as exc:  # rclpy raises its own types for range/type violations
+            raise ConfigError(f"parameter {name}: {exc}") from exc
+    return values

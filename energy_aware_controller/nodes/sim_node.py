@@ -50,7 +50,6 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -61,7 +60,7 @@ from ..core.errors import ConfigError, InputError
 from ..description import resolve_urdf
 from ..sim.mujoco_plant import PlantOptions
 from ..sim.simulation import IIWA7_START_POSE_RAD, Simulation
-from .node_support import Throttle, contained, run_node
+from .node_support import Throttle, contained, declare_read_only_parameters, run_node
 
 CLOCK_MODES = ("realtime", "lockstep")
 IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
@@ -154,18 +153,6 @@ _PARAMETERS = {
 }
 
 
-def _descriptor(description: str, value_range) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, read_only=True)
-    if value_range is not None:
-        low, high = value_range
-        if isinstance(low, int) and isinstance(high, int):
-            descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
-        else:
-            descriptor.floating_point_range = [
-                FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
-    return descriptor
-
-
 class SimNode(Node):
     """The simulated arm over ROS (see module docstring)."""
 
@@ -222,13 +209,7 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ parameters
     def _read_parameters(self) -> SimNodeConfig:
-        values = {}
-        for name, (default, description, value_range) in _PARAMETERS.items():
-            try:
-                parameter = self.declare_parameter(name, default, _descriptor(description, value_range))
-            except Exception as exc:  # rclpy raises its own types for range/type violations
-                raise ConfigError(f"parameter {name}: {exc}") from exc
-            values[name] = parameter.value
+        values = declare_read_only_parameters(self, _PARAMETERS)
         try:
             return SimNodeConfig(
                 robot_description_file=str(values["robot_description_file"]),

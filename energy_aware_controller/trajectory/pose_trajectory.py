@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
+from energy_aware_controller.core.yaml_file import read_yaml
 
 from energy_aware_controller.core.errors import ConfigError
 from energy_aware_controller.description import config_path
@@ -133,13 +133,7 @@ def load_trajectory(path: str | Path) -> PoseTrajectory:
         ConfigError: the file is missing, not YAML, or invalid (message names the file).
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"cannot read trajectory file {str(path)!r}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"trajectory file {str(path)!r} is not valid YAML: {exc}") from None
-    return PoseTrajectory.from_dict(data, source=str(path))
+    return PoseTrajectory.from_dict(read_yaml(path, "trajectory"), source=str(path))
 
 
 def named_trajectory_path(name: str) -> Path:

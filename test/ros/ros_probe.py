@@ -20,6 +20,16 @@ from energy_aware_controller.core.controller import ENERGY_LABELS
 JOINTS = ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]
 
 
+def spin_until(executor, predicate, timeout_s: float = 10.0) -> bool:
+    """Spin ``executor`` in 10 ms slices until ``predicate()`` holds or ``timeout_s`` passes."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=0.01)
+    return predicate()
+
+
 def stamp_s(header) -> float:
     return header.stamp.sec + header.stamp.nanosec * 1e-9
 
@@ -67,12 +77,7 @@ class Probe:
         self.diagnostics.extend(s for s in m.status if s.name.startswith("controller"))
 
     def spin_until(self, predicate, timeout_s: float = 10.0) -> bool:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return predicate()
+        return spin_until(self.executor, predicate, timeout_s)
 
     def spin_for(self, seconds: float) -> None:
         self.spin_until(lambda: False, seconds)

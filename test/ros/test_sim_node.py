@@ -24,6 +24,7 @@ from energy_aware_controller.core.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD
 from process_harness import running_node
+from ros_probe import spin_until
 
 pytestmark = pytest.mark.ros
 
@@ -84,12 +85,7 @@ class Driver:
             self.executor.spin_once(timeout_sec=0.01)
 
     def spin_until(self, predicate, timeout_s: float = 10.0) -> bool:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return predicate()
+        return spin_until(self.executor, predicate, timeout_s)
 
     def flange_position_m(self, q: np.ndarray) -> np.ndarray:
         data = self.robot.model.createData()
