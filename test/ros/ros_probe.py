@@ -4,6 +4,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
@@ -18,6 +19,13 @@ from visualization_msgs.msg import MarkerArray
 from energy_aware_controller.core.controller import ENERGY_LABELS
 
 JOINTS = ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]
+
+
+def ros_init() -> None:
+    """rclpy.init() on a fresh context: a fixture whose set-up failed before its teardown
+    (or a rerun of a flaky test) may have left the previous one initialised."""
+    rclpy.try_shutdown()
+    rclpy.init()
 
 
 def spin_until(executor, predicate, timeout_s: float = 10.0) -> bool:
@@ -35,9 +43,9 @@ def stamp_s(header) -> float:
 
 
 class Probe:
-    def __init__(self, name: str = "probe", controller: str = "/controller"):
-        self.node = Node(name)
-        self.executor = SingleThreadedExecutor()
+    def __init__(self, name: str = "probe", controller: str = "/controller", context=None):
+        self.node = Node(name, context=context)
+        self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.controller = controller
         self.efforts: list[np.ndarray] = []

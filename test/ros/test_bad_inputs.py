@@ -20,7 +20,7 @@ from std_msgs.msg import Float64MultiArray
 
 from energy_aware_controller.core.controller import ENERGY_LABELS
 from process_harness import start_node
-from ros_probe import JOINTS, Probe
+from ros_probe import JOINTS, Probe, ros_init
 
 pytestmark = pytest.mark.ros
 
@@ -30,7 +30,7 @@ NAN, INF = float("nan"), float("inf")
 
 @pytest.fixture(scope="module")
 def system():
-    rclpy.init()
+    ros_init()
     work = Path(tempfile.mkdtemp(prefix="eac-bad-"))
     sim = start_node("sim", ["--ros-args", "-p", "clock_mode:=lockstep", "-p", f"initial_positions_rad:={START}"])
     controller = start_node("controller", ["--ros-args", "--params-file", "config/iiwa7.yaml",

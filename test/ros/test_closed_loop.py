@@ -6,7 +6,7 @@ import pytest
 import rclpy
 
 from process_harness import running_node
-from ros_probe import Probe
+from ros_probe import Probe, ros_init
 
 pytestmark = pytest.mark.ros
 
@@ -18,7 +18,7 @@ START = "[0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0]"
 
 @pytest.fixture
 def loop():
-    rclpy.init()
+    ros_init()
     with running_node("sim", ["--ros-args", "-p", "clock_mode:=lockstep",
                               "-p", f"initial_positions_rad:={START}"]) as sim, \
             running_node("controller", ["--ros-args", "--params-file", CONFIG, "-p", "use_sim_time:=true"]) as ctl:

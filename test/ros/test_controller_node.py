@@ -13,7 +13,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from energy_aware_controller.core.controller import ENERGY_LABELS
 from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD
 from process_harness import running_node
-from ros_probe import JOINTS, Probe
+from ros_probe import JOINTS, Probe, ros_init
 
 pytestmark = pytest.mark.ros
 
@@ -23,7 +23,7 @@ Q0 = np.array(IIWA7_START_POSE_RAD)
 
 @pytest.fixture(scope="module")
 def controller_and_probe():
-    rclpy.init()
+    ros_init()
     with running_node("controller", ["--ros-args", "--params-file", CONFIG,
                                      "-p", "watchdog_timeout_s:=0.2"]) as process:
         probe = Probe("controller_test_probe")

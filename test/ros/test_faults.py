@@ -18,7 +18,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from energy_aware_controller.core.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from process_harness import running_node, start_node
-from ros_probe import Probe
+from ros_probe import Probe, ros_init
 
 pytestmark = pytest.mark.ros
 
@@ -30,7 +30,7 @@ CONTROLLER_ARGS = ["--ros-args", "--params-file", CONFIG, "-p", "use_sim_time:=t
 
 @pytest.fixture
 def ros():
-    rclpy.init()
+    ros_init()
     yield
     rclpy.try_shutdown()
 

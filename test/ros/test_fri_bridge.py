@@ -21,6 +21,7 @@ from energy_aware_controller.core.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.fri.gravity import gravity_function
 from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
+from ros_probe import ros_init
 from process_harness import running_node
 
 pytestmark = pytest.mark.ros
@@ -61,7 +62,7 @@ class FakeController(Node):
 def ros():
     old = sys.getswitchinterval()
     sys.setswitchinterval(1e-4)  # the emulator thread shares this interpreter with the executor
-    rclpy.init()
+    ros_init()
     yield
     rclpy.try_shutdown()
     sys.setswitchinterval(old)

@@ -22,6 +22,7 @@ import socket
 import numpy as np
 import pytest
 import rclpy
+from rclpy.context import Context
 
 from process_harness import running_node
 from ros_probe import Probe
@@ -42,18 +43,27 @@ def free_udp_port() -> int:
 def stack(request):
     period_ms, loss = request.param
     port = free_udp_port()
-    rclpy.init()
+    # a private context: reruns of this flaky case and other modules' contexts never meet
+    context = Context()
+    rclpy.init(context=context)
     robot_args = ["--ros-args", "-p", f"client_port:={port}", "-p", f"send_period_ms:={period_ms}",
                   "-p", f"loss_probability:={loss}", "-p", "seed:=7", "-p", "reply_deadline_cycles:=20",
                   "-p", "quality_window:=1000",
                   "-p", f"initial_positions_rad:={START}"]
     bridge_args = ["--ros-args", "-p", "bind_host:=127.0.0.1", "-p", f"port:={port}",
                    "-p", "gravity_check_period_s:=0.5"]
+    try:
+        yield from _stack(period_ms, context, robot_args, bridge_args)
+    finally:
+        context.try_shutdown()
+
+
+def _stack(period_ms, context, robot_args, bridge_args):
     with running_node("fri_robot", robot_args) as robot, \
             running_node("fri_bridge", bridge_args) as bridge, \
             running_node("controller", ["--ros-args", "--params-file", CONFIG,
                                              "-p", "watchdog_timeout_s:=0.5"]) as controller:
-        probe = Probe(f"fri_probe_{period_ms}")
+        probe = Probe(f"fri_probe_{period_ms}", context=context)
         fri = {}
 
         def on_diagnostics(msg):
@@ -69,9 +79,10 @@ def stack(request):
             and fri.get("fri_bridge", {}).get("torque_enabled") == "True", 40.0)
         logs = lambda: "\n".join(p.output()[-3000:] for p in (robot, bridge, controller))  # noqa: E731
         assert ready, f"{fri}\n{logs()}"
-        yield probe, fri, logs, (robot, bridge, controller)
-        probe.close()
-    rclpy.try_shutdown()
+        try:
+            yield probe, fri, logs, (robot, bridge, controller)
+        finally:
+            probe.close()
 
 
 WRIST_SHAKE = pytest.mark.xfail(strict=False, reason=(

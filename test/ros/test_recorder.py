@@ -22,6 +22,7 @@ from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from ros_probe import ros_init
 from process_harness import running_node
 
 pytestmark = pytest.mark.ros
@@ -31,7 +32,7 @@ JOINTS = [f"lbr_A{i}" for i in range(1, 8)]
 
 @pytest.fixture(scope="module")
 def ros_node():
-    rclpy.init()
+    ros_init()
     node = rclpy.create_node("recorder_test_publisher")
     yield node
     node.destroy_node()

@@ -24,7 +24,7 @@ from energy_aware_controller.core.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD
 from process_harness import running_node
-from ros_probe import spin_until
+from ros_probe import ros_init, spin_until
 
 pytestmark = pytest.mark.ros
 
@@ -99,7 +99,7 @@ class Driver:
 
 @pytest.fixture(scope="module")
 def ros():
-    rclpy.init()
+    ros_init()
     yield
     rclpy.try_shutdown()
 

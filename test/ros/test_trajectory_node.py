@@ -13,6 +13,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from ros_probe import ros_init
 from process_harness import running_node
 
 pytestmark = pytest.mark.ros
@@ -22,7 +23,7 @@ RATE_HZ = 50.0
 
 @pytest.fixture(scope="module")
 def ros_node():
-    rclpy.init()
+    ros_init()
     node = rclpy.create_node("trajectory_test_listener")
     yield node
     node.destroy_node()
