@@ -19,8 +19,8 @@
     compensate_coriolis: true
     torque_rate_limit_nm_per_s: 1000.0
     stiffness_ramp_s: 0.5
-    velocity_limits:                  # extension: damping beyond 80 % of the data-sheet velocities
-      fraction: 0.8
+    velocity_limits:                  # extension, off: damping beyond a fraction of the data-sheet
+      fraction: 0.0                   # velocities (0.8 tried: excites the wrist over FRI's delay)
       gain_nms_per_rad: 30.0
     joint_limits:
       enabled: true

@@ -101,9 +101,10 @@ _STATIC = [
     ParameterSpec("joint_limits.damping_ratio", "double", 0.7,
                   "ζ of the damping added inside the joint-limit zones (an extension to the paper, "
                   "core/field_damping.py); 0 = the paper's undamped field", "", 0.0, 10.0),
-    ParameterSpec("velocity_limits.fraction", "double", 0.8,
+    ParameterSpec("velocity_limits.fraction", "double", 0.0,
                   "soft joint velocity limit as a fraction of the URDF (data-sheet) velocity limits; "
-                  "faster joints are damped (an extension to the paper, core/field_damping.py); 0 = off",
+                  "faster joints are damped (an extension to the paper, core/field_damping.py); 0 = off "
+                  "(the default: with FRI's extra cycle of delay it can excite the light wrist joints)",
                   "", 0.0, 1.0),
     ParameterSpec("velocity_limits.gain_nms_per_rad", "double", 30.0,
                   "damping beyond the soft velocity limit (capped at M_ii / loop period for stability)",

@@ -26,6 +26,10 @@ def spin(node: Node) -> None:
     try:
         while rclpy.ok():
             executor.spin_until_future_complete(never_done, timeout_sec=0.5)
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a callback raced the shutdown (SIGINT/SIGTERM) and found the context gone
     finally:
         executor.shutdown(timeout_sec=1.0)
 

@@ -91,7 +91,7 @@ def test_wall_damping_resists_the_normal_velocity_only():
 
 
 def test_soft_velocity_limit_damps_only_the_excess():
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG)
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"velocity_limits.fraction": 0.8})
     q = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])  # clear of every field
     soft = 0.8 * controller.robot.limits.velocity_rad_per_s
     dq = np.zeros(7)
@@ -107,5 +107,5 @@ def test_soft_velocity_limit_damps_only_the_excess():
     m33 = pin.crba(model, model.createData(), q)[2, 2]
     capped = controller.compute_checked(q, dq, controller.ee_pose(q), 1.0, control_period_s=0.001)
     assert capped.field_damping_torque_nm[2] == pytest.approx(-min(30.0, m33 / 0.001) * 1.0)
-    off = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"velocity_limits.fraction": 0.0})
+    off = EnergyAwareController.from_yaml(IIWA_CONFIG)  # off by default
     assert not off.compute(q, dq, off.ee_pose(q)).field_damping_torque_nm.any()
