@@ -1,8 +1,10 @@
 """The FRI client core: UDP socket, session/quality tracking, reply in the cycle.
 
-ROS-free; :mod:`energy_aware_controller.nodes.fri_bridge_node` wraps it. One
-thread (:meth:`FriClient.start`) blocks on the socket; for every monitoring
-message it
+ROS-free. The ``fri_bridge`` node runs it in a process of its own
+(:mod:`.client_process`), so that no other Python thread competes for its
+interpreter; tests also run it in-process. One loop (:meth:`FriClient.run` in the
+calling thread, or :meth:`FriClient.start` in a new one) blocks on the socket; for
+every monitoring message it
 
 1. takes the newest datagram waiting (after a stall of this process the older
    ones are only accounted, not answered), checks the source (a configured
@@ -12,7 +14,7 @@ message it
 2. if the message is one to answer (``sequenceCounter % receiveMultiplier == 0``;
    0 or 1 = every message) builds the command for the session state from the
    **latest** torque command handed in with :meth:`set_torque_command` — it never
-   waits for one — and sends it at once. COMMANDING_ACTIVE / TORQUE fills a
+   waits for one (:mod:`.command_slot`) — and sends it at once. COMMANDING_ACTIVE / TORQUE fills a
    preallocated message (byte-identical to :func:`.commands.build_command`,
    tested); the other states use :func:`.commands.build_command`;
 3. only then does the slower work: the 7-value check of every other field (a
@@ -30,6 +32,11 @@ than ``command_timeout_s`` or torques are disabled (:meth:`set_torque_enabled`,
 the bridge's gravity-configuration check). Outside COMMANDING_ACTIVE the guard
 is reset, so every new overlay starts from zero.
 
+Commands reach the loop through a command slot (:mod:`.command_slot`):
+:meth:`set_torque_command` / :meth:`set_torque_enabled` write the client's own slot;
+in the bridge's client process the node writes a shared one instead and the loop
+only reads it.
+
 Turnaround = time from ``recvfrom`` returning to ``sendto`` returning, kept in a
 1 µs histogram (whole run) for p50/p99.
 
@@ -44,15 +51,16 @@ import select
 import socket
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
 
 from ..core.errors import ConfigError, InputError
+from .command_slot import CommandSlot, SharedCommandSlot
 from .commands import POSITION_SOURCES, build_command, client_command_mode
 from .schema import FriSchema, schema_for
-from .torque_guard import TorqueGuard, TorqueGuardConfig
+from .torque_guard import TorqueGuard, TorqueGuardConfig, TorqueGuardCounters
 from .velocity_filter import VelocityFilter
 from .wire import (COMMAND_MESSAGE_ID, NUMBER_OF_JOINTS, check_joint_values, encode_command, next_counter,
                    parse_monitoring)
@@ -165,19 +173,58 @@ class TurnaroundHistogram:
 
     def percentile_us(self, p: float) -> float:
         """Upper edge of the bin holding the p-th percentile (nan when empty)."""
+        return self.percentiles_us(p)[0]
+
+    def percentiles_us(self, *ps: float) -> list[float]:
+        """:meth:`percentile_us` for several p at the cost of one."""
         if self.count == 0:
-            return float("nan")
-        rank = int(np.ceil(p / 100.0 * self.count))
-        return float(np.searchsorted(np.cumsum(self.bins), max(rank, 1)) + 1)
+            return [float("nan")] * len(ps)
+        cumulative = np.cumsum(self.bins)
+        return [float(np.searchsorted(cumulative, max(int(np.ceil(p / 100.0 * self.count)), 1)) + 1) for p in ps]
+
+    def summary(self) -> "TurnaroundSummary":
+        p50, p99 = self.percentiles_us(50, 99)
+        return TurnaroundSummary(p50_us=p50, p99_us=p99, max_us=round(self.max_us, 1), count=self.count)
+
+
+@dataclass(frozen=True)
+class TurnaroundSummary:
+    """Turnaround (recvfrom returned → sendto returned) over the whole run, µs."""
+
+    p50_us: float = float("nan")
+    p99_us: float = float("nan")
+    max_us: float = 0.0
+    count: int = 0
+
+
+@dataclass(frozen=True)
+class FriClientReport:
+    """A snapshot of everything the diagnostics show (picklable: it crosses processes)."""
+
+    status: FriClientStatus
+    turnaround: TurnaroundSummary
+    turnaround_cpu: TurnaroundSummary
+    guard: TorqueGuardCounters
 
 
 class FriClient:
-    """See module docstring. ``gravity_nm(q)`` is required when ``remove_gravity``."""
+    """See module docstring. ``gravity_nm(q)`` is required when ``remove_gravity``.
+
+    Callbacks run in the loop's thread, after the reply is out: ``on_sample`` per
+    answered-or-not monitoring message with measured positions, ``on_event(level,
+    text)`` per log-worthy event (level "info", "warn" or "error"), ``on_poll()``
+    after every datagram and every idle ``recvfrom`` time-out (~0.1 s).
+    ``commands``: where the latest torque command is read from (default: a
+    :class:`~.command_slot.CommandSlot` of its own, written by
+    :meth:`set_torque_command`).
+    """
 
     def __init__(self, config: FriClientConfig,
                  gravity_nm: Callable[[np.ndarray], np.ndarray] | None = None,
                  on_sample: Callable[[RobotSample], None] | None = None,
-                 on_event: Callable[[str, str], None] | None = None):
+                 on_event: Callable[[str, str], None] | None = None,
+                 on_poll: Callable[[], None] | None = None,
+                 commands: CommandSlot | SharedCommandSlot | None = None):
         if config.remove_gravity and gravity_nm is None:
             raise ConfigError("remove_gravity is set but no gravity model was given")
         self.config = config
@@ -185,14 +232,16 @@ class FriClient:
         self._gravity_nm = gravity_nm
         self._on_sample = on_sample
         self._on_event = on_event or (lambda level, text: None)
+        self._on_poll = on_poll or (lambda: None)
+        self.commands = CommandSlot() if commands is None else commands
         self.guard = TorqueGuard(TorqueGuardConfig(tuple(config.torque_limit_nm), config.max_torque_rate_nm_per_s))
         self.velocity_filter = VelocityFilter(NUMBER_OF_JOINTS, config.velocity_cutoff_hz)
         self.turnaround = TurnaroundHistogram()
+        self.turnaround_cpu = TurnaroundHistogram()  # CPU time of this thread in the same window
         self.status = FriClientStatus()
         self._states = self.schema.enums["FRISessionState"]
         self._torque_mode = self.schema.enum_value("ClientCommandMode", "TORQUE")
         self._active = self._states["COMMANDING_ACTIVE"]
-        self._command: tuple[np.ndarray, float] | None = None
         self._zeros = np.zeros(NUMBER_OF_JOINTS)
         self._events: list[tuple[str, str]] = []
         self._monitoring = self.schema.monitoring_message()
@@ -206,11 +255,10 @@ class FriClient:
         self._last_state: int | None = None
         self._last_quality: int | None = None
         self._last_rx_s = 0.0
-        self._torque_enabled = False
         self._sock: socket.socket | None = None
         self._remote: tuple[str, int] | None = None
         self._thread: threading.Thread | None = None
-        self._running = threading.Event()
+        self._stop = threading.Event()
 
     # --- inputs from the ROS side (any thread) ---
 
@@ -227,16 +275,23 @@ class FriClient:
             self.status.last_error = str(exc)
             raise
         self.status.counters.commands_received += 1
-        self._command = (torque, time.monotonic() if now_s is None else now_s)
+        self.commands.write(torque, time.monotonic() if now_s is None else now_s)
 
     def set_torque_enabled(self, enabled: bool, reason: str = "") -> None:
         """Allow non-zero overlay torques (the gravity-configuration check passed)."""
-        if enabled != self._torque_enabled:
+        if enabled != self.status.torque_enabled:
             self._on_event("info" if enabled else "warn",
                            "torque overlay enabled" if enabled else f"torque overlay disabled: {reason}")
-        self._torque_enabled = bool(enabled)
+        self.commands.set_torque_enabled(enabled)
         self.status.torque_enabled = bool(enabled)
         self.status.torque_disabled_reason = "" if enabled else reason
+
+    def report(self) -> FriClientReport:
+        """A copy of the status, the turnaround summary and the guard's counters."""
+        status = replace(self.status, counters=replace(self.status.counters))
+        return FriClientReport(status=status, turnaround=self.turnaround.summary(),
+                               turnaround_cpu=self.turnaround_cpu.summary(),
+                               guard=replace(self.guard.counters))
 
     # --- socket thread ---
 
@@ -260,14 +315,29 @@ class FriClient:
         return sock.getsockname()
 
     def start(self) -> tuple[str, int]:
+        """Run the loop in a new thread until :meth:`stop`; returns the bound address."""
         address = self.open() if self._sock is None else self._sock.getsockname()
-        self._running.set()
+        self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="fri_client", daemon=True)
         self._thread.start()
         return address
 
+    def run(self) -> None:
+        """Run the loop in the calling thread until :meth:`request_stop` (then close)."""
+        if self._sock is None:
+            self.open()
+        try:
+            self._loop()
+        finally:
+            self._sock.close()
+            self._sock = None
+
+    def request_stop(self) -> None:
+        """End the loop within one ``recvfrom`` time-out (0.1 s); safe from a signal handler."""
+        self._stop.set()
+
     def stop(self) -> None:
-        self._running.clear()
+        self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
@@ -283,26 +353,28 @@ class FriClient:
         if busy:
             sock.setblocking(False)
         idle_since = time.monotonic()
-        while self._running.is_set():
+        while not self._stop.is_set():
             try:
                 data, address = sock.recvfrom(65535)
             except (socket.timeout, BlockingIOError):
                 if not busy:
                     self._check_connection()
+                    self._on_poll()
                 elif time.monotonic() - idle_since > 0.1:
                     self._check_connection()
+                    self._on_poll()
                     idle_since = time.monotonic()
                 continue
             except OSError:
-                if not self._running.is_set():
+                if self._stop.is_set():
                     break
                 self.status.counters.internal_errors += 1
                 time.sleep(0.01)
                 continue
-            t_rx_ns = time.perf_counter_ns()
-            data, address, t_rx_ns = self._newest(sock, data, address, t_rx_ns)
+            t_rx_ns, cpu_rx_ns = time.perf_counter_ns(), time.thread_time_ns()
+            data, address, t_rx_ns, cpu_rx_ns = self._newest(sock, data, address, t_rx_ns, cpu_rx_ns)
             try:
-                self.handle_datagram(data, address, t_rx_ns)
+                self.handle_datagram(data, address, t_rx_ns, cpu_rx_ns)
             except Exception as exc:  # the loop must survive anything a datagram can do
                 self.status.counters.internal_errors += 1
                 self.status.last_error = f"internal error on datagram from {address}: {exc!r}"
@@ -310,9 +382,10 @@ class FriClient:
                     self._on_event("error", self.status.last_error)
                 except Exception:
                     pass
+            self._on_poll()
             idle_since = time.monotonic()
 
-    def _newest(self, sock, data, address, t_rx_ns):
+    def _newest(self, sock, data, address, t_rx_ns, cpu_rx_ns):
         """After a stall several datagrams may wait: answer only the newest monitoring
         message (the others are stale; their replies would carry stale positions).
         The older ones are still accounted: bad ones as bad, repeats as duplicates,
@@ -326,8 +399,8 @@ class FriClient:
             except OSError:
                 break
             self._account_skipped(data, address, newer)
-            data, address, t_rx_ns = newer, newer_address, time.perf_counter_ns()
-        return data, address, t_rx_ns
+            data, address, t_rx_ns, cpu_rx_ns = newer, newer_address, time.perf_counter_ns(), time.thread_time_ns()
+        return data, address, t_rx_ns, cpu_rx_ns
 
     def _account_skipped(self, data: bytes, address, newer: bytes) -> None:
         counters = self.status.counters
@@ -357,7 +430,8 @@ class FriClient:
 
     # --- one datagram (public for tests and for custom loops) ---
 
-    def handle_datagram(self, data: bytes, address: tuple[str, int], t_rx_ns: int | None = None) -> bytes | None:
+    def handle_datagram(self, data: bytes, address: tuple[str, int], t_rx_ns: int | None = None,
+                        cpu_rx_ns: int | None = None) -> bytes | None:
         """Process one datagram; returns the command bytes sent (None if nothing was sent).
 
         Before the reply only what the reply needs is checked (decodable, required
@@ -366,6 +440,7 @@ class FriClient:
         not published. Log events wait until the reply is out.
         """
         t_rx_ns = time.perf_counter_ns() if t_rx_ns is None else t_rx_ns
+        cpu_rx_ns = time.thread_time_ns() if cpu_rx_ns is None else cpu_rx_ns
         counters = self.status.counters
         if self._remote is not None and (address[0] != self._remote[0] or
                                          (self._remote[1] and address[1] != self._remote[1])):
@@ -430,6 +505,7 @@ class FriClient:
                 self.status.last_error = f"send to {destination} failed: {exc}"
             else:
                 self.turnaround.add(time.perf_counter_ns() - t_rx_ns)
+                self.turnaround_cpu.add(time.thread_time_ns() - cpu_rx_ns)
                 self._sequence_counter = next_counter(self._sequence_counter)
                 counters.replies_sent += 1
                 sent = payload
@@ -452,7 +528,7 @@ class FriClient:
         self.status.last_error = text
         self._on_event("warn", text)
 
-    def _torque_command(self, monitoring, q_values, overlay: np.ndarray) -> bytes:
+    def _torque_command(self, monitoring, q_values, overlay: list[float]) -> bytes:
         """COMMANDING_ACTIVE / TORQUE: fill the preallocated command (same bytes as
         :func:`~.commands.build_command` + :func:`~.wire.encode_command`, tested)."""
         command = self._active_command
@@ -466,12 +542,13 @@ class FriClient:
                 positions = ipo
         data = command.commandData
         data.jointPosition.value[:] = positions  # 7 by construction (checked above)
-        data.jointTorque.value[:] = overlay.tolist()  # 7 finite values from the guard
+        data.jointTorque.value[:] = overlay  # 7 finite floats from the guard
         return command.SerializeToString()
 
     def _overlay_target(self, q: np.ndarray) -> np.ndarray:
-        command = self._command
-        fresh = command is not None and time.monotonic() - command[1] <= self.config.command_timeout_s
+        command = self.commands.read()
+        fresh = command.torque_nm is not None and \
+            time.monotonic() - command.received_s <= self.config.command_timeout_s
         if fresh != self.status.command_fresh:
             if not fresh:
                 self.status.counters.command_timeouts += 1
@@ -480,9 +557,9 @@ class FriClient:
             else:
                 self._events.append(("info", "effort commands arriving"))
             self.status.command_fresh = fresh
-        if not fresh or not self._torque_enabled:
+        if not fresh or not command.torque_enabled:
             return self._zeros
-        torque = command[0]
+        torque = command.torque_nm
         if self.config.remove_gravity:
             torque = torque - self._gravity_nm(q)
         return torque
@@ -534,6 +611,6 @@ class FriClient:
                                 if monitor.HasField("externalTorque") else None),
             session_state=status.session_state,
             quality=status.quality,
-            overlay_torque_nm=overlay,
+            overlay_torque_nm=None if overlay is None else np.asarray(overlay),
             replied=replied,
         ))

@@ -17,6 +17,7 @@ output is always finite: NaN can never be sent.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,7 +54,8 @@ class TorqueGuard:
     def __init__(self, config: TorqueGuardConfig):
         self.config = config
         self._limit = np.asarray(config.limit_nm, dtype=float)
-        self._output = np.zeros_like(self._limit)
+        self._limit_list = [float(limit) for limit in self._limit]
+        self._output = [0.0] * self._limit.size  # what was sent last (N m)
         self.counters = TorqueGuardCounters()
 
     @property
@@ -62,7 +64,7 @@ class TorqueGuard:
 
     @property
     def output_nm(self) -> np.ndarray:
-        return self._output.copy()
+        return np.array(self._output)
 
     def validate(self, torque_nm) -> np.ndarray:
         """The command clipped to the limits.
@@ -84,22 +86,34 @@ class TorqueGuard:
             self.counters.clipped += 1
         return clipped
 
-    def step(self, target_nm, dt_s: float) -> np.ndarray:
-        """Move the output towards ``target_nm`` (already validated) by at most rate·dt."""
-        target = np.clip(np.asarray(target_nm, dtype=float), -self._limit, self._limit)
-        if target.shape != self._output.shape or not np.all(np.isfinite(target)):
-            target = np.zeros_like(self._output)  # unreachable through validate(); never send NaN
+    def step(self, target_nm, dt_s: float) -> list[float]:
+        """Move the output towards ``target_nm`` (already validated) by at most rate·dt.
+
+        Returns the new output as a list of floats (N m). Plain Python floats on
+        purpose: this runs in the FRI reply path every cycle, and seven float
+        operations cost a few µs where the equivalent numpy calls cost ~20 µs.
+        """
+        target = np.asarray(target_nm, dtype=float).reshape(-1).tolist()
+        if len(target) != len(self._output) or not all(math.isfinite(value) for value in target):
+            target = [0.0] * len(self._output)  # unreachable through validate(); never send NaN
         max_step = self.config.max_rate_nm_per_s * max(float(dt_s), 0.0)
-        delta = target - self._output
-        limited = np.clip(delta, -max_step, max_step)
-        if np.any(limited != delta):
+        output = self._output
+        limited = False
+        for i, (value, limit) in enumerate(zip(target, self._limit_list)):
+            value = min(max(value, -limit), limit)
+            delta = value - output[i]
+            if delta > max_step:
+                delta, limited = max_step, True
+            elif delta < -max_step:
+                delta, limited = -max_step, True
+            output[i] += delta
+        if limited:
             self.counters.rate_limited += 1
-        self._output = self._output + limited
-        return self._output.copy()
+        return list(output)
 
     def reset(self) -> None:
         """Output back to zero at once (the session left COMMANDING_ACTIVE)."""
-        self._output = np.zeros_like(self._limit)
+        self._output = [0.0] * self._limit.size
 
     def _reject(self, reason: str):
         self.counters.rejected += 1

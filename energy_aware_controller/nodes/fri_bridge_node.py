@@ -1,9 +1,12 @@
 """``fri_bridge``: the KUKA iiwa over FRI (UDP) as a ROS 2 node.
 
-A thin wrapper around :class:`energy_aware_controller.fri.client.FriClient`: the
-client's socket thread answers every monitoring message itself from the most
-recent ``effort_commands`` (it never waits for the controller); this node feeds it
-commands, publishes what it receives and checks the gravity configuration.
+A thin wrapper around :class:`energy_aware_controller.fri.client.FriClient`, which
+runs in a **process of its own** (:class:`~energy_aware_controller.fri.client_process.FriClientProcess`):
+its loop answers every monitoring message itself from the most recent
+``effort_commands`` (it never waits for the controller, nor for this node's
+interpreter); this node feeds it commands through shared memory, publishes what it
+reports and checks the gravity configuration. The client process dies with the node
+(also on SIGKILL); if it dies first, the node logs why and exits with code 1.
 
 Topics (relative, so namespaces and remapping work):
 
@@ -12,17 +15,18 @@ Topics (relative, so namespaces and remapping work):
   Wrong length / non-finite values are refused (logged, counted, the previous
   command stays); values beyond the URDF effort limits are clipped.
 * publishes ``joint_states`` (sensor_msgs/JointState, reliable, depth 10) for every
-  monitoring message with measured positions: name = ``joint_names``, position =
+  monitoring message with measured positions (after a stall of this node, only the
+  newest of those waiting: ``states_coalesced``): name = ``joint_names``, position =
   measured, velocity = :class:`~energy_aware_controller.fri.velocity_filter.VelocityFilter`
   (backward difference over the robot's time stamps + first-order low-pass at
   ``velocity_filter_cutoff_hz``), effort = measured torque; stamp = this host's clock.
 * publishes ``~/external_torque`` (sensor_msgs/JointState, effort = the robot's
   external torque estimate, N m) with every ``external_torque_every_n``-th
-  ``joint_states`` (default 10: 100 Hz at 1 ms; each publish costs the socket
-  thread ~0.1 ms of a shared CPU).
+  ``joint_states`` (default 10: 100 Hz at 1 ms).
 * publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
   ``diagnostics_period_s``: session state, quality, safety state, command mode,
-  gravity check, command freshness, counters, turnaround p50/p99/max (µs, whole run).
+  gravity check, command freshness, counters, turnaround p50/p99/max (µs, whole run),
+  the client process's id.
 
 Gravity: in TORQUE mode the robot compensates gravity itself, so with
 ``remove_gravity`` (default) the bridge sends ``τ_cmd − g(q)``. At start-up and every
@@ -48,9 +52,10 @@ from .node_support import Throttle, declare_read_only_parameters, run_node
 from ..core.errors import ConfigError, InputError
 from ..core.robot_model import RobotModel
 from ..description import resolve_urdf
-from ..fri.client import FriClient, FriClientConfig, RobotSample
+from ..fri.client import FriClientConfig, RobotSample
+from ..fri.client_process import FriClientProcess
 from ..fri.commands import POSITION_SOURCES
-from ..fri.gravity import gravity_configuration_error, gravity_function
+from ..fri.gravity import gravity_configuration_error
 from ..fri.schema import SUPPORTED_VERSIONS
 from ..fri.wire import NUMBER_OF_JOINTS
 
@@ -92,6 +97,8 @@ PARAMETERS = {
 class FriBridgeNode(Node):
     """See module docstring."""
 
+    exit_code = 0  # 1 once the client process died under the node; main() returns it
+
     def __init__(self):
         super().__init__("fri_bridge")
         values = declare_read_only_parameters(self, PARAMETERS)
@@ -129,8 +136,9 @@ class FriBridgeNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(Float64MultiArray, "effort_commands", self._on_command, COMMAND_QOS)
 
-        self.client = FriClient(self.config, gravity_nm=gravity_function(robot),
-                                on_sample=self._on_sample, on_event=self._on_event)
+        self.client = FriClientProcess(self.config, urdf, on_sample=self._on_sample, on_event=self._on_event,
+                                       on_exit=self._on_client_exit,
+                                       report_period_s=min(0.05, float(values["diagnostics_period_s"]) / 2))
         self._gravity_status = "not checked yet"
         self._check_pending = False
         self._controller = self._resolve_controller(str(values["controller_node"]))
@@ -144,13 +152,18 @@ class FriBridgeNode(Node):
                            f"matches remove_gravity={self.config.remove_gravity}")
             self.client.set_torque_enabled(True)
         self.create_timer(float(values["diagnostics_period_s"]), self._publish_diagnostics)
-        host, port = self.client.start()
-        remote = (f", robot {self.config.remote_host}:{self.config.remote_port or 'any port'}"
-                  if self.config.remote_host else "")
-        self._log.info(f"FRI {self.config.fri_version} client on UDP {host}:{port}{remote}; "
-                       f"remove_gravity={self.config.remove_gravity}; joints {list(self.joint_names)}")
-        if bool(values["gravity_check"]):
-            self._check_gravity()
+        host, port = self.client.start()  # raises ConfigError with the child's reason
+        try:
+            remote = (f", robot {self.config.remote_host}:{self.config.remote_port or 'any port'}"
+                      if self.config.remote_host else "")
+            self._log.info(f"FRI {self.config.fri_version} client on UDP {host}:{port}{remote} (process "
+                           f"{self.client.pid}); remove_gravity={self.config.remove_gravity}; "
+                           f"joints {list(self.joint_names)}")
+            if bool(values["gravity_check"]):
+                self._check_gravity()
+        except BaseException:  # run_node() only destroys a node that was built: end the child here
+            self.client.stop()
+            raise
 
     def _resolve_controller(self, name: str) -> str:
         if not name:
@@ -234,6 +247,12 @@ class FriBridgeNode(Node):
             external.effort = sample.external_torque_nm.tolist()
             self._external_pub.publish(external)
 
+    def _on_client_exit(self, text: str) -> None:
+        """The client process ended under us: no replies go to the robot any more."""
+        type(self).exit_code = 1
+        self._log.error(f"{text}; shutting the bridge down")
+        self.context.try_shutdown()
+
     def _on_event(self, level: str, text: str) -> None:
         if not self.context.ok():
             return
@@ -252,9 +271,10 @@ class FriBridgeNode(Node):
             self._log.info(text)
 
     def _publish_diagnostics(self) -> None:
-        status = self.client.status
+        report = self.client.report()
+        status = report.status
         counters = status.counters
-        histogram = self.client.turnaround
+        turnaround = report.turnaround
         level, message = DiagnosticStatus.OK, "commanding"
         if not status.connected:
             level, message = DiagnosticStatus.ERROR, "no monitoring messages from the robot"
@@ -281,15 +301,20 @@ class FriBridgeNode(Node):
             "gravity_check": self._gravity_status,
             "torque_enabled": status.torque_enabled,
             "command_fresh": status.command_fresh,
-            "turnaround_p50_us": histogram.percentile_us(50),
-            "turnaround_p99_us": histogram.percentile_us(99),
-            "turnaround_max_us": round(histogram.max_us, 1),
-            "turnaround_count": histogram.count,
-            "guard_clipped": self.client.guard.counters.clipped,
-            "guard_rate_limited": self.client.guard.counters.rate_limited,
+            "turnaround_p50_us": turnaround.p50_us,
+            "turnaround_p99_us": turnaround.p99_us,
+            "turnaround_max_us": turnaround.max_us,
+            "turnaround_count": turnaround.count,
+            "turnaround_cpu_p50_us": report.turnaround_cpu.p50_us,
+            "turnaround_cpu_p99_us": report.turnaround_cpu.p99_us,
+            "guard_clipped": report.guard.clipped,
+            "guard_rate_limited": report.guard.rate_limited,
             "last_error": status.last_error,
+            "client_process_pid": self.client.pid,
         }
         values.update({name: getattr(counters, name) for name in counters.__dataclass_fields__})
+        process_counters = self.client.process_counters()
+        values.update({name: getattr(process_counters, name) for name in process_counters.__dataclass_fields__})
         diag = DiagnosticStatus(level=level, name=f"{self.get_name()}: FRI connection",
                                 message=message, hardware_id="kuka_lbr_iiwa_fri")
         diag.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
@@ -303,10 +328,11 @@ class FriBridgeNode(Node):
 
 
 def main(args=None) -> int:
-    # The socket thread must get the interpreter within microseconds of a datagram,
-    # not after the default 5 ms switch interval of whatever the executor runs.
+    # The reader thread publishing joint_states should get the interpreter soon after a
+    # sample arrives, not after the default 5 ms switch interval of the executor thread.
+    # (The FRI replies do not depend on it: they leave from the client process.)
     sys.setswitchinterval(1e-4)
-    return run_node(FriBridgeNode, "fri_bridge", args)
+    return run_node(FriBridgeNode, "fri_bridge", args) or FriBridgeNode.exit_code
 
 
 if __name__ == "__main__":
