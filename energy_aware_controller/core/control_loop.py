@@ -34,7 +34,9 @@ import numpy as np
 from .controller import ControllerTick, EnergyAwareController
 from .errors import InputError
 from .pose import Pose
-from .saturation import saturate_torque_nm
+from .saturation import shape_torque
+
+_NO_LAST_TASK = np.zeros(0)
 
 
 @dataclass(slots=True)
@@ -61,6 +63,8 @@ class ControlLoop:
         self._last_time_s: float | None = None
         self._last_task_nm: np.ndarray | None = None  # the rate-limited task torque of the last step
         self._resume_within_s: float | None = None  # set while suspended
+        n = controller.n_joints  # compile (or load) the torque shaping before the first step
+        shape_torque(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), 1.0, np.ones(n))
 
     # -- configuration changes keep the loop's state ----------------------------------------
     def replace_controller(self, controller: EnergyAwareController) -> None:
@@ -141,17 +145,12 @@ class ControlLoop:
         period_s = None if activated or self._last_time_s is None else time_s - self._last_time_s
         tick = self.controller.compute_checked(q_rad, dq_rad_per_s, self._goal, self.stiffness_scale(time_s),
                                                period_s)
-        fields = tick.joint_limit_torque_nm + tick.field_damping_torque_nm - tick.wall_torque_nm
-        task = tick.torque_unsaturated_nm - fields
-        rate_limited = np.zeros(task.shape, dtype=bool)
         rate = self.controller.config.torque_rate_limit_nm_per_s
-        if rate > 0.0 and self._last_task_nm is not None:
-            max_change = rate * (time_s - self._last_time_s)
-            change = task - self._last_task_nm
-            rate_limited = np.abs(change) > max_change
-            if rate_limited.any():
-                task = self._last_task_nm + np.clip(change, -max_change, max_change)
-        torque, saturated = saturate_torque_nm(task + fields, self.controller.torque_limits_nm)
+        last_task = _NO_LAST_TASK if self._last_task_nm is None else self._last_task_nm
+        max_change = rate * (time_s - self._last_time_s) if rate > 0.0 and self._last_task_nm is not None else 0.0
+        torque, task, rate_limited, saturated = shape_torque(
+            tick.torque_unsaturated_nm, tick.joint_limit_torque_nm, tick.field_damping_torque_nm,
+            tick.wall_torque_nm, last_task, max_change, self.controller.torque_limits_nm)
         self._last_task_nm = task
         self._last_time_s = time_s
         return LoopStep(torque, tick, rate_limited, saturated, activated)

@@ -14,7 +14,8 @@
 then saturated to the per-joint torque limits. Torques reach the joints only through
 Jacobian transposes, so singular configurations are harmless.
 
-Kinematics and dynamics are computed once per tick (:class:`RobotState`).
+Kinematics and dynamics are computed once per tick (:class:`RobotState`); the
+arithmetic of the tick is one compiled kernel (:mod:`.tick_kernel`).
 """
 from __future__ import annotations
 
@@ -28,18 +29,15 @@ import pinocchio as pin
 from ..description import resolve_urdf
 from .config import ControllerConfig, controller_config_from_parameters, load_controller_config, \
     square_from_values
-from .damping_injection import damping_scaling_factor_from_powers, stable_damping_scale
-from .energy_scaling import energy_scaling_factor
+from . import tick_kernel as k
 from .errors import ConfigError, InputError
-from .field_damping import joint_limit_damping_torque_nm, velocity_limit_damping_torque_nm, \
-    wall_damping_torque_nm
 from .joint_limit_field import JointLimitField
 from .pose import Pose
 from .robot_model import RobotModel
-from .robot_state import RobotState
-from .saturation import saturate_torque_nm
-from .spatial_spring import spring_energy_and_wrench
-from .virtual_walls import WallField
+from .robot_state import RobotState, support_mask
+from .saturation import all_finite
+from .tick_kernel import controller_tick
+from .virtual_walls import PAIR_FORCE_WORLD, PAIR_SIGMA, PAIR_SIGNED, WallField
 
 ENERGY_LABELS = ("E_total", "T_kinetic", "U_spring", "E_max", "lambda", "P_motion", "P_max", "beta",
                  "min_wall_distance", "max_jla_torque")
@@ -137,8 +135,6 @@ class EnergyAwareController:
                               f"{list(robot.joint_names)}")
         self.joint_names = tuple(joint_names)
         self.n_joints = n
-        self._zeros = np.zeros(n)
-        self._zeros.setflags(write=False)  # shared by every tick for the terms that are off
         self._base_frame_id = robot.frame_id(config.base_frame)
         self._ee_frame_id = robot.frame_id(config.ee_frame)
         self._co_stiffness = config.stiffness.co_stiffnesses()
@@ -147,8 +143,7 @@ class EnergyAwareController:
             raise ConfigError(f"damping_nms_per_rad must be symmetric, got {damping.tolist()}")
         if float(np.linalg.eigvalsh(damping).min()) <= 0.0:
             raise ConfigError(f"damping_nms_per_rad must be positive definite, got {damping.tolist()}")
-        self.damping_nms_per_rad = damping
-        self._damping_diagonal = np.maximum(np.diag(damping), 1e-12)
+        self.damping_nms_per_rad = np.ascontiguousarray(damping, dtype=float)
         if config.torque_limits_nm:
             limits = np.asarray(config.torque_limits_nm, dtype=float)
             if limits.shape != (n,) or np.any(limits <= 0.0):
@@ -157,7 +152,7 @@ class EnergyAwareController:
             limits = robot.limits.effort_nm.copy()
             if np.any(limits <= 0.0):
                 raise ConfigError(f"the URDF gives non-positive effort limits {limits.tolist()}: set torque_limits_nm")
-        self.torque_limits_nm = limits
+        self.torque_limits_nm = np.ascontiguousarray(limits, dtype=float)
         velocity = robot.limits.velocity_rad_per_s
         if config.velocity_limit_fraction > 0.0 and config.velocity_limit_gain_nms_per_rad > 0.0 \
                 and np.all(velocity > 0.0) and np.all(np.isfinite(velocity)):
@@ -178,10 +173,44 @@ class EnergyAwareController:
         self.walls = config.walls
         self.wall_field = WallField(config.walls, [pt.name for pt in config.points],
                                     [pt.radius_m for pt in config.points])
-        self._used_points = self.wall_field.used_points
-        self._point_has_offset = [bool(pt.offset_in_link_m.any()) for pt in config.points]
         base_frame = robot.model.frames[self._base_frame_id]
         self._base_is_world = bool(base_frame.parentJoint == 0 and base_frame.placement.isIdentity())
+        self._build_kernel_tables()
+        # compile (or load from the cache) before the first real tick; after that a call with
+        # other argument types is an error, never a compilation of many seconds mid-motion
+        rest = np.clip(np.zeros(n), self.joint_limit_field.lower_rad, self.joint_limit_field.upper_rad)
+        self.compute_checked(rest, np.zeros(n), self.ee_pose(rest), 1.0, 0.001)
+        controller_tick.disable_compile()
+
+    def _build_kernel_tables(self) -> None:
+        """The constant inputs of :func:`.tick_kernel.controller_tick`."""
+        model, config, n = self.robot.model, self.config, self.n_joints
+        used = self.wall_field.used_points
+        self._used_points = used
+        self._frame_ids = [self._ee_frame_id, self._base_frame_id] + [self._point_frame_ids[i] for i in used]
+        self._frames = np.empty((len(self._frame_ids), 4, 4))
+        self._point_table = np.array([[*self.points[i].offset_in_link_m, self.points[i].radius_m] for i in used],
+                                     dtype=float).reshape(len(used), 4)
+        self._supports = np.array([support_mask(model, self._ee_frame_id)]
+                                  + [support_mask(model, self._point_frame_ids[i]) for i in used])
+        jl = config.joint_limits
+        settings = np.zeros(k.SETTINGS)
+        settings[k.E_MAX] = config.energy_limit_j
+        settings[k.P_MAX] = config.power_limit_w
+        settings[k.COMPENSATE_CORIOLIS] = float(config.compensate_coriolis)
+        settings[k.COMPENSATE_GRAVITY] = float(config.compensate_gravity)
+        settings[k.JLA_ENABLED] = float(jl.enabled)
+        settings[k.JLA_GAIN] = self.joint_limit_field.gain_omega
+        settings[k.JLA_SATURATION] = self.joint_limit_field.saturation_distance_rad
+        settings[k.JLA_DAMPING_RATIO] = jl.damping_ratio
+        settings[k.VELOCITY_LIMITS] = float(self._soft_velocity_limit is not None)
+        settings[k.BASE_IS_WORLD] = float(self._base_is_world)
+        settings[k.HAS_COUPLING] = float(self._co_stiffness.has_coupling)
+        self._settings = settings
+        self._velocity_limits = np.zeros((2, n)) if self._soft_velocity_limit is None \
+            else np.stack((self._soft_velocity_limit, self._velocity_gain))
+        self._wall_names = [w.name for w in self.wall_field.walls]
+        self._used_point_names = [self.points[i].name for i in used]
 
     def _joint_vector(self, values, default: np.ndarray, name: str) -> np.ndarray:
         if not values:
@@ -216,7 +245,7 @@ class EnergyAwareController:
         array = np.asarray(values, dtype=float)
         if array.shape != (self.n_joints,):
             raise InputError(f"{name} must have {self.n_joints} values, got shape {array.shape}")
-        if not np.isfinite(array).all():
+        if not all_finite(array):
             raise InputError(f"{name} must be finite, got {array.tolist()}")
         return array
 
@@ -240,134 +269,34 @@ class EnergyAwareController:
         """:meth:`compute` for inputs already validated (float arrays of n finite values,
         scale in [0, 1]): the control loop's hot path. With ``control_period_s`` the
         damping scale β is capped for digital stability (:mod:`.damping_injection`)."""
-        state = RobotState(self.robot.model, self._data, q, dq)
-        ee_rotation, ee_position = self._ee_in_base(state)
-
-        # spatial spring, eqs. (4)-(7), (11): H^d_7 = (H^0_d)^-1 H^0_7 (all in the base frame)
-        goal_rotation_t = goal.rotation.T
-        rotation_ee_in_desired = goal_rotation_t @ ee_rotation
-        position_ee_in_desired = goal_rotation_t @ (ee_position - goal.position_m)
-        g = self._co_stiffness if stiffness_scale == 1.0 else self._co_stiffness.scaled(stiffness_scale)
-        u_spring, wrench_ee = spring_energy_and_wrench(g, rotation_ee_in_desired, position_ee_in_desired)
-        u_spring = max(u_spring, 0.0)  # ≥ 0 analytically; clip round-off at the goal
-        t_kinetic = state.kinetic_energy_j
-        e_max = self.config.energy_limit_j
-        lam = energy_scaling_factor(t_kinetic, u_spring, e_max)
-        motion = state.frame_jacobian_in_frame(self._ee_frame_id).T @ (lam * wrench_ee)
-
-        # damping injection, eqs. (13)-(15)
-        p_max = self.config.power_limit_w
-        damping_dq = self.damping_nms_per_rad @ dq
-        spring_power = float(motion @ dq)
-        damping_power = float(damping_dq @ dq)
-        p_motion = spring_power - damping_power
-        beta = damping_scaling_factor_from_powers(spring_power, damping_power, p_max)
-        beta_capped = False
-        if beta > 1.0 and control_period_s is not None and control_period_s > 0.0:
-            stable = max(1.0, stable_damping_scale(state.mass_diagonal, self._damping_diagonal, control_period_s))
-            if beta > stable:
-                # damping cannot rise further stably: scale the motion torque down instead,
-                # so that the power still equals P_max (τ_Mᵀq̇ s − β q̇ᵀBq̇ = P_max)
-                beta, beta_capped = stable, True
-                motion = motion * min(1.0, max(0.0, (p_max + beta * damping_power) / spring_power))
-        damping = beta * damping_dq
-
-        # virtual walls, eqs. (16)-(22): every constrained point, every enabled wall
-        wall_torque, point_distances, contacts, field_damping = self._wall_torque(state, dq)
-        min_distance = float(point_distances.min()) if point_distances.size else NO_WALL_DISTANCE_M
-
-        # joint limit avoidance, eqs. (23)-(24)
-        jla = self.joint_limit_field.active_torque_nm(q) if self.config.joint_limits.enabled else None
-
-        total = motion - damping
-        if jla is not None:
-            total += jla
-            max_jla = float(np.abs(jla).max())
-            ratio = self.config.joint_limits.damping_ratio
-            if ratio > 0.0:
-                jla_damping = joint_limit_damping_torque_nm(self.joint_limit_field.stiffness_nm_per_rad(q),
-                                                            state.mass_diagonal, dq, ratio)
-                field_damping = jla_damping if field_damping is None else field_damping + jla_damping
-        else:
-            jla, max_jla = self._zeros, 0.0
-        if wall_torque is not None:
-            total -= wall_torque
-        else:
-            wall_torque = self._zeros
-        if self._soft_velocity_limit is not None:
-            gain = self._velocity_gain
-            if control_period_s is not None and control_period_s > 0.0:
-                gain = np.minimum(gain, state.mass_diagonal / control_period_s)
-            velocity_damping = velocity_limit_damping_torque_nm(dq, self._soft_velocity_limit, gain)
-            if velocity_damping is not None:
-                field_damping = velocity_damping if field_damping is None else field_damping + velocity_damping
-        if field_damping is not None:
-            total += field_damping
-        else:
-            field_damping = self._zeros
-        coriolis = state.coriolis_nm if self.config.compensate_coriolis else self._zeros
-        gravity = state.gravity_nm if self.config.compensate_gravity else self._zeros
-        total += coriolis
-        total += gravity
-        torque, saturated = saturate_torque_nm(total, self.torque_limits_nm)
+        q = np.ascontiguousarray(q, dtype=float)
+        dq = np.ascontiguousarray(dq, dtype=float)
+        state = RobotState(self.robot.model, self._data, q, dq, self._frame_ids, self._frames)
+        settings = self._settings.copy()
+        settings[k.PERIOD] = control_period_s if control_period_s is not None and control_period_s > 0.0 else 0.0
+        settings[k.STIFFNESS_SCALE] = stiffness_scale
+        torques, values, ee, point_distances, pairs = controller_tick(
+            q, dq, state.mass_matrix, state.jacobian_world, state.nonlinear_nm, state.gravity_nm, state.frames,
+            np.ascontiguousarray(goal.rotation), np.ascontiguousarray(goal.position_m), self._co_stiffness.stack, settings, self.damping_nms_per_rad,
+            self.torque_limits_nm, self.joint_limit_field.table, self._velocity_limits, self.wall_field.table,
+            self.wall_field.acts, self._point_table, self._supports, self._used_points, len(self.points))
+        contacts = ()
+        if values[k.ACTIVE_PAIRS]:
+            walls, names = self._wall_names, self._used_point_names
+            contacts = tuple(WallContact(walls[w], names[u], float(pairs[u, w, PAIR_SIGNED]),
+                                         float(pairs[u, w, PAIR_SIGMA]),
+                                         pairs[u, w, PAIR_FORCE_WORLD:PAIR_FORCE_WORLD + 3])
+                             for u, w in zip(*np.nonzero(pairs[:, :, 0])))
+        e_total, t_kinetic, u_spring, lam, p_motion, beta, capped, min_distance, max_jla = values[:9].tolist()
         return ControllerTick(
-            torque_nm=torque, torque_unsaturated_nm=total, saturated_joints=saturated,
-            motion_torque_nm=motion, damping_torque_nm=damping, wall_torque_nm=wall_torque,
-            joint_limit_torque_nm=jla, field_damping_torque_nm=field_damping, coriolis_torque_nm=coriolis, gravity_torque_nm=gravity,
-            e_total_j=t_kinetic + u_spring, t_kinetic_j=t_kinetic, u_spring_j=u_spring, e_max_j=e_max,
-            lam=lam, p_motion_w=p_motion, p_max_w=p_max, beta=beta, beta_capped=beta_capped,
+            torque_nm=torques[k.TORQUE], torque_unsaturated_nm=torques[k.UNSATURATED],
+            saturated_joints=torques[k.SATURATED] != 0.0, motion_torque_nm=torques[k.MOTION],
+            damping_torque_nm=torques[k.DAMPING], wall_torque_nm=torques[k.WALL],
+            joint_limit_torque_nm=torques[k.JOINT_LIMIT], field_damping_torque_nm=torques[k.FIELD_DAMPING],
+            coriolis_torque_nm=torques[k.CORIOLIS], gravity_torque_nm=torques[k.GRAVITY],
+            e_total_j=e_total, t_kinetic_j=t_kinetic, u_spring_j=u_spring, e_max_j=self.config.energy_limit_j,
+            lam=lam, p_motion_w=p_motion, p_max_w=self.config.power_limit_w, beta=beta, beta_capped=capped != 0.0,
             min_wall_distance_m=min_distance, max_jla_torque_nm=max_jla,
-            ee_pose=Pose.trusted(ee_position, ee_rotation), wall_contacts=contacts,
+            ee_pose=Pose.trusted(ee[:, 3], ee[:, :3]), wall_contacts=contacts,
             stiffness_scale=stiffness_scale, point_distances_m=point_distances,
         )
-
-    def _ee_in_base(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
-        """(R, p) of the end-effector in the base frame."""
-        rotation = state.frame_rotation(self._ee_frame_id)
-        position = state.frame_translation(self._ee_frame_id)
-        if self._base_is_world:
-            return rotation, position
-        base_rotation_t = state.frame_rotation(self._base_frame_id).T
-        return (base_rotation_t @ rotation,
-                base_rotation_t @ (position - state.frame_translation(self._base_frame_id)))
-
-    def _wall_torque(self, state: RobotState, dq: np.ndarray):
-        """(τ_CC or None when no field is active, per-point smallest signed distances, contacts,
-        the walls' field damping torque or None)."""
-        point_distances = np.full(len(self.points), np.inf)
-        used = self._used_points
-        if not used.size:
-            return None, point_distances, (), None
-        frame_ids = self._point_frame_ids
-        positions = np.array([state.frame_translation(frame_ids[i]) for i in used])
-        for row, i in enumerate(used):
-            if self._point_has_offset[i]:
-                positions[row] += state.frame_rotation(frame_ids[i]) @ self.points[i].offset_in_link_m
-        distances, pushes = self.wall_field.evaluate(positions, lambda i: state.frame_rotation(frame_ids[i]))
-        point_distances[used] = distances
-        if not pushes:
-            return None, point_distances, (), None
-        # sum the wrenches per point, then one Jacobian transpose per point (eq. 22)
-        wrench_per_point: dict[int, np.ndarray] = {}
-        for push in pushes:
-            i = push.point_index
-            wrench_per_point[i] = wrench_per_point[i] + push.wrench_in_point if i in wrench_per_point \
-                else push.wrench_in_point
-        wall_torque = np.zeros(self.n_joints)
-        jacobians = {}
-        for i, wrench in wrench_per_point.items():
-            jacobians[i] = state.point_jacobian_in_link(frame_ids[i], self.points[i].offset_in_link_m)
-            wall_torque += jacobians[i].T @ wrench
-        damping = None
-        for push in pushes:
-            if push.damping_ratio <= 0.0:
-                continue
-            i = push.point_index
-            jacobian_world = state.frame_rotation(frame_ids[i]) @ jacobians[i][:3]
-            term = wall_damping_torque_nm(jacobian_world, push.normal_world, push.stiffness_n_per_m,
-                                          state.inverse_mass_matrix, dq, push.damping_ratio)
-            damping = term if damping is None else damping + term
-        contacts = tuple(WallContact(p.wall, p.point, p.signed_distance_m, p.sigma,
-                                     state.frame_rotation(frame_ids[p.point_index]) @ -p.wrench_in_point[:3])
-                         for p in pushes)
-        return wall_torque, point_distances, contacts, damping

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .jit import kernel
+
 # Below this q̇ᵀBq̇ (W) the motion has no power to cap: keeps β finite as q̇ → 0.
 _MIN_DAMPING_POWER_W = 1e-12
 
@@ -35,14 +37,34 @@ def damping_scaling_factor(motion_torque_nm: np.ndarray, damping_nms_per_rad: np
                                               max_power_w)
 
 
-def stable_damping_scale(mass_diagonal: np.ndarray, damping_diagonal: np.ndarray, period_s: float) -> float:
-    """The largest β with ``β B_ii Δt ≤ M_ii`` on every joint (see the module docstring)."""
-    return float(np.min(mass_diagonal / (damping_diagonal * period_s)))
-
-
-def damping_scaling_factor_from_powers(spring_power_w: float, damping_power_w: float,
-                                       max_power_w: float) -> float:
+@kernel
+def damping_scaling_factor_from_powers(spring_power_w, damping_power_w, max_power_w):
     """β of eq. (15) from τ_Motionᵀ q̇ and q̇ᵀ B q̇ (W)."""
     if damping_power_w < _MIN_DAMPING_POWER_W or spring_power_w - damping_power_w <= max_power_w:
         return 1.0
     return max(1.0, (spring_power_w - max_power_w) / damping_power_w)
+
+
+@kernel
+def stable_damping_scale(mass_diagonal, damping_diagonal, period_s):
+    """The largest β with ``β B_ii Δt ≤ M_ii`` on every joint (see the module docstring)."""
+    scale = np.inf
+    for i in range(mass_diagonal.shape[0]):
+        scale = min(scale, mass_diagonal[i] / (damping_diagonal[i] * period_s))
+    return scale
+
+
+@kernel
+def inject_damping(spring_power_w, damping_power_w, max_power_w, mass_diagonal, damping_diagonal, period_s):
+    """(β, capped, motion scale) of eqs. (13)–(15) with the digital-stability cap.
+
+    Without a known period (``period_s`` ≤ 0) this is eq. (15) alone (scale 1). With
+    it, β is held at ``max(1, min_i M_ii / (B_ii Δt))`` and the motion torque scaled by
+    ``s = clip((P_max + β q̇ᵀBq̇) / τ_Mᵀq̇, 0, 1)`` so the power still equals P_max.
+    """
+    beta = damping_scaling_factor_from_powers(spring_power_w, damping_power_w, max_power_w)
+    if beta > 1.0 and period_s > 0.0:
+        stable = max(1.0, stable_damping_scale(mass_diagonal, damping_diagonal, period_s))
+        if beta > stable:
+            return stable, True, min(1.0, max(0.0, (max_power_w + stable * damping_power_w) / spring_power_w))
+    return beta, False, 1.0

@@ -9,16 +9,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from .jit import kernel
+
 
 def kinetic_energy_j(mass_matrix: np.ndarray, dq_rad_per_s: np.ndarray) -> float:
     """T = ½ q̇ᵀ M(q) q̇."""
     return 0.5 * float(dq_rad_per_s @ mass_matrix @ dq_rad_per_s)
 
 
-def energy_scaling_factor(kinetic_j: float, spring_j: float, max_energy_j: float) -> float:
+@kernel
+def energy_scaling_factor(kinetic_j, spring_j, max_energy_j):
     """λ of eq. (10), clamped to [0, 1]."""
     if kinetic_j + spring_j <= max_energy_j:
         return 1.0
     if spring_j <= 0.0:  # only when U == 0 and T > E_max: nothing to scale
         return 1.0
-    return float(np.clip((max_energy_j - kinetic_j) / spring_j, 0.0, 1.0))
+    return min(1.0, max(0.0, (max_energy_j - kinetic_j) / spring_j))

@@ -22,29 +22,72 @@ from __future__ import annotations
 
 import numpy as np
 
+from .jit import kernel
+
+# Below this nᵀ J_v M⁻¹ J_vᵀ n (1/kg) the point cannot move along n: no damping.
+_MIN_MOBILITY = 1e-12
+
+
+@kernel
+def add_joint_limit_damping(stiffness_nm_per_rad, mass_diagonal, dq_rad_per_s, damping_ratio, torque_out):
+    """``torque_out += −2 ζ √(k_i M_ii) q̇_i`` (zero where the stiffness is zero)."""
+    for i in range(dq_rad_per_s.shape[0]):
+        torque_out[i] -= 2.0 * damping_ratio * np.sqrt(stiffness_nm_per_rad[i] * mass_diagonal[i]) * dq_rad_per_s[i]
+
+
+@kernel
+def add_wall_damping(row, mobility, stiffness_n_per_m, dq_rad_per_s, damping_ratio, torque_out):
+    """``torque_out += −2 ζ √(k m) (row·q̇) row`` for ``row`` = nᵀ J_v and ``mobility`` = 1/m
+    = row M⁻¹ rowᵀ."""
+    if mobility <= _MIN_MOBILITY:
+        return
+    damping = 2.0 * damping_ratio * np.sqrt(stiffness_n_per_m / mobility)
+    speed = 0.0
+    for i in range(row.shape[0]):
+        speed += row[i] * dq_rad_per_s[i]
+    for i in range(row.shape[0]):
+        torque_out[i] -= damping * speed * row[i]
+
+
+@kernel
+def add_velocity_limit_damping(dq_rad_per_s, soft_limit_rad_per_s, gain_nms_per_rad, torque_out):
+    """``torque_out += −d_i (q̇_i − clip(q̇_i, ±v_soft))``; True when a joint exceeds its limit."""
+    exceeded = False
+    for i in range(dq_rad_per_s.shape[0]):
+        excess = dq_rad_per_s[i] - min(max(dq_rad_per_s[i], -soft_limit_rad_per_s[i]), soft_limit_rad_per_s[i])
+        if excess != 0.0:
+            torque_out[i] -= gain_nms_per_rad[i] * excess
+            exceeded = True
+    return exceeded
+
 
 def joint_limit_damping_torque_nm(stiffness_nm_per_rad: np.ndarray, mass_diagonal: np.ndarray,
                                   dq_rad_per_s: np.ndarray, damping_ratio: float) -> np.ndarray:
     """τ of the joint-limit field damping (zero where the stiffness is zero)."""
-    return -2.0 * damping_ratio * np.sqrt(stiffness_nm_per_rad * mass_diagonal) * dq_rad_per_s
+    torque = np.zeros(len(dq_rad_per_s))
+    add_joint_limit_damping(np.asarray(stiffness_nm_per_rad, dtype=float), np.asarray(mass_diagonal, dtype=float),
+                            np.asarray(dq_rad_per_s, dtype=float), float(damping_ratio), torque)
+    return torque
 
 
 def wall_damping_torque_nm(jacobian_linear_world: np.ndarray, normal_world: np.ndarray,
                            stiffness_n_per_m: float, inverse_mass: np.ndarray, dq_rad_per_s: np.ndarray,
                            damping_ratio: float) -> np.ndarray:
     """τ of one wall field's damping at one point (see the module docstring)."""
-    row = normal_world @ jacobian_linear_world            # nᵀ J_v
-    mobility = float(row @ inverse_mass @ row)            # 1 / effective mass
-    if mobility <= 1e-12:
-        return np.zeros(dq_rad_per_s.shape[0])
-    damping = 2.0 * damping_ratio * np.sqrt(stiffness_n_per_m / mobility)
-    return -damping * float(row @ dq_rad_per_s) * row
+    row = np.asarray(normal_world, dtype=float) @ jacobian_linear_world     # nᵀ J_v
+    torque = np.zeros(len(dq_rad_per_s))
+    add_wall_damping(row, float(row @ inverse_mass @ row), float(stiffness_n_per_m),
+                     np.asarray(dq_rad_per_s, dtype=float), float(damping_ratio), torque)
+    return torque
 
 
 def velocity_limit_damping_torque_nm(dq_rad_per_s: np.ndarray, soft_limit_rad_per_s: np.ndarray,
                                      gain_nms_per_rad: np.ndarray) -> np.ndarray | None:
     """τ of the soft velocity limit (None when every joint is below its soft limit)."""
-    excess = dq_rad_per_s - np.clip(dq_rad_per_s, -soft_limit_rad_per_s, soft_limit_rad_per_s)
-    if not excess.any():
-        return None
-    return -gain_nms_per_rad * excess
+    n = len(dq_rad_per_s)
+    torque = np.zeros(n)
+    exceeded = add_velocity_limit_damping(np.asarray(dq_rad_per_s, dtype=float),
+                                          np.broadcast_to(np.asarray(soft_limit_rad_per_s, dtype=float), (n,)).copy(),
+                                          np.broadcast_to(np.asarray(gain_nms_per_rad, dtype=float), (n,)).copy(),
+                                          torque)
+    return torque if exceeded else None

@@ -17,6 +17,30 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigError
+from .jit import kernel
+
+
+@kernel
+def joint_limit_torque_and_stiffness(q_rad, table, gain_omega, saturation_distance_rad, torque_out, stiffness_out):
+    """τ_JLA of eq. (23) and |dτ_JLA/dq| = Ω (3/q̲⁴ − 2/(q̲_J q̲³)) per joint, *added* to
+    ``torque_out`` and ``stiffness_out``; ``table`` rows are lower limit, upper limit and
+    activation distance. Distances are clamped to the saturation distance (at or past a
+    limit the torque keeps its saturated value). Returns True when a joint is in a zone.
+    """
+    active = False
+    for i in range(q_rad.shape[0]):
+        activation = table[2, i]
+        below = max(q_rad[i] - table[0, i], saturation_distance_rad)
+        above = max(table[1, i] - q_rad[i], saturation_distance_rad)
+        if below <= activation:
+            torque_out[i] += gain_omega / (below * below) * (1.0 / below - 1.0 / activation)
+            stiffness_out[i] += gain_omega * (3.0 / below ** 4 - 2.0 / (activation * below ** 3))
+            active = True
+        if above <= activation:
+            torque_out[i] -= gain_omega / (above * above) * (1.0 / above - 1.0 / activation)
+            stiffness_out[i] += gain_omega * (3.0 / above ** 4 - 2.0 / (activation * above ** 3))
+            active = True
+    return active
 
 
 @dataclass(frozen=True)
@@ -26,7 +50,7 @@ class JointLimitField:
     activation_distance_rad: np.ndarray
     gain_omega: float
     saturation_distance_rad: float = 0.02
-    _inactive_band: tuple = field(init=False, repr=False, default=())
+    table: np.ndarray = field(init=False, repr=False, default=None)  # rows: lower, upper, activation
 
     def __post_init__(self) -> None:
         lower = np.asarray(self.lower_rad, dtype=float)
@@ -58,37 +82,27 @@ class JointLimitField:
         object.__setattr__(self, "lower_rad", lower)
         object.__setattr__(self, "upper_rad", upper)
         object.__setattr__(self, "activation_distance_rad", activation)
-        object.__setattr__(self, "_inactive_band", ((lower + activation).tolist(), (upper - activation).tolist()))
+        table = np.ascontiguousarray(np.stack((lower, upper, activation)))
+        table.setflags(write=False)
+        object.__setattr__(self, "table", table)
 
     def torque_nm(self, q_rad: np.ndarray) -> np.ndarray:
         """τ_JLA (eq. 23) for every joint."""
-        torque = self.active_torque_nm(q_rad)
-        return np.zeros(q_rad.shape[0]) if torque is None else torque
+        torque, stiffness = np.zeros(q_rad.shape[0]), np.zeros(q_rad.shape[0])
+        joint_limit_torque_and_stiffness(np.asarray(q_rad, dtype=float), self.table, self.gain_omega,
+                                         self.saturation_distance_rad, torque, stiffness)
+        return torque
 
     def active_torque_nm(self, q_rad: np.ndarray) -> np.ndarray | None:
-        """τ_JLA, or None when every joint is outside its activation zone (the common case,
-        checked on Python floats: cheaper than the array expression)."""
-        lower_edge, upper_edge = self._inactive_band
-        if all(lo < qi < hi for qi, lo, hi in zip(q_rad.tolist(), lower_edge, upper_edge)):
-            return None
-        dist_lower = np.maximum(q_rad - self.lower_rad, self.saturation_distance_rad)
-        dist_upper = np.maximum(self.upper_rad - q_rad, self.saturation_distance_rad)
-        act = self.activation_distance_rad
-        push_up = np.where(dist_lower <= act,
-                           self.gain_omega / dist_lower**2 * (1.0 / dist_lower - 1.0 / act), 0.0)
-        push_down = np.where(dist_upper <= act,
-                             self.gain_omega / dist_upper**2 * (1.0 / dist_upper - 1.0 / act), 0.0)
-        return push_up - push_down
+        """τ_JLA, or None when every joint is outside its activation zone."""
+        torque = self.torque_nm(q_rad)
+        return torque if torque.any() else None
 
     def stiffness_nm_per_rad(self, q_rad: np.ndarray) -> np.ndarray:
-        """|dτ_JLA/dq| per joint: Ω (3/q̲⁴ − 2/(q̲_J q̲³)) inside a zone (at the saturation
-        distance closer in), 0 outside (for the field damping, :mod:`.field_damping`)."""
-        act = self.activation_distance_rad
-        stiffness = np.zeros(q_rad.shape[0])
-        for distance in (np.maximum(q_rad - self.lower_rad, self.saturation_distance_rad),
-                         np.maximum(self.upper_rad - q_rad, self.saturation_distance_rad)):
-            inside = distance <= act
-            stiffness += np.where(inside, self.gain_omega * (3.0 / distance**4 - 2.0 / (act * distance**3)), 0.0)
+        """|dτ_JLA/dq| per joint (for the field damping, :mod:`.field_damping`)."""
+        torque, stiffness = np.zeros(q_rad.shape[0]), np.zeros(q_rad.shape[0])
+        joint_limit_torque_and_stiffness(np.asarray(q_rad, dtype=float), self.table, self.gain_omega,
+                                         self.saturation_distance_rad, torque, stiffness)
         return stiffness
 
     def distance_to_limits_rad(self, q_rad: np.ndarray) -> np.ndarray:

@@ -25,8 +25,8 @@ class Pose:
             raise InputError(f"pose rotation must be a finite 3x3 matrix, got {self.rotation!r}")
         if np.abs(rotation.T @ rotation - np.eye(3)).max() > 1e-6 or np.linalg.det(rotation) < 0.0:
             raise InputError(f"pose rotation is not a rotation matrix: {rotation.tolist()}")
-        object.__setattr__(self, "position_m", position)
-        object.__setattr__(self, "rotation", rotation)
+        object.__setattr__(self, "position_m", np.ascontiguousarray(position))
+        object.__setattr__(self, "rotation", np.ascontiguousarray(rotation))
 
     @classmethod
     def trusted(cls, position_m: np.ndarray, rotation: np.ndarray) -> "Pose":

@@ -1,77 +1,85 @@
 """Kinematics and dynamics of one control tick, computed once and read by every term.
 
-``pinocchio.computeAllTerms`` gives M(q) (both triangles), C(q, q̇) q̇ + g(q), the
-body velocities, every joint Jacobian and placement; frame placements and g(q) are
-added. Jacobians are body (pinocchio LOCAL) Jacobians: the wrench of a term on
-frame i, expressed in frame i, maps to joint torques as ``J_bodyᵀ w`` (equivalent
-to eqs. 8–9 and 21–22 with the adjoint to frame 0 and the spatial Jacobian).
+``pinocchio.computeAllTerms`` gives M(q) (both triangles), C(q, q̇) q̇ + g(q) and
+every joint Jacobian in the world frame (``data.J``: column j is joint j's motion
+in world coordinates, linear part at the world origin); ``computeGeneralizedGravity``
+adds g(q) and ``updateFramePlacements`` the frames' poses.
+
+A wrench (f, m) on a point p of a link maps to joint torques through the transpose
+of that point's Jacobian, ``τ = J_v(p)ᵀ f + J_ωᵀ m`` with ``J_v(p) = J_v − p̂ J_ω``
+over the joints that move the link (equivalent to eqs. 8–9 and 21–22 with the
+adjoint to frame 0 and the spatial Jacobian).
 """
 from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
 
-from .so3 import skew
+from .jit import kernel
+
+
+def support_mask(model: pin.Model, frame_id: int) -> np.ndarray:
+    """1.0 in the columns of the joints that move ``frame_id`` (its parent's supports)."""
+    mask = np.zeros(model.nv)
+    for joint in model.supports[model.frames[frame_id].parentJoint]:
+        if joint > 0:
+            start = model.idx_vs[joint]
+            mask[start:start + model.nvs[joint]] = 1.0
+    return mask
+
+
+@kernel
+def add_wrench_torque(jacobian_world, support, point_world_m, force_world_n, moment_world_nm, torque_out):
+    """``torque_out += J_v(p)ᵀ f + J_ωᵀ m`` for a wrench in world axes on the point p
+    (moment about p), over the joints in ``support``."""
+    for j in range(jacobian_world.shape[1]):
+        if support[j] == 0.0:
+            continue
+        # the column of J_v(p): v_j − p × ω_j (v_j is the velocity of the point at the world origin)
+        w0, w1, w2 = jacobian_world[3, j], jacobian_world[4, j], jacobian_world[5, j]
+        v0 = jacobian_world[0, j] - (point_world_m[1] * w2 - point_world_m[2] * w1)
+        v1 = jacobian_world[1, j] - (point_world_m[2] * w0 - point_world_m[0] * w2)
+        v2 = jacobian_world[2, j] - (point_world_m[0] * w1 - point_world_m[1] * w0)
+        torque_out[j] += (v0 * force_world_n[0] + v1 * force_world_n[1] + v2 * force_world_n[2]
+                          + w0 * moment_world_nm[0] + w1 * moment_world_nm[1] + w2 * moment_world_nm[2])
+
+
+@kernel
+def directional_jacobian_row(jacobian_world, support, point_world_m, direction_world, row_out):
+    """``row_out = nᵀ J_v(p)``: the rate of the point's motion along n per joint velocity."""
+    for j in range(jacobian_world.shape[1]):
+        if support[j] == 0.0:
+            row_out[j] = 0.0
+            continue
+        w0, w1, w2 = jacobian_world[3, j], jacobian_world[4, j], jacobian_world[5, j]
+        v0 = jacobian_world[0, j] - (point_world_m[1] * w2 - point_world_m[2] * w1)
+        v1 = jacobian_world[1, j] - (point_world_m[2] * w0 - point_world_m[0] * w2)
+        v2 = jacobian_world[2, j] - (point_world_m[0] * w1 - point_world_m[1] * w0)
+        row_out[j] = v0 * direction_world[0] + v1 * direction_world[1] + v2 * direction_world[2]
 
 
 class RobotState:
-    """One tick's q, q̇ and everything derived from them.
+    """One tick's q, q̇ and the pinocchio quantities derived from them.
 
-    Arrays handed out are copies owned by the state (the pinocchio data is reused
-    by the next tick).
+    The arrays are views of the pinocchio data: valid until its next tick (the
+    controller's kernel consumes them at once). ``frames`` holds the homogeneous
+    world poses of ``frame_ids``, in that order.
     """
 
-    __slots__ = ("_model", "_data", "q_rad", "dq_rad_per_s", "gravity_nm", "coriolis_nm",
-                 "kinetic_energy_j", "_inverse_mass")
+    __slots__ = ("q_rad", "dq_rad_per_s", "mass_matrix", "jacobian_world", "nonlinear_nm", "gravity_nm", "frames")
 
-    def __init__(self, model: pin.Model, data: pin.Data, q_rad: np.ndarray, dq_rad_per_s: np.ndarray):
-        self._model = model
-        self._data = data
+    def __init__(self, model: pin.Model, data: pin.Data, q_rad: np.ndarray, dq_rad_per_s: np.ndarray,
+                 frame_ids=(), frames_out: np.ndarray | None = None):
         self.q_rad = q_rad
         self.dq_rad_per_s = dq_rad_per_s
         pin.computeAllTerms(model, data, q_rad, dq_rad_per_s)
+        self.gravity_nm = pin.computeGeneralizedGravity(model, data, q_rad)
         pin.updateFramePlacements(model, data)
-        # T = ½ q̇ᵀ M(q) q̇ from the body velocities computeAllTerms just computed
-        self.kinetic_energy_j = float(pin.computeKineticEnergy(model, data))
-        nonlinear = data.nle.copy()
-        self.gravity_nm = pin.computeGeneralizedGravity(model, data, q_rad).copy()
-        self.coriolis_nm = nonlinear - self.gravity_nm
-        self._inverse_mass = None
-
-    @property
-    def mass_diagonal(self) -> np.ndarray:
-        """diag M(q)."""
-        return self._data.M.diagonal().copy()
-
-    @property
-    def inverse_mass_matrix(self) -> np.ndarray:
-        """M(q)⁻¹ (computed on first use: only active wall fields need it)."""
-        if self._inverse_mass is None:
-            upper = pin.computeMinverse(self._model, self._data, self.q_rad)
-            self._inverse_mass = np.triu(upper) + np.triu(upper, 1).T
-        return self._inverse_mass
-
-    @property
-    def mass_matrix(self) -> np.ndarray:
-        """M(q) (a copy)."""
-        return self._data.M.copy()
-
-    def frame_translation(self, frame_id: int) -> np.ndarray:
-        """p^0_i of a frame."""
-        return self._data.oMf[frame_id].translation
-
-    def frame_rotation(self, frame_id: int) -> np.ndarray:
-        """R^0_i of a frame."""
-        return self._data.oMf[frame_id].rotation
-
-    def frame_jacobian_in_frame(self, frame_id: int) -> np.ndarray:
-        """6×n body Jacobian of a frame (linear rows first), expressed in that frame."""
-        return pin.getFrameJacobian(self._model, self._data, frame_id, pin.LOCAL)
-
-    def point_jacobian_in_link(self, frame_id: int, offset_in_link_m: np.ndarray) -> np.ndarray:
-        """Body Jacobian of a frame translated by ``offset_in_link_m`` from the link frame
-        (same orientation as the link): linear rows ``J_v − r̂ J_ω``."""
-        jacobian = self.frame_jacobian_in_frame(frame_id)
-        if offset_in_link_m.any():
-            jacobian[:3] -= skew(offset_in_link_m) @ jacobian[3:]
-        return jacobian
+        self.mass_matrix = data.M
+        self.jacobian_world = data.J
+        self.nonlinear_nm = data.nle
+        frames = np.empty((len(frame_ids), 4, 4)) if frames_out is None else frames_out
+        placements = data.oMf
+        for k, frame_id in enumerate(frame_ids):
+            frames[k] = placements[frame_id].homogeneous
+        self.frames = frames

@@ -1,10 +1,59 @@
-"""Per-joint torque saturation (the last stage of eq. 2's command)."""
+"""Per-joint torque saturation and the control loop's torque shaping (the last stages
+of eq. 2's command)."""
 from __future__ import annotations
 
 import numpy as np
 
+from .jit import kernel
+
+
+@kernel
+def saturate_torque(torque_nm, limit_nm, torque_out, saturated_out):
+    """Clip each joint torque to ±limit into ``torque_out``; ``saturated_out`` = 1.0 where clipped."""
+    for i in range(torque_nm.shape[0]):
+        value = min(max(torque_nm[i], -limit_nm[i]), limit_nm[i])
+        torque_out[i] = value
+        saturated_out[i] = 1.0 if value != torque_nm[i] else 0.0
+
 
 def saturate_torque_nm(torque_nm: np.ndarray, limit_nm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Clip each joint torque to ±limit; returns (clipped torque, bool mask of clipped joints)."""
-    clipped = np.clip(torque_nm, -limit_nm, limit_nm)
-    return clipped, clipped != torque_nm
+    torque, saturated = np.empty(len(torque_nm)), np.empty(len(torque_nm))
+    saturate_torque(np.asarray(torque_nm, dtype=float), np.asarray(limit_nm, dtype=float), torque, saturated)
+    return torque, saturated.astype(bool)
+
+
+@kernel
+def shape_torque(unsaturated_nm, joint_limit_nm, field_damping_nm, wall_nm, last_task_nm, max_change_nm, limit_nm):
+    """The loop's command from a tick's unsaturated torque: the task part (everything but
+    the constraint fields ``τ_JLA + field damping − τ_CC``) rate-limited against
+    ``last_task_nm`` (each joint changes by at most ``max_change_nm``; no limit when it
+    is ≤ 0 or there is no last task, an empty array), plus the fields (never limited),
+    then saturated. Returns (command, the limited task, rate-limited mask, saturated mask)."""
+    n = unsaturated_nm.shape[0]
+    command = np.empty(n)
+    task = np.empty(n)
+    limited = np.zeros(n, dtype=np.bool_)
+    saturated = np.zeros(n, dtype=np.bool_)
+    limit_rate = max_change_nm > 0.0 and last_task_nm.shape[0] == n
+    for i in range(n):
+        fields = joint_limit_nm[i] + field_damping_nm[i] - wall_nm[i]
+        task[i] = unsaturated_nm[i] - fields
+        if limit_rate:
+            change = task[i] - last_task_nm[i]
+            if abs(change) > max_change_nm:
+                task[i] = last_task_nm[i] + min(max(change, -max_change_nm), max_change_nm)
+                limited[i] = True
+        value = task[i] + fields
+        command[i] = min(max(value, -limit_nm[i]), limit_nm[i])
+        saturated[i] = command[i] != value
+    return command, task, limited, saturated
+
+
+@kernel
+def all_finite(values):
+    """True when every value is finite."""
+    for i in range(values.shape[0]):
+        if not np.isfinite(values[i]):
+            return False
+    return True

@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigError
-from .so3 import skew
+from .jit import kernel
+from .small_linalg import mat3_mul, mat3_t_mul, vee_of_antisymmetric_twice
 
 
 def co_stiffness(stiffness: np.ndarray) -> np.ndarray:
@@ -94,103 +95,123 @@ class CoStiffness:
     coupling: np.ndarray
     translational_stiffness: np.ndarray = field(init=False, repr=False)
     has_coupling: bool = field(init=False, repr=False)
-    _lists: tuple = field(init=False, repr=False)
+    stack: np.ndarray = field(init=False, repr=False)  # (K_t, G_t, G_r, G_c), 4×3×3, for the kernels
 
     def __post_init__(self) -> None:
         # K_t recovered from G_t: tr(G) I − G = K (since tr G = ½ tr K)
         k_t = np.trace(self.translational) * np.eye(3) - self.translational
         object.__setattr__(self, "translational_stiffness", k_t)
         object.__setattr__(self, "has_coupling", bool(np.any(self.coupling)))
-        object.__setattr__(self, "_lists", (k_t.tolist(), self.translational.tolist(),
-                                            self.rotational.tolist(), float(np.trace(self.translational)),
-                                            float(np.trace(self.rotational))))
+        stack = np.ascontiguousarray(np.stack((k_t, self.translational, self.rotational, self.coupling)),
+                                     dtype=float)
+        stack.setflags(write=False)
+        object.__setattr__(self, "stack", stack)
 
     def scaled(self, factor: float) -> "CoStiffness":
         return CoStiffness(factor * self.translational, factor * self.rotational, factor * self.coupling)
 
 
-# The hot path works on Python floats: for 3-vectors a Python expression is ~3x
-# faster than a numpy call. The matrix forms of eqs. (5), (6), (11) are kept in the
-# test suite as the reference these are checked against.
+# The kernels below are eqs. (5), (6), (11) multiplied out for 3×3 matrices; the
+# matrix forms as printed are kept in the test suite as the reference.
 
-def _mat_vec(a, x):
-    return (a[0][0] * x[0] + a[0][1] * x[1] + a[0][2] * x[2],
-            a[1][0] * x[0] + a[1][1] * x[1] + a[1][2] * x[2],
-            a[2][0] * x[0] + a[2][1] * x[1] + a[2][2] * x[2])
+@kernel
+def translational_spring_body_wrench(k_t, g_t, rotation, position_m, factor, wrench_out):
+    """The K_t/G_t part of eqs. (5)–(6), i.e. all of eqs. (17)–(18), *added* to
+    ``wrench_out`` (6: force then moment): the body wrench of the spring ``factor · K_t``.
 
+    With r = Rᵀp and the identities, for symmetric S, ``as(S x̂) = ½ ((tr S) I − S) x ^``
+    and ``tr(G) I − G = K``::
 
-def _mat_t_vec(a, x):
-    return (a[0][0] * x[0] + a[1][0] * x[1] + a[2][0] * x[2],
-            a[0][1] * x[0] + a[1][1] * x[1] + a[2][1] * x[2],
-            a[0][2] * x[0] + a[1][2] * x[1] + a[2][2] * x[2])
+        f = −½ (Rᵀ K_t p + K_t r),     m = −½ r × (G_t r)
 
-
-def _translational_terms(k_t, g_t, r, p, factor: float):
-    """Shared by eqs. (5)–(6) and (17)–(18): (force, moment, rt_p, g_t rt_p) as tuples.
-
-    Identities for symmetric S: ``as(S x̂) = ½ ((tr S) I − S) x ^`` and
-    ``tr(G) I − G = K``, so ``−Rᵀ as(G_t p̂) R − as(G_t Rᵀ p̂ R) = −½ (Rᵀ K_t p + K_t Rᵀ p)^``;
-    with ``r = Rᵀp``, ``as(G_t Rᵀ p̂ p̂ R) = ½ (r × G_t r)^``.
+    Returns (r, G_t r) for the energy of eq. (11).
     """
-    rt_p = _mat_t_vec(r, p)
-    rt_kp = _mat_t_vec(r, _mat_vec(k_t, p))
-    k_rtp = _mat_vec(k_t, rt_p)
-    g_rtp = _mat_vec(g_t, rt_p)
+    r0 = rotation[0, 0] * position_m[0] + rotation[1, 0] * position_m[1] + rotation[2, 0] * position_m[2]
+    r1 = rotation[0, 1] * position_m[0] + rotation[1, 1] * position_m[1] + rotation[2, 1] * position_m[2]
+    r2 = rotation[0, 2] * position_m[0] + rotation[1, 2] * position_m[1] + rotation[2, 2] * position_m[2]
     h = -0.5 * factor
-    force = (h * (rt_kp[0] + k_rtp[0]), h * (rt_kp[1] + k_rtp[1]), h * (rt_kp[2] + k_rtp[2]))
-    moment = (h * (rt_p[1] * g_rtp[2] - rt_p[2] * g_rtp[1]),
-              h * (rt_p[2] * g_rtp[0] - rt_p[0] * g_rtp[2]),
-              h * (rt_p[0] * g_rtp[1] - rt_p[1] * g_rtp[0]))
-    return force, moment, rt_p, g_rtp
+    k_p = np.empty(3)
+    for i in range(3):
+        k_p[i] = k_t[i, 0] * position_m[0] + k_t[i, 1] * position_m[1] + k_t[i, 2] * position_m[2]
+    g_r = np.empty(3)
+    for i in range(3):
+        g_r[i] = g_t[i, 0] * r0 + g_t[i, 1] * r1 + g_t[i, 2] * r2
+        rt_kp = rotation[0, i] * k_p[0] + rotation[1, i] * k_p[1] + rotation[2, i] * k_p[2]
+        k_r = k_t[i, 0] * r0 + k_t[i, 1] * r1 + k_t[i, 2] * r2
+        wrench_out[i] += h * (rt_kp + k_r)
+    wrench_out[3] += h * (r1 * g_r[2] - r2 * g_r[1])
+    wrench_out[4] += h * (r2 * g_r[0] - r0 * g_r[2])
+    wrench_out[5] += h * (r0 * g_r[1] - r1 * g_r[0])
+    return r0, r1, r2, g_r[0], g_r[1], g_r[2]
+
+
+@kernel
+def spring_energy_and_body_wrench(co_stiffness_stack, has_coupling, rotation, position_m, scale, wrench_out):
+    """U of eq. (11) — zero at the goal, DESIGN §3 — returned, and the body wrench (f, m)
+    of eqs. (5)–(6) written to ``wrench_out``, for the co-stiffnesses ``scale · G``.
+
+    ``co_stiffness_stack`` is (K_t, G_t, G_r, G_c) as a 4×3×3 array; ``rotation`` = R^d_7,
+    ``position_m`` = p^d_7. The wrench acts on frame 7, is expressed in frame 7, moment
+    about its origin [N, N m]. Every term is linear in G, so ``scale`` multiplies the
+    results. U uses ``tr(p̂ S p̂) = pᵀ S p − |p|² tr S``.
+    """
+    k_t = co_stiffness_stack[0]
+    g_t = co_stiffness_stack[1]
+    g_rot = co_stiffness_stack[2]
+    g_c = co_stiffness_stack[3]
+    for i in range(6):
+        wrench_out[i] = 0.0
+    r0, r1, r2, gr0, gr1, gr2 = translational_spring_body_wrench(k_t, g_t, rotation, position_m, 1.0, wrench_out)
+    # G_r R: the rotational spring's moment is minus twice the vector of its antisymmetric part
+    a = mat3_mul(g_rot, rotation)
+    m0, m1, m2 = vee_of_antisymmetric_twice(a)
+    wrench_out[3] -= m0
+    wrench_out[4] -= m1
+    wrench_out[5] -= m2
+    p0, p1, p2 = position_m[0], position_m[1], position_m[2]
+    p_sq = p0 * p0 + p1 * p1 + p2 * p2
+    trace_gt = g_t[0, 0] + g_t[1, 1] + g_t[2, 2]
+    p_gt_p = 0.0
+    for i in range(3):
+        p_gt_p += position_m[i] * (g_t[i, 0] * p0 + g_t[i, 1] * p1 + g_t[i, 2] * p2)
+    r_gt_r = r0 * gr0 + r1 * gr1 + r2 * gr2
+    energy = ((g_rot[0, 0] + g_rot[1, 1] + g_rot[2, 2]) - (a[0, 0] + a[1, 1] + a[2, 2])
+              - 0.25 * (p_gt_p - p_sq * trace_gt) - 0.25 * (r_gt_r - p_sq * trace_gt))
+    if has_coupling:
+        f0, f1, f2 = vee_of_antisymmetric_twice(mat3_mul(g_c, rotation))
+        wrench_out[0] -= f0
+        wrench_out[1] -= f1
+        wrench_out[2] -= f2
+        p_hat = np.array([[0.0, -p2, p1], [p2, 0.0, -p0], [-p1, p0, 0.0]])
+        m0, m1, m2 = vee_of_antisymmetric_twice(mat3_mul(mat3_mul(g_c, p_hat), rotation))
+        wrench_out[3] -= m0
+        wrench_out[4] -= m1
+        wrench_out[5] -= m2
+        c = mat3_mul(g_c, mat3_t_mul(rotation, p_hat))
+        energy += c[0, 0] + c[1, 1] + c[2, 2]
+    for i in range(6):
+        wrench_out[i] *= scale
+    return scale * energy
 
 
 def translational_spring_wrench(k_t: np.ndarray, g_t: np.ndarray, rotation: np.ndarray,
                                 position_m: np.ndarray, factor: float = 1.0) -> np.ndarray:
     """The K_t/G_t part of eqs. (5)–(6), i.e. all of eqs. (17)–(18): body wrench (f, m)
-    of the spring ``factor · K_t`` (the wall fields pass σ as the factor, eq. 20).
-
-    ``f = −½ (Rᵀ K_t p + K_t Rᵀ p)``, ``m = −½ (Rᵀp) × (G_t Rᵀp)``.
-    """
-    force, moment, _, _ = _translational_terms(k_t.tolist(), g_t.tolist(), rotation.tolist(),
-                                               position_m.tolist(), factor)
-    return np.array(force + moment)
+    of the spring ``factor · K_t`` (the wall fields pass σ as the factor, eq. 20)."""
+    wrench = np.zeros(6)
+    translational_spring_body_wrench(np.asarray(k_t, dtype=float), np.asarray(g_t, dtype=float),
+                                     np.asarray(rotation, dtype=float), np.asarray(position_m, dtype=float),
+                                     float(factor), wrench)
+    return wrench
 
 
 def spring_energy_and_wrench(g: CoStiffness, rotation_ee_in_desired: np.ndarray,
                              position_ee_in_desired_m: np.ndarray) -> tuple[float, np.ndarray]:
-    """(U of eq. 11 — zero at the goal, DESIGN §3 —, body wrench (f, m) of eqs. 5–6).
-
-    ``rotation_ee_in_desired`` = R^d_7, ``position_ee_in_desired_m`` = p^d_7; the wrench
-    acts on frame 7, is expressed in frame 7, moment about its origin [N, N m].
-    U uses ``tr(p̂ S p̂) = pᵀ S p − |p|² tr S``.
-    """
-    k_t, g_t, g_r, trace_gt, trace_gr = g._lists
-    r = rotation_ee_in_desired.tolist()
-    p = position_ee_in_desired_m.tolist()
-    force, moment, rt_p, g_rtp = _translational_terms(k_t, g_t, r, p, 1.0)
-    # G_r R and the vector of its antisymmetric part (the rotational spring, eq. 6)
-    gr = [[g_r[i][0] * r[0][j] + g_r[i][1] * r[1][j] + g_r[i][2] * r[2][j] for j in range(3)] for i in range(3)]
-    moment = (moment[0] - (gr[2][1] - gr[1][2]), moment[1] - (gr[0][2] - gr[2][0]),
-              moment[2] - (gr[1][0] - gr[0][1]))
-    p_sq = p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
-    g_p = _mat_vec(g_t, p)
-    p_gt_p = p[0] * g_p[0] + p[1] * g_p[1] + p[2] * g_p[2]
-    rtp_gt_rtp = rt_p[0] * g_rtp[0] + rt_p[1] * g_rtp[1] + rt_p[2] * g_rtp[2]
-    energy = (trace_gr - (gr[0][0] + gr[1][1] + gr[2][2])
-              - 0.25 * (p_gt_p - p_sq * trace_gt) - 0.25 * (rtp_gt_rtp - p_sq * trace_gt))
-    wrench = np.array(force + moment)
-    if g.has_coupling:
-        rotation = rotation_ee_in_desired
-        p_hat = skew(position_ee_in_desired_m)
-        wrench[:3] -= 2.0 * _vee_antisymmetric(g.coupling @ rotation)
-        wrench[3:] -= 2.0 * _vee_antisymmetric(g.coupling @ p_hat @ rotation)
-        energy += float(np.trace(g.coupling @ rotation.T @ p_hat))
+    """(U of eq. 11, body wrench (f, m) of eqs. 5–6) for R^d_7 and p^d_7 (see the kernel)."""
+    wrench = np.empty(6)
+    energy = spring_energy_and_body_wrench(g.stack, g.has_coupling, np.asarray(rotation_ee_in_desired, dtype=float),
+                                           np.asarray(position_ee_in_desired_m, dtype=float), 1.0, wrench)
     return float(energy), wrench
-
-
-def _vee_antisymmetric(a: np.ndarray) -> np.ndarray:
-    """The vector of as(A) = (A − Aᵀ)/2."""
-    return 0.5 * np.array([a[2, 1] - a[1, 2], a[0, 2] - a[2, 0], a[1, 0] - a[0, 1]])
 
 
 def spring_wrench_in_ee(g: CoStiffness, rotation_ee_in_desired: np.ndarray,

@@ -29,18 +29,21 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigError
-from .spatial_spring import co_stiffness, translational_spring_wrench, validated_stiffness
+from .jit import kernel
+from .small_linalg import mat3_mul
+from .spatial_spring import co_stiffness, translational_spring_body_wrench, validated_stiffness
 
 
-def repulsive_potential(distance_m: float, activation_distance_m: float, gamma: float) -> float:
+@kernel
+def repulsive_potential(distance_m, activation_distance_m, gamma):
     """σ(d) of eq. (19); d must be > 0 (callers saturate it)."""
     if distance_m > activation_distance_m:
         return 0.0
     return (1.0 / gamma) * (1.0 / distance_m - 1.0 / activation_distance_m) ** gamma
 
 
-def push_stiffness_n_per_m(distance_m: float, activation_distance_m: float, gamma: float,
-                           stiffness_n_per_m: float) -> float:
+@kernel
+def push_stiffness_n_per_m(distance_m, activation_distance_m, gamma, stiffness_n_per_m):
     """|dF/dd| of the push F(d) = l σ(d) d along the normal: l |(1/γ) u^γ − u^(γ−1)/d|,
     u = 1/d − 1/x (for the field damping, :mod:`.field_damping`)."""
     if distance_m > activation_distance_m:
@@ -161,24 +164,121 @@ class VirtualWall:
 
     def signed_distance_m(self, point_world_m, radius_m: float = 0.0) -> float:
         """Distance from a point's sphere to the rectangle; negative on the forbidden side."""
-        local = self.axes @ (np.asarray(point_world_m, dtype=float) - self.center_m)
-        distance, _, _ = _rectangle_distance(local, self.half_extents_m)
+        distance, _, _, _ = rectangle_distance(wall_table([self])[0], np.asarray(point_world_m, dtype=float))
         return float(distance) - radius_m
 
 
-def _rectangle_distance(local, half_extents_m):
-    """Signed distance from points given in a wall's frame (..., 3) to its rectangle.
+# The walls' parameters as one array for the kernels: wall w is table[w], 12 rows of 3:
+_AXES = 0          # rows 0-2: u, v, n (n towards the allowed side)
+_CENTER = 3
+_EXTENT = 4        # half extent along u, along v, activation distance x
+_FIELD = 5         # γ, saturation distance, damping ratio ζ
+_L = 6             # rows 6-8: L
+_Q = 9             # rows 9-11: Q = ½ tr(L) I − L
+WALL_TABLE_ROWS = 12
+
+
+def wall_table(walls) -> np.ndarray:
+    """The kernels' table of ``walls`` (see the row layout above)."""
+    table = np.zeros((len(walls), WALL_TABLE_ROWS, 3))
+    for w, wall in enumerate(walls):
+        table[w, _AXES:_AXES + 3] = wall.axes
+        table[w, _CENTER] = wall.center_m
+        table[w, _EXTENT] = (*wall.half_extents_m, wall.activation_distance_m)
+        table[w, _FIELD] = (wall.gamma, wall.saturation_distance_m, wall.damping_ratio)
+        table[w, _L:_L + 3] = wall.repulsive_stiffness_n_per_m
+        table[w, _Q:_Q + 3] = wall.co_stiffness_q
+    return table
+
+
+@kernel
+def rectangle_distance(wall, point_world_m):
+    """Signed distance from a point to the rectangle of one wall (its table entry), and
+    the unit direction from the nearest rectangle point to it, in the wall frame.
 
     Inside the rectangle's lateral extent it is the normal coordinate (negative on the
-    forbidden side); outside, the Euclidean distance to the nearest edge point.
-    Returns (distance, squared lateral excess, lateral excess (..., 2)).
+    forbidden side; direction = the normal, so the field never flips); beyond an edge,
+    the Euclidean distance to the nearest edge point. Returns (distance, dx, dy, dz).
     """
-    lateral = local[..., :2]
-    excess = np.maximum(np.abs(lateral) - half_extents_m, 0.0)
-    excess_sq = (excess * excess).sum(axis=-1)
-    normal = local[..., 2]
-    distance = np.where(excess_sq == 0.0, normal, np.sqrt(excess_sq + normal * normal))
-    return distance, excess_sq, excess
+    rel0 = point_world_m[0] - wall[_CENTER, 0]
+    rel1 = point_world_m[1] - wall[_CENTER, 1]
+    rel2 = point_world_m[2] - wall[_CENTER, 2]
+    lu = wall[0, 0] * rel0 + wall[0, 1] * rel1 + wall[0, 2] * rel2
+    lv = wall[1, 0] * rel0 + wall[1, 1] * rel1 + wall[1, 2] * rel2
+    ln = wall[2, 0] * rel0 + wall[2, 1] * rel1 + wall[2, 2] * rel2
+    excess_u = max(abs(lu) - wall[_EXTENT, 0], 0.0)
+    excess_v = max(abs(lv) - wall[_EXTENT, 1], 0.0)
+    excess_sq = excess_u * excess_u + excess_v * excess_v
+    if excess_sq == 0.0:
+        return ln, 0.0, 0.0, 1.0
+    distance = np.sqrt(excess_sq + ln * ln)
+    return distance, np.sign(lu) * excess_u / distance, np.sign(lv) * excess_v / distance, ln / distance
+
+
+# Columns of the per-pair output of evaluate_wall_field
+PAIR_ACTIVE = 0        # 1.0 when the point is within the wall's activation distance
+PAIR_SIGNED = 1        # signed distance (m), the point's radius subtracted
+PAIR_SIGMA = 2         # σ(d) of eq. (19) at the saturated distance
+PAIR_STIFFNESS = 3     # |dF/dd| of the push along the normal (N/m)
+PAIR_DAMPING = 4       # the wall's ζ
+PAIR_NORMAL = 5        # 5-7: unit push direction, world frame
+PAIR_WRENCH = 8        # 8-13: eqs. (17)-(18), body wrench on the point frame (attracting)
+PAIR_FORCE_WORLD = 14  # 14-16: the net repulsive force on the point (minus the spring's), world frame
+PAIR_COLUMNS = 17
+
+
+@kernel
+def evaluate_wall_field(positions_m, rotations, radii_m, acts, table):
+    """Every (point, wall) pair at once (eqs. 16–20).
+
+    ``positions_m`` (U × 3) and ``rotations`` (U × 3 × 3) are the world poses of the
+    points' frames, ``radii_m`` (U), ``acts`` (U × W, nonzero where wall w acts on point
+    u), ``table`` from :func:`wall_table`. Returns (signed distances U × W, +inf where
+    the wall does not act; pair records U × W × PAIR_COLUMNS).
+
+    For an active pair, the wall frame sits at the projection with z along the push
+    direction: R^C_i = axes R^0_i and p^C_i = direction · max(d, d_sat) (eq. 17).
+    """
+    n_points, n_walls = positions_m.shape[0], table.shape[0]
+    distances = np.full((n_points, n_walls), np.inf)
+    pairs = np.zeros((n_points, n_walls, PAIR_COLUMNS))
+    direction = np.empty(3)
+    for u in range(n_points):
+        for w in range(n_walls):
+            if acts[u, w] == 0:
+                continue
+            wall = table[w]
+            distance, direction[0], direction[1], direction[2] = rectangle_distance(wall, positions_m[u])
+            signed = distance - radii_m[u]
+            distances[u, w] = signed
+            activation = wall[_EXTENT, 2]
+            if signed > activation:
+                continue
+            gamma, saturation = wall[_FIELD, 0], wall[_FIELD, 1]
+            field_distance = max(signed, saturation)
+            sigma = repulsive_potential(field_distance, activation, gamma)
+            record = pairs[u, w]
+            record[PAIR_ACTIVE] = 1.0
+            record[PAIR_SIGNED] = signed
+            record[PAIR_SIGMA] = sigma
+            record[PAIR_DAMPING] = wall[_FIELD, 2]
+            normal_stiffness = 0.0
+            for i in range(3):
+                record[PAIR_NORMAL + i] = (wall[0, i] * direction[0] + wall[1, i] * direction[1]
+                                           + wall[2, i] * direction[2])
+                for j in range(3):
+                    normal_stiffness += direction[i] * wall[_L + i, j] * direction[j]
+            record[PAIR_STIFFNESS] = push_stiffness_n_per_m(field_distance, activation, gamma, normal_stiffness)
+            rotation_point_in_wall = mat3_mul(wall[_AXES:_AXES + 3], rotations[u])
+            for i in range(3):
+                direction[i] *= field_distance
+            translational_spring_body_wrench(wall[_L:_L + 3], wall[_Q:_Q + 3], rotation_point_in_wall, direction,
+                                             sigma, record[PAIR_WRENCH:PAIR_WRENCH + 6])
+            rotation = rotations[u]
+            for i in range(3):
+                record[PAIR_FORCE_WORLD + i] = -(rotation[i, 0] * record[PAIR_WRENCH] + rotation[i, 1]
+                                                 * record[PAIR_WRENCH + 1] + rotation[i, 2] * record[PAIR_WRENCH + 2])
+    return distances, pairs
 
 
 @dataclass(slots=True)
@@ -199,10 +299,8 @@ class WallPush:
 class WallField:
     """All enabled walls acting on their points, evaluated together each tick (eqs. 16–22).
 
-    Distances are computed on a dense (point, wall) grid with one matrix product (pairs
-    a wall does not act on are masked with +inf); only the active pairs then build
-    their spring. ``point_names`` fixes the point order; :attr:`used_points` are the
-    indices whose positions :meth:`evaluate` needs, in that order.
+    ``point_names`` fixes the point order; :attr:`used_points` are the indices of the
+    points some enabled wall acts on, in that order (the rows of :attr:`acts`).
     """
 
     def __init__(self, walls, point_names, point_radii_m):
@@ -210,50 +308,30 @@ class WallField:
         self.point_names = tuple(point_names)
         index = {name: i for i, name in enumerate(point_names)}
         used = sorted({index[p] for w in self.walls for p in w.point_names})
-        self.used_points = np.array(used, dtype=int)
-        n_used, n_walls = len(used), len(self.walls)
-        if not n_used:
-            return
-        self._stacked_axes_t = np.vstack([w.axes for w in self.walls]).T               # 3 × 3W
-        self._stacked_offsets = np.concatenate([w.axes @ w.center_m for w in self.walls])  # 3W
-        self._half = np.array([w.half_extents_m for w in self.walls])                   # W × 2
-        acts = np.array([[self.point_names[u] in w.point_names for w in self.walls] for u in used])
-        self._mask = np.where(acts, 0.0, np.inf)                                        # U × W
-        self._radii = np.asarray(point_radii_m, dtype=float)[self.used_points][:, None]  # U × 1
-        self._activation = np.array([w.activation_distance_m for w in self.walls])      # W
-        self._shape = (n_used, n_walls, 3)
+        self.used_points = np.array(used, dtype=np.int64)
+        self.table = wall_table(self.walls)
+        self.acts = np.array([[self.point_names[u] in w.point_names for w in self.walls] for u in used],
+                             dtype=np.float64).reshape(len(used), len(self.walls))
+        self.radii_m = np.asarray(point_radii_m, dtype=float)[self.used_points]
 
     def evaluate(self, used_positions_m: np.ndarray, rotation_of_point) -> tuple[np.ndarray, list[WallPush]]:
         """(smallest signed distance of each used point to an enabled wall acting on it,
         the active pairs' pushes).
 
         ``used_positions_m`` are the world positions of :attr:`used_points` (U × 3);
-        ``rotation_of_point(i)`` returns R^0_i of point i (asked only for active pairs).
+        ``rotation_of_point(i)`` returns R^0_i of point i.
         """
         if not self.used_points.size:
             return np.zeros(0), []
-        local = (used_positions_m @ self._stacked_axes_t - self._stacked_offsets).reshape(self._shape)
-        distance, excess_sq, excess = _rectangle_distance(local, self._half)
-        distance = distance - self._radii + self._mask
+        rotations = np.array([rotation_of_point(int(i)) for i in self.used_points], dtype=float)
+        distances, pairs = evaluate_wall_field(np.asarray(used_positions_m, dtype=float), rotations,
+                                               self.radii_m, self.acts, self.table)
         pushes = []
-        for u, w in np.argwhere(distance <= self._activation):
-            wall = self.walls[w]
+        for u, w in np.argwhere(pairs[:, :, PAIR_ACTIVE] > 0.0):
+            record = pairs[u, w]
             point = int(self.used_points[u])
-            signed = float(distance[u, w])
-            if excess_sq[u, w] == 0.0:  # inside the extent: along the normal, never flips
-                direction = np.array([0.0, 0.0, 1.0])
-            else:  # beyond an edge: from the nearest edge point
-                offset = np.append(np.sign(local[u, w, :2]) * excess[u, w], local[u, w, 2])
-                direction = offset / np.sqrt(excess_sq[u, w] + local[u, w, 2] ** 2)
-            field_distance = max(signed, wall.saturation_distance_m)
-            sigma = repulsive_potential(field_distance, wall.activation_distance_m, wall.gamma)
-            # wall frame at the projection, z = normal: R^C_i and p^C_i of eq. (17)
-            rotation_point_in_wall = wall.axes @ rotation_of_point(point)
-            wrench = translational_spring_wrench(wall.repulsive_stiffness_n_per_m, wall.co_stiffness_q,
-                                                 rotation_point_in_wall, direction * field_distance, sigma)
-            normal_stiffness = float(direction @ wall.repulsive_stiffness_n_per_m @ direction)
             pushes.append(WallPush(
-                wall.name, self.point_names[point], signed, sigma, wrench, point, wall.axes.T @ direction,
-                push_stiffness_n_per_m(field_distance, wall.activation_distance_m, wall.gamma, normal_stiffness),
-                wall.damping_ratio))
-        return distance.min(axis=1), pushes
+                self.walls[w].name, self.point_names[point], float(record[PAIR_SIGNED]), float(record[PAIR_SIGMA]),
+                record[PAIR_WRENCH:PAIR_WRENCH + 6].copy(), point, record[PAIR_NORMAL:PAIR_NORMAL + 3].copy(),
+                float(record[PAIR_STIFFNESS]), float(record[PAIR_DAMPING])))
+        return distances.min(axis=1), pushes

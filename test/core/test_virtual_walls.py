@@ -136,8 +136,11 @@ def test_several_links_and_walls_sum_to_individual_jacobian_transposes():
         assert np.linalg.norm(contact.force_world_n) == pytest.approx(contact.sigma * 10.0 * field_distance)
 
 
-def test_point_offset_jacobian_matches_finite_differences():
-    from energy_aware_controller.core.robot_state import RobotState
+def test_point_jacobian_transpose_matches_finite_differences():
+    """The kernels' J_v(p) = J_v − p̂ J_ω on an offset point: nᵀ J_v(p) and J(p)ᵀ (f, m)
+    against finite differences of the point's position and pinocchio's angular Jacobian."""
+    from energy_aware_controller.core.robot_state import (RobotState, add_wrench_torque,
+                                                          directional_jacobian_row, support_mask)
 
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG)
     model = controller.robot.model
@@ -145,17 +148,27 @@ def test_point_offset_jacobian_matches_finite_differences():
     frame = model.getFrameId("link_4")
     offset = np.array([0.03, -0.05, 0.1])
     q = np.array([0.3, 0.5, -0.2, -1.2, 0.4, 0.7, 0.1])
-    state = RobotState(model, data, q, np.zeros(7))
-    jacobian = state.point_jacobian_in_link(frame, offset).copy()
-    rotation = state.frame_rotation(frame).copy()
+    state = RobotState(model, data, q, np.zeros(7), [frame])
+    placement = state.frames[0]
+    point = placement[:3, :3] @ offset + placement[:3, 3]
+    support = support_mask(model, frame)
+    np.testing.assert_array_equal(support, [1, 1, 1, 1, 0, 0, 0])
 
-    def point(qq):
+    def position(qq):
         d = model.createData()
         pin.framesForwardKinematics(model, d, qq)
         return d.oMf[frame].rotation @ offset + d.oMf[frame].translation
 
-    fd = np.array([(point(q + 1e-7 * e) - point(q - 1e-7 * e)) / 2e-7 for e in np.eye(7)]).T
-    np.testing.assert_allclose(rotation @ jacobian[:3], fd, atol=1e-7)
+    fd = np.array([(position(q + 1e-7 * e) - position(q - 1e-7 * e)) / 2e-7 for e in np.eye(7)]).T
+    direction = np.array([0.6, -0.0, 0.8])
+    row = np.empty(7)
+    directional_jacobian_row(state.jacobian_world, support, point, direction, row)
+    np.testing.assert_allclose(row, direction @ fd, atol=1e-7)
+    force, moment = np.array([3.0, -1.0, 2.0]), np.array([0.2, 0.5, -0.4])
+    torque = np.zeros(7)
+    add_wrench_torque(state.jacobian_world, support, point, force, moment, torque)
+    angular = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)[3:]
+    np.testing.assert_allclose(torque, fd.T @ force + angular.T @ moment, atol=1e-6)
 
 
 def test_controller_wall_field_with_offset_point_pushes_away():

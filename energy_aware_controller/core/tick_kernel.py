@@ -1,0 +1,209 @@
+"""Eq. (2) for one tick as one compiled kernel (the numeric part of
+:meth:`EnergyAwareController.compute_checked`).
+
+    τ = τ_Motion − τ_Damping − τ_CC + τ_JLA + τ_field damping + C(q, q̇) q̇ + g(q)
+
+The kernel reads the pinocchio quantities of :class:`~.robot_state.RobotState` and
+the controller's tables, and returns fresh arrays (a tick's record is never
+overwritten by the next tick). The layouts of its inputs and outputs are the
+constants below; :mod:`.controller` is the only caller.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .damping_injection import inject_damping
+from .energy_scaling import energy_scaling_factor
+from .field_damping import add_joint_limit_damping, add_velocity_limit_damping, add_wall_damping
+from .jit import kernel
+from .joint_limit_field import joint_limit_torque_and_stiffness
+from .robot_state import add_wrench_torque, directional_jacobian_row
+from .saturation import saturate_torque
+from .small_linalg import cholesky_lower, inverse_quadratic_form
+from .spatial_spring import spring_energy_and_body_wrench
+from .virtual_walls import (PAIR_ACTIVE, PAIR_DAMPING, PAIR_NORMAL, PAIR_STIFFNESS, PAIR_WRENCH,
+                            evaluate_wall_field)
+
+# rows of the torque output (N m; SATURATED is 1.0 where the joint was clipped)
+TORQUE, UNSATURATED, MOTION, DAMPING, WALL, JOINT_LIMIT, FIELD_DAMPING, CORIOLIS, GRAVITY, SATURATED = range(10)
+TORQUE_ROWS = 10
+
+# entries of the scalar output
+(E_TOTAL, T_KINETIC, U_SPRING, LAMBDA, P_MOTION, BETA, BETA_CAPPED, MIN_WALL_DISTANCE, MAX_JLA_TORQUE,
+ ACTIVE_PAIRS) = range(10)
+VALUES = 10
+
+# entries of the settings input
+(E_MAX, P_MAX, PERIOD, COMPENSATE_CORIOLIS, COMPENSATE_GRAVITY, JLA_ENABLED, JLA_GAIN, JLA_SATURATION,
+ JLA_DAMPING_RATIO, VELOCITY_LIMITS, BASE_IS_WORLD, HAS_COUPLING, STIFFNESS_SCALE) = range(13)
+SETTINGS = 13
+
+# frames input: 0 the end-effector, 1 the base, then the used constrained points' link frames
+EE_FRAME, BASE_FRAME, FIRST_POINT_FRAME = 0, 1, 2
+
+
+@kernel
+def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goal_rotation, goal_position_m,
+                    co_stiffness_stack, settings, damping, torque_limits, joint_limit_table, velocity_limits,
+                    wall_table, wall_acts, point_table, supports, used_points, n_points):
+    """One tick. ``point_table`` (U × 4): offset in the link frame and radius of each used
+    point; ``supports`` (1 + U) × n: the joints moving the end-effector, then each used
+    point; ``velocity_limits`` rows: soft limit, gain. Returns (torques TORQUE_ROWS × n,
+    values, end-effector pose in the base frame 3 × 4 = [R | p], per-point smallest wall
+    distance (n_points, +inf where no wall acts), wall pairs U × W × PAIR_COLUMNS)."""
+    n = q.shape[0]
+    torques = np.zeros((TORQUE_ROWS, n))
+    values = np.zeros(VALUES)
+    mass_diagonal = np.empty(n)
+    damping_diagonal = np.empty(n)
+    kinetic = 0.0
+    for i in range(n):
+        mass_diagonal[i] = mass[i, i]
+        damping_diagonal[i] = max(damping[i, i], 1e-12)
+        row = 0.0
+        for j in range(n):
+            row += mass[i, j] * dq[j]
+        kinetic += 0.5 * dq[i] * row
+
+    # the end-effector in the base frame
+    ee_rotation_world = frames[EE_FRAME, :3, :3]
+    ee_position_world = frames[EE_FRAME, :3, 3]
+    ee = np.empty((3, 4))
+    if settings[BASE_IS_WORLD] != 0.0:
+        ee[:, :3] = ee_rotation_world
+        ee[:, 3] = ee_position_world
+    else:
+        base = frames[BASE_FRAME]
+        for i in range(3):
+            for j in range(3):
+                ee[i, j] = base[0, i] * ee_rotation_world[0, j] + base[1, i] * ee_rotation_world[1, j] \
+                    + base[2, i] * ee_rotation_world[2, j]
+            ee[i, 3] = base[0, i] * (ee_position_world[0] - base[0, 3]) + base[1, i] * (ee_position_world[1]
+                                                                                       - base[1, 3]) \
+                + base[2, i] * (ee_position_world[2] - base[2, 3])
+
+    # spatial spring, eqs. (4)-(7), (11): H^d_7 = (H^0_d)^-1 H^0_7 (in the base frame)
+    rotation_ee_in_desired = np.empty((3, 3))
+    position_ee_in_desired = np.empty(3)
+    for i in range(3):
+        for j in range(3):
+            rotation_ee_in_desired[i, j] = goal_rotation[0, i] * ee[0, j] + goal_rotation[1, i] * ee[1, j] \
+                + goal_rotation[2, i] * ee[2, j]
+        position_ee_in_desired[i] = goal_rotation[0, i] * (ee[0, 3] - goal_position_m[0]) \
+            + goal_rotation[1, i] * (ee[1, 3] - goal_position_m[1]) + goal_rotation[2, i] * (ee[2, 3]
+                                                                                         - goal_position_m[2])
+    wrench = np.empty(6)
+    spring = spring_energy_and_body_wrench(co_stiffness_stack, settings[HAS_COUPLING] != 0.0, rotation_ee_in_desired,
+                                           position_ee_in_desired, settings[STIFFNESS_SCALE], wrench)
+    spring = max(spring, 0.0)  # ≥ 0 analytically; clip round-off at the goal
+    lam = energy_scaling_factor(kinetic, spring, settings[E_MAX])
+    force_world = np.zeros(3)
+    moment_world = np.zeros(3)
+    for i in range(3):
+        for k in range(3):
+            force_world[i] += ee_rotation_world[i, k] * lam * wrench[k]
+            moment_world[i] += ee_rotation_world[i, k] * lam * wrench[3 + k]
+    motion = torques[MOTION]
+    add_wrench_torque(jacobian_world, supports[0], ee_position_world, force_world, moment_world, motion)
+
+    # damping injection, eqs. (13)-(15), with the digital-stability cap
+    damping_dq = np.zeros(n)
+    spring_power = 0.0
+    damping_power = 0.0
+    for i in range(n):
+        for j in range(n):
+            damping_dq[i] += damping[i, j] * dq[j]
+        spring_power += motion[i] * dq[i]
+        damping_power += damping_dq[i] * dq[i]
+    beta, capped, motion_scale = inject_damping(spring_power, damping_power, settings[P_MAX], mass_diagonal,
+                                                damping_diagonal, settings[PERIOD])
+    for i in range(n):
+        motion[i] *= motion_scale
+        torques[DAMPING, i] = beta * damping_dq[i]
+
+    # virtual walls, eqs. (16)-(22): every used point, every enabled wall acting on it
+    point_distances = np.full(n_points, np.inf)
+    n_used = used_points.shape[0]
+    positions = np.empty((n_used, 3))
+    rotations = np.empty((n_used, 3, 3))
+    for u in range(n_used):
+        frame = frames[FIRST_POINT_FRAME + u]
+        for i in range(3):
+            positions[u, i] = frame[i, 3] + frame[i, 0] * point_table[u, 0] + frame[i, 1] * point_table[u, 1] \
+                + frame[i, 2] * point_table[u, 2]
+            for j in range(3):
+                rotations[u, i, j] = frame[i, j]
+    distances, pairs = evaluate_wall_field(positions, rotations, point_table[:, 3], wall_acts, wall_table)
+    field_damping = torques[FIELD_DAMPING]
+    active_pairs = 0
+    have_cholesky = False
+    mass_factor = np.zeros((n, n))
+    row = np.empty(n)
+    for u in range(n_used):
+        smallest = np.inf
+        for w in range(distances.shape[1]):
+            smallest = min(smallest, distances[u, w])
+            record = pairs[u, w]
+            if record[PAIR_ACTIVE] == 0.0:
+                continue
+            active_pairs += 1
+            for i in range(3):
+                force_world[i] = 0.0
+                moment_world[i] = 0.0
+                for k in range(3):
+                    force_world[i] += rotations[u, i, k] * record[PAIR_WRENCH + k]
+                    moment_world[i] += rotations[u, i, k] * record[PAIR_WRENCH + 3 + k]
+            add_wrench_torque(jacobian_world, supports[1 + u], positions[u], force_world, moment_world,
+                              torques[WALL])
+            if record[PAIR_DAMPING] > 0.0:
+                if not have_cholesky:
+                    mass_factor, have_cholesky = cholesky_lower(mass)
+                if have_cholesky:
+                    directional_jacobian_row(jacobian_world, supports[1 + u], positions[u],
+                                             record[PAIR_NORMAL:PAIR_NORMAL + 3], row)
+                    add_wall_damping(row, inverse_quadratic_form(mass_factor, row), record[PAIR_STIFFNESS], dq,
+                                     record[PAIR_DAMPING], field_damping)
+        point_distances[used_points[u]] = smallest
+    min_distance = np.inf
+    for i in range(n_points):
+        min_distance = min(min_distance, point_distances[i])
+
+    # joint limit avoidance, eqs. (23)-(24), and the damping in its zones
+    max_jla = 0.0
+    if settings[JLA_ENABLED] != 0.0:
+        stiffness = np.zeros(n)
+        if joint_limit_torque_and_stiffness(q, joint_limit_table, settings[JLA_GAIN], settings[JLA_SATURATION],
+                                            torques[JOINT_LIMIT], stiffness):
+            for i in range(n):
+                max_jla = max(max_jla, abs(torques[JOINT_LIMIT, i]))
+            if settings[JLA_DAMPING_RATIO] > 0.0:
+                add_joint_limit_damping(stiffness, mass_diagonal, dq, settings[JLA_DAMPING_RATIO], field_damping)
+
+    # soft velocity limits (gain capped at M_ii / Δt when the period is known)
+    if settings[VELOCITY_LIMITS] != 0.0:
+        gain = velocity_limits[1].copy()
+        if settings[PERIOD] > 0.0:
+            for i in range(n):
+                gain[i] = min(gain[i], mass_diagonal[i] / settings[PERIOD])
+        add_velocity_limit_damping(dq, velocity_limits[0], gain, field_damping)
+
+    for i in range(n):
+        if settings[COMPENSATE_CORIOLIS] != 0.0:
+            torques[CORIOLIS, i] = nonlinear[i] - gravity[i]
+        if settings[COMPENSATE_GRAVITY] != 0.0:
+            torques[GRAVITY, i] = gravity[i]
+        torques[UNSATURATED, i] = (motion[i] - torques[DAMPING, i] - torques[WALL, i] + torques[JOINT_LIMIT, i]
+                                   + field_damping[i] + torques[CORIOLIS, i] + torques[GRAVITY, i])
+    saturate_torque(torques[UNSATURATED], torque_limits, torques[TORQUE], torques[SATURATED])
+
+    values[E_TOTAL] = kinetic + spring
+    values[T_KINETIC] = kinetic
+    values[U_SPRING] = spring
+    values[LAMBDA] = lam
+    values[P_MOTION] = spring_power - damping_power
+    values[BETA] = beta
+    values[BETA_CAPPED] = 1.0 if capped else 0.0
+    values[MIN_WALL_DISTANCE] = min_distance
+    values[MAX_JLA_TORQUE] = max_jla
+    values[ACTIVE_PAIRS] = active_pairs
+    return torques, values, ee, point_distances, pairs

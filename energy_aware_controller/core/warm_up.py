@@ -1,0 +1,35 @@
+"""Compile the control kernels into their cache ahead of time (``scripts/setup`` runs it).
+
+The first process that builds a controller after an install or an edit of the core
+compiles the kernels (:mod:`.jit`), which takes tens of seconds; every later one loads
+them in well under a second. Running this once after the build keeps that delay out
+of the nodes' start-up and the tests.
+
+    python -m energy_aware_controller.core.warm_up
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+
+def main() -> int:
+    started = time.monotonic()
+    from ..description import config_path
+    from .control_loop import ControlLoop
+    from .controller import EnergyAwareController
+    from .jit import kernel_cache_dir
+
+    controller = EnergyAwareController.from_yaml(config_path("iiwa7.yaml"))
+    loop = ControlLoop(controller)
+    q = np.zeros(controller.n_joints)
+    loop.step(q, np.zeros(controller.n_joints), 0.0)
+    loop.step(q, np.full(controller.n_joints, 0.01), 0.001)
+    print(f"[warm_up] control kernels ready in {kernel_cache_dir()} ({time.monotonic() - started:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
