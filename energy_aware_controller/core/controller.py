@@ -47,6 +47,13 @@ ENERGY_LABELS = ("E_total", "T_kinetic", "U_spring", "E_max", "lambda", "P_motio
 NO_WALL_DISTANCE_M = float("inf")
 
 
+def _kernel_array(values) -> np.ndarray:
+    """``values`` as the kernel was compiled for: float64, C-contiguous, writable (a copy
+    only when it is not already)."""
+    array = np.ascontiguousarray(values, dtype=float)
+    return array if array.flags.writeable else array.copy()
+
+
 @dataclass(slots=True)
 class WallContact:
     """One (wall, point) pair this tick: signed distance, σ and the repulsive force."""
@@ -269,15 +276,14 @@ class EnergyAwareController:
         """:meth:`compute` for inputs already validated (float arrays of n finite values,
         scale in [0, 1]): the control loop's hot path. With ``control_period_s`` the
         damping scale β is capped for digital stability (:mod:`.damping_injection`)."""
-        q = np.ascontiguousarray(q, dtype=float)
-        dq = np.ascontiguousarray(dq, dtype=float)
+        q, dq = _kernel_array(q), _kernel_array(dq)
         state = RobotState(self.robot.model, self._data, q, dq, self._frame_ids, self._frames)
         settings = self._settings.copy()
         settings[k.PERIOD] = control_period_s if control_period_s is not None and control_period_s > 0.0 else 0.0
         settings[k.STIFFNESS_SCALE] = stiffness_scale
         torques, values, ee, point_distances, pairs = controller_tick(
             q, dq, state.mass_matrix, state.jacobian_world, state.nonlinear_nm, state.gravity_nm, state.frames,
-            np.ascontiguousarray(goal.rotation), np.ascontiguousarray(goal.position_m), self._co_stiffness.stack, settings, self.damping_nms_per_rad,
+            _kernel_array(goal.rotation), _kernel_array(goal.position_m), self._co_stiffness.stack, settings, self.damping_nms_per_rad,
             self.torque_limits_nm, self.joint_limit_field.table, self._velocity_limits, self.wall_field.table,
             self.wall_field.acts, self._point_table, self._supports, self._used_points, len(self.points))
         contacts = ()

@@ -138,6 +138,25 @@ def test_bad_runtime_input_rejected(controller, q, dq, message):
         controller.compute(q, dq, controller.ee_pose(np.zeros(7)))
 
 
+def test_any_array_layout_gives_the_same_tick(controller):
+    """Read-only, strided, integer, list and Fortran-ordered inputs reach the compiled
+    kernel as the one type it was compiled for (it never recompiles mid-motion)."""
+    q = np.array([0.1, 0.5, -0.2, -1.1, 0.3, 0.8, 0.1])
+    dq = np.array([0.2, -0.1, 0.3, 0.1, -0.2, 0.4, 0.05])
+    goal = Pose(controller.ee_pose(q).position_m + 0.05, controller.ee_pose(q).rotation)
+    reference = controller.compute(q, dq, goal)
+    frozen = q.copy()
+    frozen.setflags(write=False)
+    strided = np.repeat(dq, 2)[::2]
+    fortran_goal = Pose.trusted(np.asfortranarray(goal.position_m), np.asfortranarray(goal.rotation.T).T)
+    frozen_goal = Pose.trusted(goal.position_m.copy(), goal.rotation.copy())
+    frozen_goal.rotation.setflags(write=False)
+    for args in ((frozen, strided, goal), (q.tolist(), dq, fortran_goal), (q, dq, frozen_goal)):
+        tick = controller.compute(*args)
+        np.testing.assert_array_equal(tick.torque_nm, reference.torque_nm)
+    assert controller.compute(np.zeros(7, dtype=int), np.zeros(7), goal).torque_nm.dtype == float
+
+
 @pytest.mark.parametrize("position, quaternion, message", [
     ([0, 0, np.nan], [0, 0, 0, 1], "position"),
     ([0, 0, 1], [0, 0, 0, 0], "zero norm"),
