@@ -473,7 +473,7 @@ class FriClient:
         multiplier = max(1, connection.receiveMultiplier)
         reply = robot_counter % multiplier == 0
         torque_active = state == self._active and monitoring.ipoData.clientCommandMode == self._torque_mode
-        overlay = None
+        overlay = period_s = None
         payload = None
         try:
             if torque_active:
@@ -510,6 +510,8 @@ class FriClient:
                 counters.replies_sent += 1
                 sent = payload
 
+        if period_s is not None:
+            self.guard.prepare(period_s)  # the next step's interval, off the reply path
         if not self.status.connected:
             self.status.connected = True
             events.append(("info", f"monitoring messages from {address[0]}:{address[1]}"))

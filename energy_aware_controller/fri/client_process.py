@@ -80,20 +80,22 @@ class FriClientProcess:
 
     Callbacks run in this side's reader thread: ``on_sample(RobotSample)``,
     ``on_event(level, text)``, ``on_exit(text)`` (the child ended without
-    :meth:`stop`).
+    :meth:`stop`). ``realtime_priority``: SCHED_FIFO priority of the child (0 =
+    normal scheduling; see :mod:`.client_process_main`).
     """
 
     def __init__(self, config: FriClientConfig, urdf_path: str | Path,
                  on_sample: Callable[[RobotSample], None] | None = None,
                  on_event: Callable[[str, str], None] | None = None,
                  on_exit: Callable[[str], None] | None = None,
-                 report_period_s: float = 0.05, start_timeout_s: float = 30.0):
+                 report_period_s: float = 0.05, realtime_priority: int = 0, start_timeout_s: float = 30.0):
         self.config = config
         self.urdf_path = str(urdf_path)
         self._on_sample = on_sample or (lambda sample: None)
         self._on_event = on_event or (lambda level, text: None)
         self._on_exit = on_exit or (lambda text: None)
         self.report_period_s = float(report_period_s)
+        self.realtime_priority = int(realtime_priority)
         self.start_timeout_s = float(start_timeout_s)
         self.guard = TorqueGuard(TorqueGuardConfig(tuple(config.torque_limit_nm), config.max_torque_rate_nm_per_s))
         self.counters = ProcessCounters()  # this side's, merged with the child's in process_counters()
@@ -137,7 +139,8 @@ class FriClientProcess:
         command = [sys.executable, "-m", "energy_aware_controller.fri.client_process_main",
                    "--config-json", config_json, "--urdf", self.urdf_path,
                    "--channel-fd", str(theirs.fileno()), "--command-fd", str(self._commands.fileno()),
-                   "--parent-pid", str(os.getpid()), "--report-period-s", str(self.report_period_s)]
+                   "--parent-pid", str(os.getpid()), "--report-period-s", str(self.report_period_s),
+                   "--realtime-priority", str(self.realtime_priority)]
         try:
             self._process = subprocess.Popen(command, pass_fds=(theirs.fileno(), self._commands.fileno()), env=env)
         finally:

@@ -13,6 +13,15 @@ monitoring message never waits for another thread's GIL — and
 * starts with ``A`` (the bound address) or ``F`` (why it cannot start) and ends
   with ``F`` if the loop itself fails (the traceback, for the node's log).
 
+Timing: with ``--realtime-priority`` > 0 the process asks for ``SCHED_FIFO`` at that
+priority, so that no ordinary process preempts it between ``recvfrom`` and
+``sendto`` (e.g. the peer its own ``sendto`` wakes up); without the permission
+(``CAP_SYS_NICE`` or an ``rtprio`` limit) it runs normally and says so. Python's
+cyclic garbage collector is taken off the reply path: everything built during
+start-up is frozen (``gc.freeze``: a full collection of the start-up heap takes
+~30 ms here), automatic collection is off, and the few young objects are
+collected after a reply, once per report period (~0.1 ms).
+
 Lifetime: it dies with the node. SIGINT is ignored (a Ctrl-C or a test's SIGINT
 to the process group reaches the node, which then ends this process); SIGTERM ends
 the loop within 0.1 s; the kernel sends SIGKILL when the node's main thread ends
@@ -23,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import gc
 import json
 import os
 import signal
@@ -81,6 +91,7 @@ class ChannelWriter:
             return
         self.counters.stale_command_reads = self.commands.stale_reads
         self.send(channel_messages.pack(channel_messages.REPORT, (self.client.report(), self.counters)))
+        gc.collect()  # automatic collection is off (see module docstring)
 
     def _parent_gone(self) -> None:
         if self.client is not None:
@@ -98,6 +109,19 @@ def die_with_parent(parent_pid: int) -> None:
         os._exit(0)
 
 
+def use_realtime_priority(priority: int) -> tuple[str, str]:
+    """SCHED_FIFO at ``priority`` for this (single-threaded) process: ``(level, text)`` to log."""
+    if priority <= 0:
+        return "info", "normal scheduling (realtime_priority 0)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        return "warn", (f"cannot use real-time priority SCHED_FIFO {priority} ({exc}); running with normal "
+                        "scheduling, so replies may be late on a loaded machine (allow it with CAP_SYS_NICE or "
+                        f"an rtprio limit of at least {priority}, e.g. in /etc/security/limits.conf)")
+    return "info", f"real-time priority SCHED_FIFO {priority}"
+
+
 def parse_arguments(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description="FRI client process of the fri_bridge node (internal)")
     parser.add_argument("--config-json", required=True, help="FriClientConfig as a JSON object")
@@ -106,6 +130,7 @@ def parse_arguments(argv=None) -> argparse.Namespace:
     parser.add_argument("--command-fd", type=int, required=True)
     parser.add_argument("--parent-pid", type=int, required=True)
     parser.add_argument("--report-period-s", type=float, default=0.05)
+    parser.add_argument("--realtime-priority", type=int, default=0, help="SCHED_FIFO priority; 0 = normal")
     return parser.parse_args(argv)
 
 
@@ -131,7 +156,12 @@ def main(argv=None) -> int:
     except Exception as exc:  # noqa: BLE001 - reported to the node, which refuses to start
         writer.send(channel_messages.pack(channel_messages.FATAL, f"{exc}"))
         return 1
+    scheduling = use_realtime_priority(args.realtime_priority)
+    gc.collect()
+    gc.freeze()
+    gc.disable()
     writer.send(channel_messages.pack(channel_messages.ADDRESS, address))
+    writer.event(*scheduling)
     try:
         client.run()
     except BaseException:  # noqa: BLE001 - the node logs it and shuts down

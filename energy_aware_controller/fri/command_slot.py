@@ -8,25 +8,27 @@ all) and judges its age itself. Two implementations of one interface
 * :class:`CommandSlot` — both sides in one process (threads): one tuple swapped
   under the GIL.
 * :class:`SharedCommandSlot` — the reply loop in its own process
-  (:mod:`.client_process`): a 64-byte shared memory block (an anonymous
+  (:mod:`.client_process`): a 128-byte shared memory block (an anonymous
   ``memfd``, handed to the child as a file descriptor, freed when the last
   process closes it) guarded by a **seqlock**::
 
       offset 0   uint64   sequence: odd while the writer is writing
-      offset 8   7×double torque (N m, already validated and clipped)
-      offset 64  double   received_s (time.monotonic() of the writer; CLOCK_MONOTONIC
+      offset 8   uint32   CRC-32 of bytes 16..87
+      offset 16  double   received_s (time.monotonic() of the writer; CLOCK_MONOTONIC
                           is one clock for every process of the machine)
-      offset 72  uint64   flags: bit 0 = a command was written, bit 1 = torque enabled
-      offset 80  uint32   CRC-32 of bytes 8..79
+      offset 24  uint64   flags: bit 0 = a command was written, bit 1 = torque enabled
+      offset 32  7×double torque (N m, already validated and clipped)
 
   The writer makes the sequence odd, writes the record and its CRC, makes the
-  sequence even again. The reader takes the record when the sequence is even and
-  unchanged around its copy and the CRC matches; otherwise it retries a few
-  times and then keeps the previous good record (``stale_reads``) — a writer
-  preempted in the middle of a write must never stall the reply. (Python has no
-  memory barriers: each ``struct`` call is an opaque C call, so the compiler
-  cannot move accesses across it, and x86-64 keeps stores and loads in program
-  order; on weakly ordered CPUs the CRC catches a torn record.)
+  sequence even again. The reader copies the block in one go, then reads the
+  sequence again, and takes the copy when both sequences are the same even
+  number and the CRC matches; otherwise it retries a few times and then keeps
+  the previous good record (``stale_reads``) — a writer preempted in the middle
+  of a write must never stall the reply. (Python has no memory barriers: each
+  copy is an opaque C call, so the compiler cannot move accesses across it, and
+  x86-64 keeps stores and loads in program order; on weakly ordered CPUs the
+  CRC catches a torn copy.) The reader makes as few Python calls as it can: it
+  runs in the reply path, where every call costs microseconds on a cold CPU.
 
 Times are ``time.monotonic()`` seconds.
 """
@@ -74,10 +76,11 @@ class CommandSlot:
 
 
 _SEQUENCE = struct.Struct("=Q")
-_RECORD = struct.Struct(f"={NUMBER_OF_JOINTS}ddQ")
-_CRC = struct.Struct("=I")
-_RECORD_OFFSET = _SEQUENCE.size
-_CRC_OFFSET = _RECORD_OFFSET + _RECORD.size
+_HEADER = struct.Struct("=QI4xdQ")  # sequence, CRC, (padding), received_s, flags
+_TORQUE = struct.Struct(f"={NUMBER_OF_JOINTS}d")
+_CHECKED_FROM = 16  # the CRC covers received_s, flags and the torque
+_TORQUE_OFFSET = _HEADER.size
+_BLOCK_BYTES = _TORQUE_OFFSET + _TORQUE.size
 SHARED_SIZE_BYTES = 128
 _HAS_COMMAND, _ENABLED = 1, 2
 _READ_TRIES = 4
@@ -95,7 +98,7 @@ class SharedCommandSlot:
         self._map = mmap.mmap(fd, SHARED_SIZE_BYTES)
         self._write_lock = threading.Lock()
         self._sequence = _SEQUENCE.unpack_from(self._map, 0)[0]
-        self._torque = [0.0] * NUMBER_OF_JOINTS
+        self._torque = np.zeros(NUMBER_OF_JOINTS)
         self._received_s = 0.0
         self._flags = 0
         self._last_good = _NO_COMMAND
@@ -122,7 +125,7 @@ class SharedCommandSlot:
 
     def write(self, torque_nm: np.ndarray, received_s: float) -> None:
         with self._write_lock:
-            self._torque = [float(value) for value in torque_nm]
+            self._torque = np.asarray(torque_nm, dtype=float)
             self._received_s = float(received_s)
             self._flags |= _HAS_COMMAND
             self._publish()
@@ -133,13 +136,14 @@ class SharedCommandSlot:
             self._publish()
 
     def _publish(self) -> None:
-        record = _RECORD.pack(*self._torque, self._received_s, self._flags)
+        checked = struct.pack("=dQ", self._received_s, self._flags) + _TORQUE.pack(*self._torque)
+        shared = self._map
         self._sequence += 1  # odd: writing
-        _SEQUENCE.pack_into(self._map, 0, self._sequence)
-        self._map[_RECORD_OFFSET:_CRC_OFFSET] = record
-        _CRC.pack_into(self._map, _CRC_OFFSET, zlib.crc32(record))
+        _SEQUENCE.pack_into(shared, 0, self._sequence)
+        shared[_CHECKED_FROM:_BLOCK_BYTES] = checked
+        _HEADER.pack_into(shared, 0, self._sequence, zlib.crc32(checked), self._received_s, self._flags)
         self._sequence += 1  # even: done
-        _SEQUENCE.pack_into(self._map, 0, self._sequence)
+        _SEQUENCE.pack_into(shared, 0, self._sequence)
 
     # --- reader ---
 
@@ -147,19 +151,18 @@ class SharedCommandSlot:
         """The newest complete record; never waits for the writer."""
         shared = self._map
         for _ in range(_READ_TRIES):
-            before = _SEQUENCE.unpack_from(shared, 0)[0]
-            if before == self._last_sequence:
+            block = shared[:_BLOCK_BYTES]
+            sequence, crc, received_s, flags = _HEADER.unpack_from(block)
+            if sequence == self._last_sequence:
                 return self._last_good  # nothing new
-            if before & 1:
-                continue
-            record = shared[_RECORD_OFFSET:_CRC_OFFSET]
-            crc = _CRC.unpack_from(shared, _CRC_OFFSET)[0]
-            if _SEQUENCE.unpack_from(shared, 0)[0] != before or zlib.crc32(record) != crc:
-                continue
-            *torque, received_s, flags = _RECORD.unpack(record)
-            self._last_good = LatestCommand(np.array(torque) if flags & _HAS_COMMAND else None,
-                                            received_s, bool(flags & _ENABLED))
-            self._last_sequence = before
+            if sequence & 1 or _SEQUENCE.unpack_from(shared)[0] != sequence \
+                    or zlib.crc32(block[_CHECKED_FROM:]) != crc:
+                continue  # mid-write, or torn
+            torque = np.frombuffer(block, dtype=float, count=NUMBER_OF_JOINTS, offset=_TORQUE_OFFSET)
+            # tuple.__new__: a NamedTuple's own constructor is Python code, ~8 µs on a cold CPU
+            self._last_good = tuple.__new__(LatestCommand, (torque if flags & _HAS_COMMAND else None, received_s,
+                                                            bool(flags & _ENABLED)))
+            self._last_sequence = sequence
             return self._last_good
         self.stale_reads += 1
         return self._last_good

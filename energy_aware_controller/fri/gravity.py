@@ -15,7 +15,8 @@ def gravity_function(robot: RobotModel) -> Callable[[np.ndarray], np.ndarray]:
     data = model.createData()
 
     def gravity_nm(q_rad: np.ndarray) -> np.ndarray:
-        return np.array(pin.computeGeneralizedGravity(model, data, np.asarray(q_rad, dtype=float)))
+        # pinocchio returns a new array on every call (no copy needed: this runs in the FRI reply path)
+        return pin.computeGeneralizedGravity(model, data, np.asarray(q_rad, dtype=float))
 
     return gravity_nm
 

@@ -54,8 +54,10 @@ class TorqueGuard:
     def __init__(self, config: TorqueGuardConfig):
         self.config = config
         self._limit = np.asarray(config.limit_nm, dtype=float)
-        self._limit_list = [float(limit) for limit in self._limit]
-        self._output = [0.0] * self._limit.size  # what was sent last (N m)
+        self._zeros = np.zeros_like(self._limit)
+        self._output = self._zeros.tolist()  # what was sent last (N m)
+        self._target = self._zeros.copy()  # what the last step aimed at
+        self._bounds: tuple[float, np.ndarray, np.ndarray] | None = None  # (dt, low, high) of the next step
         self.counters = TorqueGuardCounters()
 
     @property
@@ -64,7 +66,7 @@ class TorqueGuard:
 
     @property
     def output_nm(self) -> np.ndarray:
-        return np.array(self._output)
+        return np.array(self._output, dtype=float)
 
     def validate(self, torque_nm) -> np.ndarray:
         """The command clipped to the limits.
@@ -89,31 +91,38 @@ class TorqueGuard:
     def step(self, target_nm, dt_s: float) -> list[float]:
         """Move the output towards ``target_nm`` (already validated) by at most rate·dt.
 
-        Returns the new output as a list of floats (N m). Plain Python floats on
-        purpose: this runs in the FRI reply path every cycle, and seven float
-        operations cost a few µs where the equivalent numpy calls cost ~20 µs.
+        Returns the new output as a list of floats (N m). The output moves to
+        ``target`` clipped to ``[max(−limit, previous − rate·dt), min(limit, previous
+        + rate·dt)]``: the same as clipping to the limits and then limiting the
+        step. This runs in the FRI reply path every cycle, so the interval comes
+        from :meth:`prepare` (called after the previous reply) when it was called
+        with the same ``dt_s``, and the rate-limit counter is updated there too.
         """
-        target = np.asarray(target_nm, dtype=float).reshape(-1).tolist()
-        if len(target) != len(self._output) or not all(math.isfinite(value) for value in target):
-            target = [0.0] * len(self._output)  # unreachable through validate(); never send NaN
-        max_step = self.config.max_rate_nm_per_s * max(float(dt_s), 0.0)
-        output = self._output
-        limited = False
-        for i, (value, limit) in enumerate(zip(target, self._limit_list)):
-            value = min(max(value, -limit), limit)
-            delta = value - output[i]
-            if delta > max_step:
-                delta, limited = max_step, True
-            elif delta < -max_step:
-                delta, limited = -max_step, True
-            output[i] += delta
-        if limited:
+        bounds = self._bounds
+        if bounds is None or bounds[0] != dt_s:
+            self.prepare(dt_s)
+            bounds = self._bounds
+        target = np.asarray(target_nm, dtype=float)
+        if target.shape != self._limit.shape or not math.isfinite(sum(target.tolist())):
+            target = self._zeros  # unreachable through validate() and a finite q; never send NaN
+        output = np.minimum(np.maximum(target, bounds[1]), bounds[2]).tolist()
+        self._output, self._target, self._bounds = output, target, None
+        return output
+
+    def prepare(self, dt_s: float) -> None:
+        """Off the reply path: count the last step if it was rate-limited, and compute
+        the interval of the next step for a cycle of ``dt_s``."""
+        output = np.asarray(self._output, dtype=float)
+        if self._bounds is None and np.any(output != np.clip(self._target, -self._limit, self._limit)):
             self.counters.rate_limited += 1
-        return list(output)
+        max_step = self.config.max_rate_nm_per_s * max(float(dt_s), 0.0)
+        self._bounds = (dt_s, np.maximum(output - max_step, -self._limit), np.minimum(output + max_step, self._limit))
 
     def reset(self) -> None:
         """Output back to zero at once (the session left COMMANDING_ACTIVE)."""
-        self._output = [0.0] * self._limit.size
+        self._output = self._zeros.tolist()
+        self._target = self._zeros.copy()
+        self._bounds = None
 
     def _reject(self, reason: str):
         self.counters.rejected += 1

@@ -89,7 +89,10 @@ PARAMETERS = {
     "connection_timeout_s": (0.5, "no monitoring message for this long = connection lost (s)", (0.01, 60.0)),
     "external_torque_every_n": (10, "publish ~/external_torque with every N-th joint_states", (1, 1000)),
     "busy_poll": (False, "poll the UDP socket without sleeping: lower turnaround, one CPU core "
-                  "busy (for a dedicated FRI PC)", None),
+                  "busy (for a dedicated FRI PC; needs realtime_priority 0)", None),
+    "realtime_priority": (40, "SCHED_FIFO priority of the FRI client process (1-98; below the kernel's "
+                          "interrupt threads at 50); 0 = normal scheduling. Without the permission it "
+                          "runs normally and warns", (0, 98)),
     "diagnostics_period_s": (0.1, "period of /diagnostics (s)", (0.02, 5.0)),
 }
 
@@ -127,6 +130,10 @@ class FriBridgeNode(Node):
             connection_timeout_s=float(values["connection_timeout_s"]),
             busy_poll=bool(values["busy_poll"]),
         )
+        realtime_priority = int(values["realtime_priority"])
+        if self.config.busy_poll and realtime_priority > 0:
+            raise ConfigError("busy_poll:=true would keep one CPU core busy at real-time priority "
+                              f"{realtime_priority}: set realtime_priority:=0 with it")
         self._external_every_n = int(values["external_torque_every_n"])
         self._samples = 0
         self._state_msg = JointState(name=list(self.joint_names))
@@ -138,7 +145,8 @@ class FriBridgeNode(Node):
 
         self.client = FriClientProcess(self.config, urdf, on_sample=self._on_sample, on_event=self._on_event,
                                        on_exit=self._on_client_exit,
-                                       report_period_s=min(0.05, float(values["diagnostics_period_s"]) / 2))
+                                       report_period_s=min(0.05, float(values["diagnostics_period_s"]) / 2),
+                                       realtime_priority=realtime_priority)
         self._gravity_status = "not checked yet"
         self._check_pending = False
         self._controller = self._resolve_controller(str(values["controller_node"]))
