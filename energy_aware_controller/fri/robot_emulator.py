@@ -7,14 +7,17 @@ its own thread) and wrapped by the ``fri_robot`` node.
 Every send period (1–10 ms of simulated time, paced by the wall clock) it
 
 1. judges the monitoring messages whose reply deadline has passed: answered in
-   time if a command reflecting its sequence counter arrived within
-   ``reply_deadline_cycles`` send periods, i.e. before the start of that many
-   cycles later (default 1: before the next message, as the real robot
-   expects; the socket is drained first, so the emulator's own scheduling
-   jitter is not held against the client). Larger values let tests on a loaded
-   machine keep a 1 ms send period without Python scheduling hiccups ending
-   the session; a timely reply to a newer message also covers the older ones
-   still waiting (a client that skipped stale messages is keeping up:
+   time if a command reflecting its sequence counter **arrived** within
+   ``reply_deadline_cycles`` send periods of the moment the message was sent
+   (default 1: before the next message, as the real robot expects). Arrival is
+   the kernel's receive time stamp (:mod:`.receive_timestamps`) and the
+   deadline runs from the actual ``sendto``, so the emulator's own scheduling
+   delays — reading its socket late, or sending a late message right after
+   the previous one to catch up with the wall clock — are not held against the
+   client: a real controller never has them. Larger values let tests on a
+   loaded machine keep a 1 ms send period without Python scheduling hiccups
+   ending the session; a timely reply to a newer message also covers the older
+   ones still waiting (a client that skipped stale messages is keeping up:
    ``superseded_replies``) — except those whose monitoring message or reply the
    loss impairment dropped, which are missed at once. A reply after its
    deadline counts as missed and as late;
@@ -82,6 +85,7 @@ from ..description import iiwa7_urdf_path
 from ..sim.mujoco_plant import PlantOptions, build_plant
 from .gravity import gravity_function
 from .client import TurnaroundHistogram
+from .receive_timestamps import enable_receive_timestamps, receive_with_timestamp
 from .schema import schema_for
 from .wire import (MONITORING_MESSAGE_ID, NUMBER_OF_JOINTS, decode_command, encode_monitoring,
                    next_counter)
@@ -218,6 +222,9 @@ class FriRobotEmulator:
             self._sock.close()
             raise ConfigError(f"cannot bind UDP {config.bind_host}:{config.bind_port}: {exc}") from None
         self._sock.setblocking(False)
+        enable_receive_timestamps(self._sock)
+        self._drained_until_ns = 0  # every reply that arrived before this was read
+        self._deadline_ns = int(round(config.reply_deadline_cycles * self._period_s * 1e9))
         self.address = self._sock.getsockname()
         self._client = (config.client_host, int(config.client_port))
         self._thread: threading.Thread | None = None
@@ -240,9 +247,9 @@ class FriRobotEmulator:
             self._sim_time_s = 0.0
             self._sequence = 0
             self._reflected = 0
-            self._pending: list[tuple[float, bytes]] = []
+            self._pending: list[tuple[int, bytes]] = []  # (arrival ns + delay_s, datagram)
             self._cycle_index = 0
-            self._outstanding: dict[int, tuple[int, int]] = {}  # sequence -> (cycle, sent ns)
+            self._outstanding: dict[int, int] = {}  # sequence -> time.time_ns() it was sent
             self._window: list[bool] = []
             self._wait_valid = 0
             self._stop_request = ""
@@ -352,30 +359,32 @@ class FriRobotEmulator:
                 next_s = now
 
     def _drain(self) -> None:
+        self._drained_until_ns = time.time_ns()
         while True:
             try:
-                data, _ = self._sock.recvfrom(65535)
+                data, _, arrival_ns = receive_with_timestamp(self._sock)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError as exc:
                 self.status.last_error = f"receive failed: {exc}"
                 return
-            self.receive_command(data)
+            self.receive_command(data, arrival_ns=arrival_ns)
 
     # --- one received command ---
 
-    def receive_command(self, data: bytes, now_s: float | None = None) -> None:
-        """A datagram from the client (impairments applied here)."""
+    def receive_command(self, data: bytes, arrival_ns: int | None = None) -> None:
+        """A datagram from the client (impairments applied here); ``arrival_ns``: when it
+        arrived, ``time.time_ns()`` clock, default now."""
         counters = self.status.counters
         if self._loss and self._rng.random() < self._loss:
             counters.commands_dropped += 1
             self._lost_reply(data)
             return
-        now_s = time.monotonic() if now_s is None else now_s
-        if self._delay_s > 0:
-            self._pending.append((now_s + self._delay_s, data))
+        arrival_ns = time.time_ns() if arrival_ns is None else arrival_ns
+        if self._delay_s > 0:  # the robot sees it delay_s later
+            self._pending.append((arrival_ns + int(self._delay_s * 1e9), data))
             return
-        self._process_command(data)
+        self._process_command(data, arrival_ns)
 
     def _lost_reply(self, data: bytes) -> None:
         """A reply the impairment dropped is missed for sure (no later reply may cover it)."""
@@ -389,13 +398,13 @@ class FriRobotEmulator:
                 self._window.append(False)
 
     def _release_delayed(self) -> None:
-        now_s = time.monotonic()
-        due = [item for item in self._pending if item[0] <= now_s]
-        self._pending = [item for item in self._pending if item[0] > now_s]
-        for _, data in due:
-            self._process_command(data)
+        now_ns = time.time_ns()
+        due = [item for item in self._pending if item[0] <= now_ns]
+        self._pending = [item for item in self._pending if item[0] > now_ns]
+        for arrival_ns, data in due:
+            self._process_command(data, arrival_ns)
 
-    def _process_command(self, data: bytes) -> None:
+    def _process_command(self, data: bytes, arrival_ns: int) -> None:
         counters = self.status.counters
         try:
             command = decode_command(self.schema, data)
@@ -407,18 +416,23 @@ class FriRobotEmulator:
         header = command.header
         self._reflected = header.sequenceCounter
         reflected = header.reflectedSequenceCounter
-        outstanding = self._outstanding.pop(reflected, None)
-        if outstanding is not None:
+        sent_ns = self._outstanding.pop(reflected, None)
+        if sent_ns is not None and arrival_ns - sent_ns <= self._deadline_ns:
             counters.timely_replies += 1
             self._window.append(True)
-            self.latency.add(time.perf_counter_ns() - outstanding[1])
+            self.latency.add(arrival_ns - sent_ns)
             # a client that skipped older waiting messages to answer this newer one in
-            # time is keeping up: those count as answered (only possible when
-            # reply_deadline_cycles > 1)
+            # time is keeping up: those whose deadline this reply still met count as
+            # answered (the others are missed)
             for seq in [seq for seq in self._outstanding if seq < reflected]:
-                del self._outstanding[seq]
-                counters.superseded_replies += 1
-                self._window.append(True)
+                superseded = arrival_ns - self._outstanding.pop(seq) <= self._deadline_ns
+                counters.superseded_replies += superseded
+                counters.missed_replies += not superseded
+                self._window.append(superseded)
+        elif sent_ns is not None:  # arrived after its deadline, before this emulator judged it
+            counters.late_replies += 1
+            counters.missed_replies += 1
+            self._window.append(False)
         else:
             counters.late_replies += 1
         if self._state in (self._states["COMMANDING_WAIT"], self._states["COMMANDING_ACTIVE"]):
@@ -486,10 +500,11 @@ class FriRobotEmulator:
             self._send_monitoring()
 
     def _judge_reply(self) -> None:
-        """Messages past their deadline without a reply count as missed."""
+        """Messages past their deadline without a reply count as missed (only those whose
+        deadline passed before the socket was last read: a reply may still wait in it)."""
         self._cycle_index += 1
-        deadline = self._cycle_index - self.config.reply_deadline_cycles
-        expired = [seq for seq, (cycle, _) in self._outstanding.items() if cycle <= deadline]
+        latest_sent_ns = self._drained_until_ns - self._deadline_ns
+        expired = [seq for seq, sent_ns in self._outstanding.items() if sent_ns < latest_sent_ns]
         for seq in expired:
             del self._outstanding[seq]
             self.status.counters.missed_replies += 1
@@ -644,7 +659,7 @@ class FriRobotEmulator:
                 self._window.append(False)
             return
         if expects_reply:
-            self._outstanding[self._sequence] = (self._cycle_index, time.perf_counter_ns())
+            self._outstanding[self._sequence] = time.time_ns()
         copies = 2 if self._duplicate and self._rng.random() < self._duplicate else 1
         for _ in range(copies):
             try:
