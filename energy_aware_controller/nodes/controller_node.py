@@ -5,7 +5,8 @@ messages → plain arrays → :class:`~energy_aware_controller.core.control_loop
 → ``effort_commands``. Topics (relative, so namespaces and remapping work):
 
 * subscribes ``joint_states`` (sensor_msgs/JointState, sensor-data QoS: best effort, so
-  reliable and best-effort publishers both connect). Names in any order, extra joints
+  reliable and best-effort publishers both connect; taken as CDR bytes and read without
+  building a Python message, serialized_messages.py). Names in any order, extra joints
   ignored; missing joints, duplicate names, mismatched lengths, missing velocities,
   NaN/inf or a stamp that does not advance: a throttled error naming the problem and
   no command. The stamp is the tick time (``use_sim_time`` honoured; a zero stamp
@@ -16,15 +17,19 @@ messages → plain arrays → :class:`~energy_aware_controller.core.control_loop
   after every re-activation, the controller holds the flange pose it found.
 * publishes ``effort_commands`` (std_msgs/Float64MultiArray): one torque (N m) per joint
   in ``joint_names`` order; shaped: task torques → rate limit → + constraint fields
-  (never delayed) → saturation (core/control_loop.py).
+  (never delayed) → saturation (core/control_loop.py). Published first in a tick, before
+  anything else is done with it.
 * publishes ``~/energy`` (Float64MultiArray, every tick, DESIGN §2.1 layout; the labels
   are in ``layout.dim[0].label``), ``~/current_pose`` (PoseStamped of ``ee_frame`` in
-  ``base_frame``), ``~/constraints`` (Float64MultiArray: ``distance:<point>`` and
+  ``base_frame``) and ``~/constraints`` (Float64MultiArray: ``distance:<point>`` and
   ``sigma:<point>`` per constrained point, ``tau_jla:<joint>`` and ``tau_cc:<joint>``
-  per joint), ``/diagnostics`` (~10 Hz: OK; WARN while λ < 1, β > 1, a wall or
-  joint-limit field is active, torques are rate-limited/saturated, or states came late
-  (a gap over half the watchdog time); ERROR while ``joint_states`` are stale), ``~/walls`` (visualization_msgs/MarkerArray,
-  transient local, republished when wall parameters change).
+  per joint), these two every tick while anyone subscribes (nothing is computed for
+  them otherwise); the per-tick messages are written into preallocated CDR buffers.
+* publishes ``/diagnostics`` (~10 Hz: OK; WARN while λ < 1, β > 1, a wall or joint-limit
+  field is active, torques are rate-limited/saturated, or states came late (a gap over
+  half the watchdog time); ERROR while ``joint_states`` are stale) and ``~/walls``
+  (visualization_msgs/MarkerArray, transient local, republished when wall parameters
+  change).
 
 Watchdog: when ``joint_states`` stop for longer than ``watchdog_timeout_s`` (wall time,
 so it also fires when a simulator's clock stops) the node stops commanding and reports
@@ -47,8 +52,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
@@ -57,10 +64,11 @@ from ..core.config import controller_config_from_parameters
 from ..core.control_loop import ControlLoop
 from ..core.controller import ENERGY_LABELS, EnergyAwareController
 from ..core.errors import ConfigError, InputError
+from ..core.so3 import matrix_to_quaternion_xyzw
 from .controller_parameters import NODE_PARAMETERS, declare_controller_parameters
 from .node_support import Throttle, contained, run_node
-from .ros_conversions import fill_pose_message, labelled_array, pose_from_message, seconds_to_time, \
-    set_float64_data, time_to_seconds
+from .ros_conversions import pose_from_message
+from .serialized_messages import Float64ArrayWriter, JointStateReader, PoseStampedWriter
 from .wall_markers import wall_markers
 
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -92,20 +100,27 @@ class ControllerNode(Node):
         self._tick_times_s: list[float] = []
         self._max_state_gap_s = 0.0  # largest wall-time gap between states this diagnostics period
 
+        # per tick: serialized into preallocated buffers (serialized_messages.py); the optional
+        # topics only while someone subscribes (counts kept by the matched events)
         self._effort_pub = self.create_publisher(Float64MultiArray, "effort_commands", COMMAND_QOS)
         self._energy_pub = self.create_publisher(Float64MultiArray, "~/energy", COMMAND_QOS)
-        self._pose_pub = self.create_publisher(PoseStamped, "~/current_pose", COMMAND_QOS)
-        self._constraints_pub = self.create_publisher(Float64MultiArray, "~/constraints", COMMAND_QOS)
+        self._subscribers = {"pose": 0, "constraints": 0}
+        self._pose_pub = self.create_publisher(PoseStamped, "~/current_pose", COMMAND_QOS,
+                                               event_callbacks=self._count_subscribers("pose"))
+        self._constraints_pub = self.create_publisher(Float64MultiArray, "~/constraints", COMMAND_QOS,
+                                                      event_callbacks=self._count_subscribers("constraints"))
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._walls_pub = self.create_publisher(MarkerArray, "~/walls", LATCHED_QOS)
-        self._effort_msg = Float64MultiArray()
-        self._pose_msg = PoseStamped()
-        self._pose_msg.header.frame_id = self._base_frame
-        self._energy_msg = labelled_array(ENERGY_LABELS)
-        self._constraints_msg = labelled_array(self._constraint_labels(controller))
+        self._state_reader = JointStateReader()
+        self._effort_writer = Float64ArrayWriter(len(self._joint_names))
+        self._energy_writer = Float64ArrayWriter(len(ENERGY_LABELS), ",".join(ENERGY_LABELS))
+        labels = self._constraint_labels(controller)
+        self._constraints_writer = Float64ArrayWriter(len(labels), ",".join(labels))
+        self._pose_writer = PoseStampedWriter(self._base_frame)
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_subscription(JointState, "joint_states", self._on_joint_states, qos_profile_sensor_data)
+        self.create_subscription(JointState, "joint_states", self._on_joint_states, qos_profile_sensor_data,
+                                 raw=True)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
         self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._steady)
         self.create_timer(self._local["diagnostics_period_s"], self._on_diagnostics, clock=self._steady)
@@ -128,17 +143,23 @@ class ControllerNode(Node):
                 + tuple(f"tau_jla:{j}" for j in controller.joint_names)
                 + tuple(f"tau_cc:{j}" for j in controller.joint_names))
 
+    def _count_subscribers(self, topic: str) -> PublisherEventCallbacks:
+        def matched(info) -> None:
+            self._subscribers[topic] = info.current_count
+        return PublisherEventCallbacks(matched=matched)
+
     def _error(self, key: str, message: str) -> None:
         self._last_problem = message
         line = self._throttle(key, message)
         if line:
             self._log.error(line)
 
-    def _joint_index(self, names) -> np.ndarray | None:
+    def _joint_index(self, names: tuple[str, ...]) -> np.ndarray | None:
         """Indices of our joints in a JointState's name list (cached per name order)."""
-        key = tuple(names)
-        if self._index_cache is not None and self._index_cache[0] == key:
-            return self._index_cache[1]
+        cache = self._index_cache
+        if cache is not None and (cache[0] is names or cache[0] == names):
+            return cache[1]
+        key = names
         if len(set(key)) != len(key):
             duplicates = sorted({n for n in key if key.count(n) > 1})
             self._error("state-duplicates", f"joint_states refused: duplicate joint names {duplicates}")
@@ -152,24 +173,44 @@ class ControllerNode(Node):
         return index
 
     # -- callbacks ---------------------------------------------------------------------------
+    @staticmethod
+    def _state_fields(raw: bytes, reader: JointStateReader):
+        """(sec, nanosec, names, position, velocity) of a serialized JointState."""
+        fields = reader.read(raw)
+        if fields is None:  # not little-endian CDR: rclpy reads it
+            message = deserialize_message(raw, JointState)
+            stamp = message.header.stamp
+            fields = (stamp.sec, stamp.nanosec, tuple(message.name), np.asarray(message.position, dtype=float),
+                      np.asarray(message.velocity, dtype=float))
+        return fields
+
     @contained
-    def _on_joint_states(self, message: JointState) -> None:
+    def _on_joint_states(self, raw: bytes) -> None:
         arrival = time.monotonic()
-        index = self._joint_index(message.name)
+        try:
+            sec, nanosec, names, position, velocity = self._state_fields(raw, self._state_reader)
+        except ValueError as exc:
+            self._counts["refused_states"] += 1
+            self._error("state-bytes", f"joint_states refused: {exc}")
+            return
+        index = self._joint_index(names)
         if index is None:
             self._counts["refused_states"] += 1
             return
-        n_names = len(message.name)
-        if len(message.position) != n_names or len(message.velocity) != n_names:
+        n_names = len(names)
+        if len(position) != n_names or len(velocity) != n_names:
             self._counts["refused_states"] += 1
-            self._error("state-lengths", f"joint_states refused: {n_names} names but {len(message.position)} "
-                        f"positions and {len(message.velocity)} velocities (velocities are required)")
+            self._error("state-lengths", f"joint_states refused: {n_names} names but {len(position)} "
+                        f"positions and {len(velocity)} velocities (velocities are required)")
             return
-        q = np.asarray(message.position, dtype=float)[index]
-        dq = np.asarray(message.velocity, dtype=float)[index]
-        stamp_s = time_to_seconds(message.header.stamp)
-        if stamp_s == 0.0:
-            stamp_s = self.get_clock().now().nanoseconds * 1e-9
+        q = position[index]
+        dq = velocity[index]
+        if sec or nanosec:
+            stamp_s = sec + nanosec * 1e-9
+        else:  # no stamp: the node clock's time
+            now_ns = self.get_clock().now().nanoseconds
+            sec, nanosec = divmod(now_ns, 1_000_000_000)
+            stamp_s = now_ns * 1e-9
         was_stale = self._stale
         try:
             step = self._loop.step(q, dq, stamp_s)
@@ -183,8 +224,9 @@ class ControllerNode(Node):
             self._error("torque-nan", f"computed a non-finite torque {torque.tolist()} from q {q.tolist()}, "
                         f"dq {dq.tolist()}: not sent, controller re-activates on the next state")
             return
-        set_float64_data(self._effort_msg, torque)
-        self._effort_pub.publish(self._effort_msg)
+        self._effort_pub.publish(self._effort_writer.serialize(torque))  # first: the loop waits for it
+        tick = step.tick
+        self._energy_pub.publish(self._energy_writer.serialize(tick.energy))
         if self._last_state_arrival is not None and not was_stale:
             self._max_state_gap_s = max(self._max_state_gap_s, arrival - self._last_state_arrival)
         self._last_state_arrival = arrival
@@ -197,15 +239,11 @@ class ControllerNode(Node):
         elif was_stale:
             self._log.info("resuming: the state clock continued across the gap (the source stalled, no robot "
                            "time was lost), keeping the goal")
-        tick = step.tick
-        set_float64_data(self._energy_msg, tick.energy)
-        self._energy_pub.publish(self._energy_msg)
-        stamp = message.header.stamp if message.header.stamp.sec or message.header.stamp.nanosec \
-            else seconds_to_time(stamp_s)
-        if self._local["publish_current_pose"]:
-            fill_pose_message(self._pose_msg, tick.ee_pose, stamp)
-            self._pose_pub.publish(self._pose_msg)
-        if self._local["publish_constraints"]:
+        if self._subscribers["pose"] and self._local["publish_current_pose"]:
+            pose = tick.ee_pose
+            self._pose_pub.publish(self._pose_writer.serialize(sec, nanosec, pose.position_m,
+                                                               matrix_to_quaternion_xyzw(pose.rotation)))
+        if self._subscribers["constraints"] and self._local["publish_constraints"]:
             self._publish_constraints(tick)
         self._last_step = step
         self._counts["ticks"] += 1
@@ -218,9 +256,8 @@ class ControllerNode(Node):
             names = [p.name for p in controller.points]
             for contact in tick.wall_contacts:
                 sigma[names.index(contact.point)] += contact.sigma
-        set_float64_data(self._constraints_msg, np.concatenate(
-            (tick.point_distances_m, sigma, tick.joint_limit_torque_nm, tick.wall_torque_nm)))
-        self._constraints_pub.publish(self._constraints_msg)
+        self._constraints_pub.publish(self._constraints_writer.serialize(np.concatenate(
+            (tick.point_distances_m, sigma, tick.joint_limit_torque_nm, tick.wall_torque_nm))))
 
     @contained
     def _on_goal(self, message: PoseStamped) -> None:
@@ -262,6 +299,9 @@ class ControllerNode(Node):
 
     @contained
     def _on_diagnostics(self) -> None:
+        # the matched events keep these; refreshed here too in case an executor misses one
+        self._subscribers["pose"] = self._pose_pub.get_subscription_count()
+        self._subscribers["constraints"] = self._constraints_pub.get_subscription_count()
         status = DiagnosticStatus(name="controller: energy-aware impedance", hardware_id=self.get_fully_qualified_name())
         step = self._last_step
         values = {k: str(v) for k, v in self._counts.items()}

@@ -5,16 +5,19 @@ Topics (relative names, so namespaces and remapping work):
 * publishes ``joint_states`` (sensor_msgs/JointState; reliable, keep last 10, so both
   reliable and sensor-data (best-effort) subscribers connect): name, position,
   velocity, effort = applied joint torque (motor torque; while braked the torque the
-  brakes hold); stamp = sim time. Every ``publish_every_n_steps`` steps.
-* publishes ``/clock`` (rosgraph_msgs/Clock) with every joint state, same time.
+  brakes hold); stamp = sim time. Every ``publish_every_n_steps`` steps, written into a
+  preallocated CDR buffer.
+* publishes ``/clock`` (rosgraph_msgs/Clock) right after every joint state, same time
+  (skipped while nobody subscribes).
 * publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
   ``diagnostics_period_s`` of wall time: OK; WARN when commands were clamped or
   refused, lockstep steps timed out, real time was not kept, or the brakes are on
   waiting for the first command; ERROR while braked because commands stopped.
 * subscribes ``effort_commands`` (std_msgs/Float64MultiArray, best effort so any
-  publisher connects): one torque per joint in ``joint_names`` order. Wrong length or
-  non-finite values: refused (throttled log line naming the problem), the last valid
-  command stays. Beyond the torque limits: clamped, reported in log and diagnostics.
+  publisher connects; taken as CDR bytes, serialized_messages.py): one torque per joint
+  in ``joint_names`` order. Wrong length or non-finite values: refused (throttled log
+  line naming the problem), the last valid command stays. Beyond the torque limits:
+  clamped, reported in log and diagnostics.
 * subscribes ``external_wrench`` (geometry_msgs/WrenchStamped, reliable):
   ``header.frame_id`` names the body (link); force and torque in the world frame, the
   torque about the body origin. Rule: a wrench acts from its arrival until the next
@@ -47,11 +50,12 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -61,6 +65,7 @@ from ..description import resolve_urdf
 from ..sim.mujoco_plant import PlantOptions
 from ..sim.simulation import IIWA7_START_POSE_RAD, Simulation
 from .node_support import Throttle, contained, declare_read_only_parameters, run_node
+from .serialized_messages import ClockWriter, JointStateWriter, read_float64_array
 
 CLOCK_MODES = ("realtime", "lockstep")
 IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
@@ -179,13 +184,15 @@ class SimNode(Node):
         self._stats = _Stats()
         self._latency = {"states": [], "commands": []} if self.config.latency_log_file else None
 
-        self._state_msg = JointState()
-        self._state_msg.name = list(self.sim.joint_names)
-        self._clock_msg = Clock()
+        # per step: serialized into preallocated buffers (serialized_messages.py)
+        self._state_writer = JointStateWriter(self.sim.joint_names)
+        self._clock_writer = ClockWriter()
+        self._clock_subscribers = 0  # kept by the matched events: /clock only while someone listens
         self._state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
-        self._clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self._clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS,
+                                                event_callbacks=PublisherEventCallbacks(matched=self._on_clock_matched))
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Float64MultiArray, "effort_commands", self._on_command, COMMAND_QOS)
+        self.create_subscription(Float64MultiArray, "effort_commands", self._on_command, COMMAND_QOS, raw=True)
         self.create_subscription(WrenchStamped, "external_wrench", self._on_wrench, EVENT_QOS)
         self.create_subscription(Float64MultiArray, "external_joint_torques",
                                  self._on_joint_torques, EVENT_QOS)
@@ -234,9 +241,22 @@ class SimNode(Node):
             raise ConfigError(f"invalid parameters: {exc}") from exc
 
     # ------------------------------------------------------------------ inputs
+    def _on_clock_matched(self, info) -> None:
+        self._clock_subscribers = info.current_count
+
     @contained
-    def _on_command(self, msg: Float64MultiArray) -> None:
-        command = np.asarray(msg.data, dtype=float)
+    def _on_command(self, raw: bytes) -> None:
+        try:
+            command = read_float64_array(raw)
+        except ValueError as exc:
+            self._stats.refused += 1
+            self._stats.last_refusal = "malformed message"
+            line = self._throttle("command-bytes", f"effort_commands refused: {exc}; keeping the last command")
+            if line:
+                self._log.error(line)
+            return
+        if command is None:  # not little-endian CDR: rclpy reads it
+            command = np.asarray(deserialize_message(raw, Float64MultiArray).data, dtype=float)
         if command.shape != (self._n,):
             self._stats.refused += 1
             self._stats.last_refusal = f"wrong length {command.size}"
@@ -381,20 +401,16 @@ class SimNode(Node):
         return self._step_count * self._dt_ns * 1e-9
 
     def _publish_state(self) -> None:
-        time_ns = self._step_count * self._dt_ns
-        stamp = Time(sec=time_ns // 1_000_000_000, nanosec=time_ns % 1_000_000_000)
-        msg = self._state_msg
-        msg.header.stamp = stamp
-        msg.position = self.sim.q_rad.tolist()
-        msg.velocity = self.sim.qd_rad_per_s.tolist()
-        msg.effort = self.sim.applied_torque_nm.tolist()
-        # /clock costs a third of a lockstep tick: only when someone listens
-        if self._clock_pub.get_subscription_count() > 0:
-            self._clock_msg.clock = stamp
-            self._clock_pub.publish(self._clock_msg)
-        self._state_pub.publish(msg)
+        sec, nanosec = divmod(self._step_count * self._dt_ns, 1_000_000_000)
+        sim = self.sim
+        self._state_pub.publish(self._state_writer.serialize(sec, nanosec, sim.q_rad, sim.qd_rad_per_s,
+                                                             sim.applied_torque_nm))
         if self._latency is not None:
             self._latency["states"].append(time.perf_counter())
+        # after the state (the controller answers the state, not the clock), and only
+        # while someone listens
+        if self._clock_subscribers:
+            self._clock_pub.publish(self._clock_writer.serialize(sec, nanosec))
         if self._lockstep:
             self._waiting_since = time.monotonic()
         if self._viewer is not None:
@@ -402,6 +418,8 @@ class SimNode(Node):
 
     @contained
     def _publish_diagnostics(self) -> None:
+        # the matched events keep this; refreshed here too in case an executor misses one
+        self._clock_subscribers = self._clock_pub.get_subscription_count()
         stats, self._stats = self._stats, _Stats()
         now = time.monotonic()
         wall_s = now - stats.wall_start
