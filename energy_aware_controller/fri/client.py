@@ -165,7 +165,7 @@ class TurnaroundHistogram:
         self.max_us = 0.0
 
     def add(self, ns: int) -> None:
-        us = ns / 1000.0
+        us = max(ns, 0) / 1000.0
         self.bins[min(int(us), _HISTOGRAM_US)] += 1
         self.count += 1
         if us > self.max_us:

@@ -8,27 +8,33 @@ all) and judges its age itself. Two implementations of one interface
 * :class:`CommandSlot` — both sides in one process (threads): one tuple swapped
   under the GIL.
 * :class:`SharedCommandSlot` — the reply loop in its own process
-  (:mod:`.client_process`): a 128-byte shared memory block (an anonymous
+  (:mod:`.client_process`): a 256-byte shared memory block (an anonymous
   ``memfd``, handed to the child as a file descriptor, freed when the last
-  process closes it) guarded by a **seqlock**::
+  process closes it) holding a **double-buffered seqlock**::
 
-      offset 0   uint64   sequence: odd while the writer is writing
-      offset 8   uint32   CRC-32 of bytes 16..87
-      offset 16  double   received_s (time.monotonic() of the writer; CLOCK_MONOTONIC
-                          is one clock for every process of the machine)
-      offset 24  uint64   flags: bit 0 = a command was written, bit 1 = torque enabled
-      offset 32  7×double torque (N m, already validated and clipped)
+      offset 0    uint64  published: number of the newest complete record
+      offset 64   record  buffer 0 (records with an even number)
+      offset 128  record  buffer 1 (odd numbers)
 
-  The writer makes the sequence odd, writes the record and its CRC, makes the
-  sequence even again. The reader copies the block in one go, then reads the
-  sequence again, and takes the copy when both sequences are the same even
-  number and the CRC matches; otherwise it retries a few times and then keeps
-  the previous good record (``stale_reads``) — a writer preempted in the middle
-  of a write must never stall the reply. (Python has no memory barriers: each
-  copy is an opaque C call, so the compiler cannot move accesses across it, and
-  x86-64 keeps stores and loads in program order; on weakly ordered CPUs the
-  CRC catches a torn copy.) The reader makes as few Python calls as it can: it
-  runs in the reply path, where every call costs microseconds on a cold CPU.
+      record:  +0   uint64   number
+               +8   uint32   CRC-32 of bytes +16..+87
+               +16  double   received_s (time.monotonic() of the writer; CLOCK_MONOTONIC
+                             is one clock for every process of the machine)
+               +24  uint64   flags: bit 0 = a command was written, bit 1 = torque enabled
+               +32  7×double torque (N m, already validated and clipped)
+
+  The writer fills the buffer the newest record is *not* in (one copy of the
+  packed record), then publishes its number. The reader takes the number, copies
+  that buffer in one go and accepts the copy when it carries that number and its
+  CRC matches. A writer that stalls half-way (preempted, or its thread lost the
+  GIL) is writing the other buffer, so the reader still gets the newest complete
+  record without waiting; only a writer that wrote twice during one copy forces
+  a retry, and after a few the previous good record is kept (``stale_reads``):
+  the reply never waits for the writer. (Python has no memory barriers: each copy
+  is an opaque C call, so the compiler cannot move accesses across it, and
+  x86-64 keeps stores and loads in program order; on weakly ordered CPUs the CRC
+  catches a torn copy.) The reader makes as few Python calls as it can: it runs
+  in the reply path, where every call costs microseconds on a cold CPU.
 
 Times are ``time.monotonic()`` seconds.
 """
@@ -75,15 +81,16 @@ class CommandSlot:
         return self._latest
 
 
-_SEQUENCE = struct.Struct("=Q")
-_HEADER = struct.Struct("=QI4xdQ")  # sequence, CRC, (padding), received_s, flags
+_PUBLISHED = struct.Struct("=Q")
+_HEADER = struct.Struct("=QI4xdQ")  # number, CRC, (padding), received_s, flags
 _TORQUE = struct.Struct(f"={NUMBER_OF_JOINTS}d")
 _CHECKED_FROM = 16  # the CRC covers received_s, flags and the torque
 _TORQUE_OFFSET = _HEADER.size
-_BLOCK_BYTES = _TORQUE_OFFSET + _TORQUE.size
-SHARED_SIZE_BYTES = 128
+_RECORD_BYTES = _TORQUE_OFFSET + _TORQUE.size
+_BUFFER_OFFSETS = (64, 128)
+SHARED_SIZE_BYTES = 256
 _HAS_COMMAND, _ENABLED = 1, 2
-_READ_TRIES = 4
+_READ_TRIES = 3
 
 
 class SharedCommandSlot:
@@ -97,12 +104,12 @@ class SharedCommandSlot:
         self._fd = fd
         self._map = mmap.mmap(fd, SHARED_SIZE_BYTES)
         self._write_lock = threading.Lock()
-        self._sequence = _SEQUENCE.unpack_from(self._map, 0)[0]
+        self._number = _PUBLISHED.unpack_from(self._map, 0)[0]
         self._torque = np.zeros(NUMBER_OF_JOINTS)
         self._received_s = 0.0
         self._flags = 0
         self._last_good = _NO_COMMAND
-        self._last_sequence = -1
+        self._last_number = -1
         self.stale_reads = 0
 
     @classmethod
@@ -136,14 +143,13 @@ class SharedCommandSlot:
             self._publish()
 
     def _publish(self) -> None:
+        number = self._number + 1
         checked = struct.pack("=dQ", self._received_s, self._flags) + _TORQUE.pack(*self._torque)
-        shared = self._map
-        self._sequence += 1  # odd: writing
-        _SEQUENCE.pack_into(shared, 0, self._sequence)
-        shared[_CHECKED_FROM:_BLOCK_BYTES] = checked
-        _HEADER.pack_into(shared, 0, self._sequence, zlib.crc32(checked), self._received_s, self._flags)
-        self._sequence += 1  # even: done
-        _SEQUENCE.pack_into(shared, 0, self._sequence)
+        record = _HEADER.pack(number, zlib.crc32(checked), self._received_s, self._flags)[:_CHECKED_FROM] + checked
+        offset = _BUFFER_OFFSETS[number % 2]  # not the buffer of the newest record
+        self._map[offset:offset + _RECORD_BYTES] = record
+        _PUBLISHED.pack_into(self._map, 0, number)
+        self._number = number
 
     # --- reader ---
 
@@ -151,18 +157,19 @@ class SharedCommandSlot:
         """The newest complete record; never waits for the writer."""
         shared = self._map
         for _ in range(_READ_TRIES):
-            block = shared[:_BLOCK_BYTES]
-            sequence, crc, received_s, flags = _HEADER.unpack_from(block)
-            if sequence == self._last_sequence:
+            number = _PUBLISHED.unpack_from(shared)[0]
+            if number == self._last_number:
                 return self._last_good  # nothing new
-            if sequence & 1 or _SEQUENCE.unpack_from(shared)[0] != sequence \
-                    or zlib.crc32(block[_CHECKED_FROM:]) != crc:
-                continue  # mid-write, or torn
-            torque = np.frombuffer(block, dtype=float, count=NUMBER_OF_JOINTS, offset=_TORQUE_OFFSET)
+            offset = _BUFFER_OFFSETS[number % 2]
+            record = shared[offset:offset + _RECORD_BYTES]
+            stored, crc, received_s, flags = _HEADER.unpack_from(record)
+            if stored != number or zlib.crc32(record[_CHECKED_FROM:]) != crc:
+                continue  # the writer lapped this copy, or it is torn
+            torque = np.frombuffer(record, dtype=float, count=NUMBER_OF_JOINTS, offset=_TORQUE_OFFSET)
             # tuple.__new__: a NamedTuple's own constructor is Python code, ~8 µs on a cold CPU
             self._last_good = tuple.__new__(LatestCommand, (torque if flags & _HAS_COMMAND else None, received_s,
                                                             bool(flags & _ENABLED)))
-            self._last_sequence = sequence
+            self._last_number = number
             return self._last_good
         self.stale_reads += 1
         return self._last_good

@@ -658,14 +658,21 @@ class FriRobotEmulator:
                 counters.missed_replies += 1
                 self._window.append(False)
             return
-        if expects_reply:
-            self._outstanding[self._sequence] = time.time_ns()
         copies = 2 if self._duplicate and self._rng.random() < self._duplicate else 1
-        for _ in range(copies):
+        sent_ns = None
+        for copy in range(copies):
+            # the deadline runs from the sendto of the first copy: a reply can arrive
+            # before sendto returns (it wakes the client, which may run first)
+            before_ns = time.time_ns()
             try:
                 self._sock.sendto(payload, self._client)
             except OSError as exc:  # nobody listening yet (ICMP refused) and the like
                 self.status.last_error = f"send to {self._client} failed: {exc}"
-                return
+                break
+            if copy == 0:
+                sent_ns = before_ns
+            else:
+                counters.monitoring_duplicated += 1
             counters.monitoring_sent += 1
-        counters.monitoring_duplicated += copies - 1
+        if expects_reply:
+            self._outstanding[self._sequence] = time.time_ns() if sent_ns is None else sent_ns
