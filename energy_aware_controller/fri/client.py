@@ -65,7 +65,7 @@ from .velocity_filter import VelocityFilter
 from .wire import (COMMAND_MESSAGE_ID, NUMBER_OF_JOINTS, check_joint_values, encode_command, next_counter,
                    parse_monitoring)
 
-_HISTOGRAM_US = 20_000  # turnarounds above 20 ms land in the last bin
+TURNAROUND_HISTOGRAM_US = 5_000  # the client's turnarounds above 5 ms land in the last bin (max stays exact)
 
 
 @dataclass(frozen=True)
@@ -157,16 +157,19 @@ class FriClientStatus:
 
 
 class TurnaroundHistogram:
-    """Turnaround times in 1 µs bins; exact to 1 µs percentiles over the whole run."""
+    """Times in 1 µs bins up to ``range_us`` (beyond: the last bin); exact to 1 µs
+    percentiles over the whole run, exact maximum. Percentiles cost one pass over
+    the bins: keep ``range_us`` small where they are computed often."""
 
-    def __init__(self) -> None:
-        self.bins = np.zeros(_HISTOGRAM_US + 1, dtype=np.int64)
+    def __init__(self, range_us: int = 20_000) -> None:
+        self.range_us = int(range_us)
+        self.bins = np.zeros(self.range_us + 1, dtype=np.int64)
         self.count = 0
         self.max_us = 0.0
 
     def add(self, ns: int) -> None:
         us = max(ns, 0) / 1000.0
-        self.bins[min(int(us), _HISTOGRAM_US)] += 1
+        self.bins[min(int(us), self.range_us)] += 1
         self.count += 1
         if us > self.max_us:
             self.max_us = us
@@ -236,9 +239,10 @@ class FriClient:
         self.commands = CommandSlot() if commands is None else commands
         self.guard = TorqueGuard(TorqueGuardConfig(tuple(config.torque_limit_nm), config.max_torque_rate_nm_per_s))
         self.velocity_filter = VelocityFilter(NUMBER_OF_JOINTS, config.velocity_cutoff_hz)
-        self.turnaround = TurnaroundHistogram()
-        self.turnaround_cpu = TurnaroundHistogram()  # CPU time of this thread in the same window
+        self.turnaround = TurnaroundHistogram(TURNAROUND_HISTOGRAM_US)
+        self.turnaround_cpu = TurnaroundHistogram(TURNAROUND_HISTOGRAM_US)  # CPU time of this thread, same window
         self.status = FriClientStatus()
+        self._summaries: tuple[float, TurnaroundSummary, TurnaroundSummary] | None = None
         self._states = self.schema.enums["FRISessionState"]
         self._torque_mode = self.schema.enum_value("ClientCommandMode", "TORQUE")
         self._active = self._states["COMMANDING_ACTIVE"]
@@ -286,11 +290,17 @@ class FriClient:
         self.status.torque_enabled = bool(enabled)
         self.status.torque_disabled_reason = "" if enabled else reason
 
-    def report(self) -> FriClientReport:
-        """A copy of the status, the turnaround summary and the guard's counters."""
+    def report(self, turnaround_age_s: float = 0.0) -> FriClientReport:
+        """A copy of the status, the turnaround summaries and the guard's counters.
+
+        The summaries (a pass over each histogram, ~0.1 ms on a cold CPU) are
+        recomputed only when the last ones are older than ``turnaround_age_s``.
+        """
+        now_s = time.monotonic()
+        if self._summaries is None or now_s - self._summaries[0] >= turnaround_age_s:
+            self._summaries = (now_s, self.turnaround.summary(), self.turnaround_cpu.summary())
         status = replace(self.status, counters=replace(self.status.counters))
-        return FriClientReport(status=status, turnaround=self.turnaround.summary(),
-                               turnaround_cpu=self.turnaround_cpu.summary(),
+        return FriClientReport(status=status, turnaround=self._summaries[1], turnaround_cpu=self._summaries[2],
                                guard=replace(self.guard.counters))
 
     # --- socket thread ---

@@ -20,7 +20,7 @@ priority, so that no ordinary process preempts it between ``recvfrom`` and
 cyclic garbage collector is taken off the reply path: everything built during
 start-up is frozen (``gc.freeze``: a full collection of the start-up heap takes
 ~30 ms here), automatic collection is off, and the few young objects are
-collected after a reply, once per report period (~0.1 ms).
+collected after a reply, once a second (~0.1 ms).
 
 Lifetime: it dies with the node. SIGINT is ignored (a Ctrl-C or a test's SIGINT
 to the process group reaches the node, which then ends this process); SIGTERM ends
@@ -47,6 +47,7 @@ from .client_channel import ProcessCounters
 from .command_slot import SharedCommandSlot
 
 _PR_SET_PDEATHSIG = 1
+SLOW_PERIOD_S = 1.0  # garbage collection and turnaround percentiles
 
 
 class ChannelWriter:
@@ -61,6 +62,7 @@ class ChannelWriter:
         self.client: FriClient | None = None
         self.commands: SharedCommandSlot | None = None
         self._next_report_s = 0.0
+        self._next_collection_s = 0.0
 
     def send(self, message: bytes) -> bool:
         try:
@@ -81,7 +83,9 @@ class ChannelWriter:
             self.counters.events_dropped += 1
 
     def poll(self) -> None:
-        """After every datagram and idle time-out: the periodic report, the parent check."""
+        """After every datagram and idle time-out: the periodic report, the parent check,
+        once a second the garbage collection and fresh turnaround percentiles (each a
+        few hundred µs on a cold CPU: not every report)."""
         now_s = time.monotonic()
         if now_s < self._next_report_s:
             return
@@ -90,8 +94,11 @@ class ChannelWriter:
             self._parent_gone()
             return
         self.counters.stale_command_reads = self.commands.stale_reads
-        self.send(channel_messages.pack(channel_messages.REPORT, (self.client.report(), self.counters)))
-        gc.collect()  # automatic collection is off (see module docstring)
+        report = self.client.report(turnaround_age_s=SLOW_PERIOD_S)
+        self.send(channel_messages.pack(channel_messages.REPORT, (report, self.counters)))
+        if now_s >= self._next_collection_s:
+            self._next_collection_s = now_s + SLOW_PERIOD_S
+            gc.collect()  # automatic collection is off (see module docstring)
 
     def _parent_gone(self) -> None:
         if self.client is not None:
