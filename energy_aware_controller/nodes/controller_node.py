@@ -15,10 +15,11 @@ messages → plain arrays → :class:`~energy_aware_controller.core.control_loop
   (or empty); quaternion normalised; NaN position or zero/NaN quaternion refused. A far
   goal is accepted: the energy budget makes the jump safe. Until the first goal, and
   after every re-activation, the controller holds the flange pose it found.
-* publishes ``effort_commands`` (std_msgs/Float64MultiArray): one torque (N m) per joint
-  in ``joint_names`` order; shaped: task torques → rate limit → + constraint fields
-  (never delayed) → saturation (core/control_loop.py). Published first in a tick, before
-  anything else is done with it.
+* publishes ``effort_commands`` (std_msgs/Float64MultiArray; reliable, keep last 1, so
+  ros2_control's forward effort controller, ``ros2 topic echo`` and best-effort
+  subscribers all connect): one torque (N m) per joint in ``joint_names`` order; shaped:
+  task torques → rate limit → + constraint fields (never delayed) → saturation
+  (core/control_loop.py). Published first in a tick, before anything else is done.
 * publishes ``~/energy`` (Float64MultiArray, every tick, DESIGN §2.1 layout; the labels
   are in ``layout.dim[0].label``), ``~/current_pose`` (PoseStamped of ``ee_frame`` in
   ``base_frame``) and ``~/constraints`` (Float64MultiArray: ``distance:<point>`` and
@@ -71,7 +72,11 @@ from .ros_conversions import pose_from_message
 from .serialized_messages import Float64ArrayWriter, JointStateReader, PoseStampedWriter
 from .wall_markers import wall_markers
 
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# effort_commands: reliable, so reliable subscribers (ros2_control's forward effort controller,
+# ``ros2 topic echo``) and best-effort ones (the sim) all connect; keep last 1: only the
+# newest torque is worth sending again
+EFFORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 WATCHDOG_PERIOD_S = 0.005
@@ -102,12 +107,12 @@ class ControllerNode(Node):
 
         # per tick: serialized into preallocated buffers (serialized_messages.py); the optional
         # topics only while someone subscribes (counts kept by the matched events)
-        self._effort_pub = self.create_publisher(Float64MultiArray, "effort_commands", COMMAND_QOS)
-        self._energy_pub = self.create_publisher(Float64MultiArray, "~/energy", COMMAND_QOS)
+        self._effort_pub = self.create_publisher(Float64MultiArray, "effort_commands", EFFORT_QOS)
+        self._energy_pub = self.create_publisher(Float64MultiArray, "~/energy", OUTPUT_QOS)
         self._subscribers = {"pose": 0, "constraints": 0}
-        self._pose_pub = self.create_publisher(PoseStamped, "~/current_pose", COMMAND_QOS,
+        self._pose_pub = self.create_publisher(PoseStamped, "~/current_pose", OUTPUT_QOS,
                                                event_callbacks=self._count_subscribers("pose"))
-        self._constraints_pub = self.create_publisher(Float64MultiArray, "~/constraints", COMMAND_QOS,
+        self._constraints_pub = self.create_publisher(Float64MultiArray, "~/constraints", OUTPUT_QOS,
                                                       event_callbacks=self._count_subscribers("constraints"))
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._walls_pub = self.create_publisher(MarkerArray, "~/walls", LATCHED_QOS)

@@ -24,10 +24,11 @@ NODE_PARAMETERS = [
                   "stop commanding when joint_states stop for longer than this (wall time)", "s", 0.001, 10.0),
     ParameterSpec("diagnostics_period_s", "double", 0.1, "period of /diagnostics (wall time)", "s", 0.01, 10.0,
                   runtime=False),
-    ParameterSpec("publish_current_pose", "bool", True, "publish ~/current_pose every tick"),
+    ParameterSpec("publish_current_pose", "bool", True,
+                  "publish ~/current_pose every tick (while anyone subscribes)"),
     ParameterSpec("publish_constraints", "bool", True,
                   "publish ~/constraints (per-point wall distance and sigma, per-joint tau_JLA and tau_CC) "
-                  "every tick"),
+                  "every tick (while anyone subscribes)"),
 ]
 
 

@@ -14,10 +14,10 @@ Topics (relative names, so namespaces and remapping work):
   refused, lockstep steps timed out, real time was not kept, or the brakes are on
   waiting for the first command; ERROR while braked because commands stopped.
 * subscribes ``effort_commands`` (std_msgs/Float64MultiArray, best effort so any
-  publisher connects; taken as CDR bytes, serialized_messages.py): one torque per joint
-  in ``joint_names`` order. Wrong length or non-finite values: refused (throttled log
-  line naming the problem), the last valid command stays. Beyond the torque limits:
-  clamped, reported in log and diagnostics.
+  publisher connects, keep last 1; taken as CDR bytes, serialized_messages.py): one
+  torque per joint in ``joint_names`` order. Wrong length or non-finite values: refused
+  (throttled log line naming the problem), the last valid command stays. Beyond the
+  torque limits: clamped, reported in log and diagnostics.
 * subscribes ``external_wrench`` (geometry_msgs/WrenchStamped, reliable):
   ``header.frame_id`` names the body (link); force and torque in the world frame, the
   torque about the body origin. Rule: a wrench acts from its arrival until the next
@@ -73,7 +73,8 @@ _REALTIME_MAX_LAG_S = 0.1
 
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+# best effort: any publisher connects; keep last 1: a late command is replaced by the newer one
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.BEST_EFFORT)
 EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE)
