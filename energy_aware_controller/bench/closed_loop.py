@@ -7,8 +7,12 @@ state, round-trip p99 ≤ 1 ms at 1 kHz real time, lockstep ≥ 2× real time.
    processes for ``--seconds``; the sim logs the wall time of every state it publishes
    and every command it receives (its ``latency_log_file`` parameter). Each command
    is matched to the last state published before it: round trip = command − state;
-   "in time" = it came before the next state. CPU per process from psutil.
-2. **Floor**: the same measurement through a bare rclpy echo (bench/dds_echo.py).
+   "in time" = it came before the next state. CPU per process from psutil, as % of
+   one core and per state (CPU time / states published in the same window: on a
+   shared, noisy machine the steadier number).
+2. **Floors**: the same measurement through a bare rclpy echo (bench/dds_echo.py),
+   once with rclpy's Python messages and once with CDR bytes as the nodes take and
+   publish them; the echo's CPU per message is what DDS and the executor cost alone.
 3. **Lockstep**: the same pair with clock_mode lockstep; real-time factor = simulated
    time / wall time from the sim's log.
 
@@ -67,6 +71,11 @@ def _cpu_seconds(process: psutil.Process) -> float:
     return times.user + times.system + children
 
 
+def _per_state_us(cpu_s: dict, states, start: float, end: float) -> dict:
+    count = int(np.sum((np.asarray(states) >= start) & (np.asarray(states) < end)))
+    return {name: 1e6 * value / count if count else float("nan") for name, value in cpu_s.items()}
+
+
 def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 3.0) -> dict:
     log_path = work / f"latency-{mode}.json"
     with Children(work) as children:
@@ -78,12 +87,14 @@ def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 3.0) -> di
             "-p", "watchdog_timeout_s:=1.0"], tag=f"controller-{mode}").pid)
         time.sleep(warmup_s)
         cpu_start = {"sim": _cpu_seconds(sim), "controller": _cpu_seconds(controller)}
-        wall_start = time.monotonic()
+        wall_start, window_start = time.monotonic(), time.perf_counter()  # perf_counter: the log's clock
         time.sleep(seconds)
-        wall = time.monotonic() - wall_start
-        cpu = {name: 100.0 * (_cpu_seconds(p) - cpu_start[name]) / wall
-               for name, p in (("sim", sim), ("controller", controller))}
+        wall, window_end = time.monotonic() - wall_start, time.perf_counter()
+        cpu_s = {name: _cpu_seconds(p) - cpu_start[name] for name, p in (("sim", sim), ("controller", controller))}
+        cpu = {name: 100.0 * value / wall for name, value in cpu_s.items()}
+        load = os.getloadavg()[0]
     log = json.loads(log_path.read_text())
+    cpu_per_state = _per_state_us(cpu_s, log["states"], window_start, window_end)
     # keep the measurement window only (drop warm-up)
     states = np.asarray(log["states"])
     if states.size:
@@ -91,19 +102,24 @@ def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 3.0) -> di
         log = {"states": [t for t in log["states"] if t >= cut], "commands": [t for t in log["commands"] if t >= cut]}
     result = analyse(log, 0.001)
     result["cpu_pct_of_one_core"] = cpu
+    result["cpu_us_per_state"] = cpu_per_state
+    result["load_average_1min_at_end"] = load
     if mode == "lockstep" and result.get("wall_s"):
         result["real_time_factor"] = result["simulated_s"] / result["wall_s"]
     return result
 
 
-def run_floor(seconds: float, work: Path) -> dict:
-    out = work / "latency-floor.json"
-    module = [sys.executable, "-m", "energy_aware_controller.bench.dds_echo"]
+def run_floor(seconds: float, work: Path, raw: bool = False) -> dict:
+    out = work / f"latency-floor{'-raw' if raw else ''}.json"
+    module = [sys.executable, "-m", "energy_aware_controller.bench.dds_echo"] + (["--raw"] if raw else [])
     echo = subprocess.Popen(module + ["--role", "echo"], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                             start_new_session=True)
     try:
+        echo_process = psutil.Process(echo.pid)
+        echo_cpu_start = _cpu_seconds(echo_process)
         ping = subprocess.run(module + ["--role", "ping", "--seconds", str(seconds), "--output", str(out)],
                               timeout=seconds + 60, capture_output=True, start_new_session=True)
+        echo_cpu_s = _cpu_seconds(echo_process) - echo_cpu_start
         if ping.returncode != 0:
             raise RuntimeError(f"dds_echo ping failed: {ping.stderr.decode()[-2000:]}")
     finally:
@@ -113,7 +129,10 @@ def run_floor(seconds: float, work: Path) -> dict:
         except subprocess.TimeoutExpired:
             os.killpg(echo.pid, signal.SIGKILL)
             echo.wait()
-    return analyse(json.loads(out.read_text()), 0.001)
+    result = analyse(json.loads(out.read_text()), 0.001)
+    # the echo's CPU over the ping's whole run (start-up included) per state answered
+    result["echo_cpu_us_per_message"] = 1e6 * echo_cpu_s / max(result["commands"], 1)
+    return result
 
 
 def main(argv=None) -> int:
@@ -130,23 +149,32 @@ def main(argv=None) -> int:
         realtime = run_pair("realtime", args.seconds, work)
         print(f"floor (bare rclpy echo), {args.seconds:.0f} s ...", flush=True)
         floor = run_floor(args.seconds, work)
+        print(f"floor (bare rclpy echo of CDR bytes), {args.seconds:.0f} s ...", flush=True)
+        floor_raw = run_floor(args.seconds, work, raw=True)
         print(f"lockstep, {args.lockstep_seconds:.0f} s ...", flush=True)
         lockstep = run_pair("lockstep", args.lockstep_seconds, work)
-    result = {"benchmark": "closed_loop", "realtime": realtime, "floor_dds_echo": floor, "lockstep": lockstep,
+    result = {"benchmark": "closed_loop", "realtime": realtime, "floor_dds_echo": floor,
+              "floor_dds_echo_raw": floor_raw, "lockstep": lockstep,
               "targets": {"answered_in_time_pct": 99.0, "round_trip_p99_us": 1000.0, "lockstep_rtf": 2.0},
               "machine": machine_info()}
     rt, fl = realtime.get("round_trip", {}), floor.get("round_trip", {})
     result["ratio_round_trip_median_to_floor"] = rt.get("median_us", np.nan) / fl.get("median_us", np.nan)
+    nan = float("nan")
+
+    def cpu(phase: dict) -> str:
+        pct, per = phase["cpu_pct_of_one_core"], phase["cpu_us_per_state"]
+        return (f"CPU sim {pct['sim']:.0f} % ({per['sim']:.0f} us/state), controller {pct['controller']:.0f} % "
+                f"({per['controller']:.0f} us/state) of one core; load {phase['load_average_1min_at_end']:.1f}")
     print(f"real time: {realtime['answered_in_time_pct']:.2f} % of {realtime['states']} states answered before "
-          f"the next; round trip median {rt.get('median_us', float('nan')):.0f} us, p99 "
-          f"{rt.get('p99_us', float('nan')):.0f} us; CPU sim {realtime['cpu_pct_of_one_core']['sim']:.0f} %, "
-          f"controller {realtime['cpu_pct_of_one_core']['controller']:.0f} % of one core")
-    print(f"floor (bare rclpy echo): {floor['answered_in_time_pct']:.2f} % in time; round trip median "
-          f"{fl.get('median_us', float('nan')):.0f} us, p99 {fl.get('p99_us', float('nan')):.0f} us; "
-          f"ratio median/floor {result['ratio_round_trip_median_to_floor']:.2f}")
-    print(f"lockstep: real-time factor {lockstep.get('real_time_factor', float('nan')):.2f}; CPU sim "
-          f"{lockstep['cpu_pct_of_one_core']['sim']:.0f} %, controller "
-          f"{lockstep['cpu_pct_of_one_core']['controller']:.0f} %")
+          f"the next; round trip median {rt.get('median_us', nan):.0f} us, p99 {rt.get('p99_us', nan):.0f} us; "
+          f"{cpu(realtime)}")
+    for label, phase in (("bare rclpy echo", floor), ("bare rclpy echo of CDR bytes", floor_raw)):
+        trip = phase.get("round_trip", {})
+        print(f"floor ({label}): {phase['answered_in_time_pct']:.2f} % in time; round trip median "
+              f"{trip.get('median_us', nan):.0f} us, p99 {trip.get('p99_us', nan):.0f} us; echo CPU "
+              f"{phase['echo_cpu_us_per_message']:.0f} us/message")
+    print(f"ratio round trip median / floor (rclpy echo) {result['ratio_round_trip_median_to_floor']:.2f}")
+    print(f"lockstep: real-time factor {lockstep.get('real_time_factor', nan):.2f}; {cpu(lockstep)}")
     print(f"wrote {write_json(args.output, result)}")
     return 0
 
