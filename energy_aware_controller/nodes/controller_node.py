@@ -33,8 +33,8 @@ messages → plain arrays → :class:`~energy_aware_controller.core.control_loop
   change).
 
 Watchdog: when ``joint_states`` stop for longer than ``watchdog_timeout_s`` (wall time,
-so it also fires when a simulator's clock stops) the node stops commanding and reports
-ERROR. When states return: if their stamps continue the state clock (advanced by at
+so it also fires when a simulator's clock stops; checked every quarter of it, within
+1-100 ms) the node stops commanding and reports ERROR. When states return: if their stamps continue the state clock (advanced by at
 most ``watchdog_timeout_s``: a lockstep simulator that stalled) it carries on with the
 same goal; otherwise (robot time passed without states, or a restart) it re-activates,
 holding the pose it finds and ramping the stiffness in (send the goal again).
@@ -79,7 +79,12 @@ EFFORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Re
 OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-WATCHDOG_PERIOD_S = 0.005
+
+
+def watchdog_period_s(timeout_s: float) -> float:
+    """How often the watchdog looks: a quarter of its timeout, within 1-100 ms (the check
+    costs an executor wake-up, ~90 us here: at 200 Hz that was 2 % of a core)."""
+    return min(max(timeout_s / 4.0, 0.001), 0.1)
 
 
 class ControllerNode(Node):
@@ -127,7 +132,8 @@ class ControllerNode(Node):
         self.create_subscription(JointState, "joint_states", self._on_joint_states, qos_profile_sensor_data,
                                  raw=True)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
-        self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._steady)
+        self._watchdog_timer = self.create_timer(watchdog_period_s(self._local["watchdog_timeout_s"]),
+                                                 self._on_watchdog, clock=self._steady)
         self.create_timer(self._local["diagnostics_period_s"], self._on_diagnostics, clock=self._steady)
         self._publish_walls()
         self._log.info(f"controlling {list(self._joint_names)} of {controller.robot.urdf_path.name}; "
@@ -377,6 +383,9 @@ class ControllerNode(Node):
             return SetParametersResult(successful=False, reason=reason)
         self._values, self._local = candidate, local
         self._loop.replace_controller(controller)
+        period_ns = int(watchdog_period_s(local["watchdog_timeout_s"]) * 1e9)
+        if period_ns != self._watchdog_timer.timer_period_ns:
+            self._watchdog_timer.timer_period_ns = period_ns
         self._log.info("parameters changed: " + ", ".join(f"{p.name} = {p.value!r}" for p in parameters))
         if any(p.name.startswith("walls.") for p in parameters):
             self._publish_walls()

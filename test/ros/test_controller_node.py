@@ -183,3 +183,19 @@ def test_watchdog_stops_and_resumes_commanding(controller_and_probe):
         if probe.diagnostics[-1].level != DiagnosticStatus.ERROR:
             break
     assert probe.diagnostics[-1].level != DiagnosticStatus.ERROR
+    # a runtime change of the timeout reaches the watchdog (its check period follows it)
+    def watchdog_stops() -> int:
+        values = {v.key: v.value for v in probe.diagnostics[-1].values}
+        return int(values["watchdog_stops"])
+    assert probe.set_parameter("watchdog_timeout_s", 0.1).successful
+    probe.tick(20)
+    probe.spin_for(0.3)
+    stops = watchdog_stops()
+    for _ in range(10):  # 15 ms gaps: never stale with 0.1 s
+        probe.tick(1)
+        probe.spin_for(0.015)
+    assert watchdog_stops() == stops
+    probe.spin_for(0.3)  # > 0.1 s + its check period
+    assert probe.spin_until(lambda: watchdog_stops() > stops, 3.0), process.output()[-2000:]
+    assert probe.set_parameter("watchdog_timeout_s", 0.2).successful
+    probe.tick(20)
