@@ -29,8 +29,9 @@ Topics (relative names, so namespaces and remapping work):
 
 Clock modes (``clock_mode``):
 
-* ``realtime``: steps paced by the wall clock (catching up when late, giving up and
-  reporting it when more than 0.1 s behind).
+* ``realtime``: steps paced by the wall clock (steady clock). When late it catches up,
+  publishing only the newest state of the steps it takes at once (an older one would
+  be stale before anyone read it); more than 0.1 s behind it gives up and reports it.
 * ``lockstep``: after publishing a state the sim waits for a command that arrives after
   that publish, then immediately takes the next ``publish_every_n_steps`` steps with it
   and publishes again. With no valid command within ``lockstep_timeout_s`` of wall
@@ -52,6 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
+from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -197,7 +199,10 @@ class SimNode(Node):
         self.create_subscription(WrenchStamped, "external_wrench", self._on_wrench, EVENT_QOS)
         self.create_subscription(Float64MultiArray, "external_joint_torques",
                                  self._on_joint_torques, EVENT_QOS)
-        self.create_timer(self.config.diagnostics_period_s, self._publish_diagnostics)
+        # wall-time timers on the steady clock, the one the real-time pacing counts with
+        # (a system clock that is stepped or slewed would shift them against it)
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self.config.diagnostics_period_s, self._publish_diagnostics, clock=steady)
 
         self._viewer = None
         if self.config.viewer:
@@ -205,10 +210,11 @@ class SimNode(Node):
         self._wall_start = time.monotonic()
         self._steps_at_wall_start = 0
         if self._lockstep:
-            self.create_timer(max(self.config.lockstep_timeout_s / 4.0, 0.001), self._check_lockstep_timeout)
+            self.create_timer(max(self.config.lockstep_timeout_s / 4.0, 0.001), self._check_lockstep_timeout,
+                              clock=steady)
             self._publish_state()
         else:
-            self.create_timer(self.config.timestep_s * self._steps_per_publish, self._realtime_tick)
+            self.create_timer(self.config.timestep_s * self._steps_per_publish, self._realtime_tick, clock=steady)
             self._publish_state()
         self._log.info(
             f"simulating {urdf.name} ({self._n} joints {list(self.sim.joint_names)}), "
@@ -392,9 +398,13 @@ class SimNode(Node):
             self._wall_start = time.monotonic()
             self._steps_at_wall_start = self._step_count
             due = 1
-        for _ in range(due):
+        # catching up, the steps taken at once are published as one state, the newest: an
+        # older one would be stale before anyone read it (and its answer late)
+        target = self._step_count + due
+        last_publish = target - target % self._steps_per_publish
+        while self._step_count < target:
             self._step_once()
-            if self._step_count % self._steps_per_publish == 0:
+            if self._step_count == last_publish:
                 self._publish_state()
 
     # ------------------------------------------------------------------ outputs

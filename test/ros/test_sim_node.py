@@ -5,6 +5,8 @@ command" from "steps on its own", never measure latency.
 """
 from __future__ import annotations
 
+import os
+import signal
 import time
 
 import numpy as np
@@ -233,3 +235,21 @@ def test_realtime_mode_follows_the_wall_clock(driver):
         assert np.all(steps % 2 == 0) and np.all(steps > 0), "publish every 2 steps"
         assert driver.clocks
         assert sim.wait_for_output("brakes on until the first effort command")
+
+
+def test_realtime_catch_up_publishes_only_the_newest_state(driver):
+    """Frozen for 40 ms (as if starved), the sim catches up in one go and publishes one
+    state for it, not a burst of stale ones."""
+    with running_node("sim", sim_args(clock_mode="realtime")) as sim:
+        assert driver.spin_until(lambda: len(driver.states) > 200, 15.0), sim.output()
+        driver.states.clear()
+        os.killpg(sim.pid, signal.SIGSTOP)
+        try:
+            time.sleep(0.04)
+        finally:
+            os.killpg(sim.pid, signal.SIGCONT)
+        driver.spin_for(0.5)
+        steps = np.round(np.diff([stamp_s(s) for s in driver.states]) / 0.001)
+        assert np.all(steps >= 1)
+        skipped_ahead = "skipping ahead" in sim.output()  # more than 0.1 s late on a loaded machine
+        assert skipped_ahead or steps.max() >= 20, f"largest stamp step {steps.max()} ms"
