@@ -290,18 +290,22 @@ class FriClient:
         self.status.torque_enabled = bool(enabled)
         self.status.torque_disabled_reason = "" if enabled else reason
 
-    def report(self, turnaround_age_s: float = 0.0) -> FriClientReport:
+    def report(self, turnaround_age_s: float = 0.0, copy: bool = True) -> FriClientReport:
         """A copy of the status, the turnaround summaries and the guard's counters.
 
         The summaries (a pass over each histogram, ~0.1 ms on a cold CPU) are
         recomputed only when the last ones are older than ``turnaround_age_s``.
+        ``copy=False`` refers to the live status and counters instead (for a caller
+        in the loop's thread that serialises the report at once).
         """
         now_s = time.monotonic()
         if self._summaries is None or now_s - self._summaries[0] >= turnaround_age_s:
             self._summaries = (now_s, self.turnaround.summary(), self.turnaround_cpu.summary())
-        status = replace(self.status, counters=replace(self.status.counters))
+        status, guard = self.status, self.guard.counters
+        if copy:
+            status, guard = replace(status, counters=replace(status.counters)), replace(guard)
         return FriClientReport(status=status, turnaround=self._summaries[1], turnaround_cpu=self._summaries[2],
-                               guard=replace(self.guard.counters))
+                               guard=guard)
 
     # --- socket thread ---
 

@@ -19,6 +19,7 @@ safe here.
 from __future__ import annotations
 
 import pickle
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +39,9 @@ _MEASURED = slice(6 + 2 * _J, 6 + 3 * _J)
 _EXTERNAL = slice(6 + 3 * _J, 6 + 4 * _J)
 _OVERLAY = slice(6 + 4 * _J, 6 + 5 * _J)
 _SAMPLE_FLOATS = 6 + 5 * _J
-_SAMPLE_BYTES = 8 * _SAMPLE_FLOATS
+_SAMPLE = struct.Struct(f"={_SAMPLE_FLOATS}d")
+_SAMPLE_BYTES = _SAMPLE.size
+_ZEROS = (0.0,) * _J
 
 
 @dataclass
@@ -52,20 +55,15 @@ class ProcessCounters:
 
 
 def pack_sample(sample: RobotSample) -> bytes:
-    values = np.zeros(_SAMPLE_FLOATS)
-    values[_ROBOT_TIME] = sample.robot_time_s
-    values[_SEQUENCE] = sample.sequence_counter
-    values[_REPLIED] = sample.replied
-    values[_POSITION] = sample.position_rad
-    values[_VELOCITY] = sample.velocity_rad_per_s
-    for flag, where, vector in ((_HAS_MEASURED, _MEASURED, sample.measured_torque_nm),
-                                (_HAS_EXTERNAL, _EXTERNAL, sample.external_torque_nm),
-                                (_HAS_OVERLAY, _OVERLAY, sample.overlay_torque_nm)):
-        if vector is not None:
-            values[flag] = 1.0
-            values[where] = vector
-    names = f"{sample.session_state}|{sample.quality}".encode("ascii", "replace")
-    return SAMPLE + values.tobytes() + names
+    """One ``struct.pack`` (it runs in the client process after every reply)."""
+    measured, external, overlay = sample.measured_torque_nm, sample.external_torque_nm, sample.overlay_torque_nm
+    values = _SAMPLE.pack(
+        sample.robot_time_s, sample.sequence_counter, sample.replied,
+        measured is not None, external is not None, overlay is not None,
+        *sample.position_rad.tolist(), *sample.velocity_rad_per_s.tolist(),
+        *(_ZEROS if measured is None else measured.tolist()), *(_ZEROS if external is None else external.tolist()),
+        *(_ZEROS if overlay is None else overlay.tolist()))
+    return SAMPLE + values + f"{sample.session_state}|{sample.quality}".encode("ascii", "replace")
 
 
 def unpack_sample(payload: bytes) -> RobotSample:

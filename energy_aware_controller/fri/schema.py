@@ -207,6 +207,7 @@ class FriSchema:
     command_message: type
     enums: Mapping[str, Mapping[str, int]] = field(repr=False)
     file_descriptor: descriptor_pb2.FileDescriptorProto = field(repr=False)
+    _names: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # enum -> {number: name}
 
     @property
     def is_v1(self) -> bool:
@@ -216,10 +217,12 @@ class FriSchema:
         return self.enums[enum][name]
 
     def enum_name(self, enum: str, number: int) -> str:
-        for name, value in self.enums[enum].items():
-            if value == number:
-                return name
-        return f"UNKNOWN({number})"
+        """The name of ``number`` in ``enum`` (a dict lookup: the FRI loop calls it per message)."""
+        names = self._names.get(enum)
+        if names is None:
+            names = self._names[enum] = {value: name for name, value in reversed(self.enums[enum].items())}
+        name = names.get(number)
+        return name if name is not None else f"UNKNOWN({number})"
 
 
 def _build(version: str, package: str, enums: Mapping, messages: Mapping) -> FriSchema:

@@ -113,10 +113,11 @@ class TorqueGuard:
         """Off the reply path: count the last step if it was rate-limited, and compute
         the interval of the next step for a cycle of ``dt_s``."""
         output = np.asarray(self._output, dtype=float)
-        if self._bounds is None and np.any(output != np.clip(self._target, -self._limit, self._limit)):
+        limit = self._limit
+        if self._bounds is None and (output != np.minimum(np.maximum(self._target, -limit), limit)).any():
             self.counters.rate_limited += 1
         max_step = self.config.max_rate_nm_per_s * max(float(dt_s), 0.0)
-        self._bounds = (dt_s, np.maximum(output - max_step, -self._limit), np.minimum(output + max_step, self._limit))
+        self._bounds = (dt_s, np.maximum(output - max_step, -limit), np.minimum(output + max_step, limit))
 
     def reset(self) -> None:
         """Output back to zero at once (the session left COMMANDING_ACTIVE)."""
