@@ -14,8 +14,8 @@ Topics (relative names, so namespaces and remapping work):
   refused, lockstep steps timed out, real time was not kept, or the brakes are on
   waiting for the first command; ERROR while braked because commands stopped.
 * subscribes ``effort_commands`` (std_msgs/Float64MultiArray, best effort so any
-  publisher connects, keep last 1; taken as CDR bytes, serialized_messages.py): one
-  torque per joint in ``joint_names`` order. Wrong length or non-finite values: refused
+  publisher connects; taken as CDR bytes, serialized_messages.py): one torque per joint
+  in ``joint_names`` order. Wrong length or non-finite values: refused
   (throttled log line naming the problem), the last valid command stays. Beyond the
   torque limits: clamped, reported in log and diagnostics.
 * subscribes ``external_wrench`` (geometry_msgs/WrenchStamped, reliable):
@@ -75,8 +75,9 @@ _REALTIME_MAX_LAG_S = 0.1
 
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE)
-# best effort: any publisher connects; keep last 1: a late command is replaced by the newer one
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+# best effort: any publisher connects; keep last 10: every command is looked at (a bad one gets
+# its log line even when a good one follows at once)
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.BEST_EFFORT)
 EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE)
