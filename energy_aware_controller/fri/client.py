@@ -17,10 +17,11 @@ every monitoring message it
    waits for one (:mod:`.command_slot`) — and sends it at once. COMMANDING_ACTIVE / TORQUE fills a
    preallocated message (byte-identical to :func:`.commands.build_command`,
    tested); the other states use :func:`.commands.build_command`;
-3. only then does the slower work: the 7-value check of every other field (a
-   failing message is counted as bad and not published), log events, velocity
-   filter, the sample callback (the node publishes ``joint_states`` from it),
-   session/quality change events.
+3. only then does the slower work, the sample first because the controller's next
+   command depends on it: the 7-value check of every other field (a failing
+   message is counted as bad and not published), velocity filter, the sample
+   callback (the node publishes ``joint_states`` from it); then the guard's
+   interval for the next cycle, log events, session/quality change events.
 
 The overlay torque in COMMANDING_ACTIVE / TORQUE mode is::
 
@@ -524,20 +525,28 @@ class FriClient:
                 counters.replies_sent += 1
                 sent = payload
 
-        if period_s is not None:
-            self.guard.prepare(period_s)  # the next step's interval, off the reply path
+        # after the reply, the sample first (the controller's next command depends on it),
+        # then the bookkeeping
         if not self.status.connected:
             self.status.connected = True
             events.append(("info", f"monitoring messages from {address[0]}:{address[1]}"))
-        for level, text in events:
-            self._on_event(level, text)
         try:
             check_joint_values(monitoring)
         except InputError as exc:
+            self._emit(events)
             self._bad_datagram(f"bad datagram from {address[0]}:{address[1]}: {exc}")
             return sent
-        self._after_reply(monitoring, state, multiplier, overlay, sent is not None)
+        quality = self._update_status(monitoring, state, multiplier)
+        self._sample(monitoring, overlay, sent is not None)
+        if period_s is not None:
+            self.guard.prepare(period_s)  # the next step's interval
+        self._emit(events)
+        self._report_changes(state, quality)
         return sent
+
+    def _emit(self, events: list[tuple[str, str]]) -> None:
+        for level, text in events:
+            self._on_event(level, text)
 
     def _bad_datagram(self, text: str) -> None:
         self.status.counters.bad_datagrams += 1
@@ -580,7 +589,8 @@ class FriClient:
             torque = torque - self._gravity_nm(q)
         return torque
 
-    def _after_reply(self, monitoring, state: int, multiplier: int, overlay, replied: bool) -> None:
+    def _update_status(self, monitoring, state: int, multiplier: int) -> int:
+        """The status fields from a valid monitoring message; returns its quality number."""
         schema = self.schema
         status = self.status
         connection = monitoring.connectionInfo
@@ -592,6 +602,12 @@ class FriClient:
         if monitoring.HasField("robotInfo"):
             status.safety_state = schema.enum_name("SafetyState", monitoring.robotInfo.safetyState)
         status.client_command_mode = schema.enum_name("ClientCommandMode", client_command_mode(monitoring))
+        return quality
+
+    def _report_changes(self, state: int, quality: int) -> None:
+        """Session changes and quality drops: counted and reported."""
+        schema = self.schema
+        status = self.status
         if self._last_state is not None and state != self._last_state:
             left_active = self._last_state == self._active
             level = "warn" if left_active or state == self._states["IDLE"] else "info"
@@ -605,6 +621,9 @@ class FriClient:
                                    f"{schema.enum_name('FRIConnectionQuality', self._last_quality)} -> {status.quality}")
         self._last_state, self._last_quality = state, quality
 
+    def _sample(self, monitoring, overlay, replied: bool) -> None:
+        """The velocity estimate and the sample callback (messages with measured positions)."""
+        status = self.status
         monitor = monitoring.monitorData
         if not monitor.HasField("measuredJointPosition"):
             return

@@ -4,7 +4,9 @@ Plays the robot side of FRI for tests and for running the whole hardware path
 without a robot. Usable in-process (:class:`FriRobotEmulator`: ``start()`` runs
 its own thread) and wrapped by the ``fri_robot`` node.
 
-Every send period (1–10 ms of simulated time, paced by the wall clock) it
+Every send period (1–10 ms of simulated time, paced by the wall clock; when this
+process is late it does not catch up with a burst of cycles — the simulated time
+falls behind instead, see :meth:`FriRobotEmulator.run`) it
 
 1. judges the monitoring messages whose reply deadline has passed: answered in
    time if a command reflecting its sequence counter **arrived** within
@@ -167,7 +169,7 @@ class EmulatorCounters:
     missed_replies: int = 0
     superseded_replies: int = 0
     stale_torque_dropped: int = 0
-    overruns: int = 0
+    overruns: int = 0  # cycles started more than half a period late (simulated time fell behind)
     overlay_aborts: int = 0
     safety_stops: int = 0
     torque_clipped: int = 0
@@ -353,10 +355,14 @@ class FriRobotEmulator:
             except Exception as exc:  # keep playing the robot; report
                 self.status.last_error = f"emulator cycle failed: {exc!r}"
             next_s += self._period_s
-            now = time.monotonic()
-            if now - next_s > 5 * self._period_s:
+            earliest_s = time.monotonic() + 0.5 * self._period_s
+            if next_s < earliest_s:
+                # late (this process was not scheduled): no catch-up burst. A burst would
+                # advance the plant several periods faster than the client can see and
+                # answer, i.e. with torques older in simulated time than a real robot, which
+                # is never late, ever applies; the simulated time lags the wall clock instead
                 self.status.counters.overruns += 1
-                next_s = now
+                next_s = earliest_s
 
     def _drain(self) -> None:
         self._drained_until_ns = time.time_ns()
