@@ -231,6 +231,8 @@ class FriRobotEmulator:
         self._client = (config.client_host, int(config.client_port))
         self._thread: threading.Thread | None = None
         self._running = threading.Event()
+        self._monitoring = self._monitoring_template()
+        self._monitoring_checked = False
         self._commanding_enabled = config.auto_start_commanding
         self.set_impairments(config.loss_probability, config.duplicate_probability, config.delay_s)
         self.reset(config.initial_position_rad)
@@ -614,43 +616,67 @@ class FriRobotEmulator:
         self._tau_drive = np.array(data.ctrl)
         self._sim_time_s += self._period_s
 
-    def _send_monitoring(self) -> None:
+    def _monitoring_template(self):
+        """The monitoring message, built once: every cycle only refills its values (a new
+        message per cycle costs this process a good share of its period)."""
         schema = self.schema
         message = schema.monitoring_message()
-        self._sequence = next_counter(self._sequence)
-        header = message.header
-        header.messageIdentifier = MONITORING_MESSAGE_ID
-        header.sequenceCounter = self._sequence
-        header.reflectedSequenceCounter = self._reflected
+        message.header.messageIdentifier = MONITORING_MESSAGE_ID
         info = message.robotInfo
         info.numberOfJoints = NUMBER_OF_JOINTS
-        info.safetyState = schema.enum_value("SafetyState", self._safety)
-        drive = "ACTIVE" if self._safety == "NORMAL_OPERATION" else "OFF"
-        info.driveState.extend([schema.enum_value("DriveState", drive)] * NUMBER_OF_JOINTS)
+        info.driveState.extend([0] * NUMBER_OF_JOINTS)
         info.operationMode = schema.enum_value("OperationMode", "TEST_MODE_1")
         info.controlMode = schema.enum_value("ControlMode", "JOINT_IMPEDANCE_CONTROLMODE")
         monitor = message.monitorData
-        q = self.data.qpos
-        monitor.measuredJointPosition.value.extend(q.tolist())
-        monitor.measuredTorque.value.extend(self._tau_drive.tolist())
+        joint_arrays = [monitor.measuredJointPosition, monitor.measuredTorque, monitor.commandedTorque,
+                        monitor.externalTorque]
         if schema.is_v1:
-            monitor.commandedJointPosition.value.extend(self._q_cmd.tolist())
-        monitor.commandedTorque.value.extend(self._tau_cmd.tolist())
-        monitor.externalTorque.value.extend(self._external_torque.tolist())
+            joint_arrays.append(monitor.commandedJointPosition)
+        for values in joint_arrays:
+            values.value.extend([0.0] * NUMBER_OF_JOINTS)
+        connection = message.connectionInfo
+        connection.sendPeriod = int(self.config.send_period_ms)
+        connection.receiveMultiplier = self._multiplier
+        ipo = message.ipoData
+        ipo.clientCommandMode = self._mode
+        ipo.overlayType = schema.enum_value("OverlayType", "JOINT")
+        ipo.trackingPerformance = 1.0
+        return message
+
+    def _send_monitoring(self) -> None:
+        schema = self.schema
+        message = self._monitoring
+        self._sequence = next_counter(self._sequence)
+        header = message.header
+        header.sequenceCounter = self._sequence
+        header.reflectedSequenceCounter = self._reflected
+        info = message.robotInfo
+        info.safetyState = schema.enum_value("SafetyState", self._safety)
+        drive = "ACTIVE" if self._safety == "NORMAL_OPERATION" else "OFF"
+        info.driveState[:] = [schema.enum_value("DriveState", drive)] * NUMBER_OF_JOINTS
+        monitor = message.monitorData
+        q = self.data.qpos
+        monitor.measuredJointPosition.value[:] = q.tolist()
+        monitor.measuredTorque.value[:] = self._tau_drive.tolist()
+        if schema.is_v1:
+            monitor.commandedJointPosition.value[:] = self._q_cmd.tolist()
+        monitor.commandedTorque.value[:] = self._tau_cmd.tolist()
+        monitor.externalTorque.value[:] = self._external_torque.tolist()
         monitor.timestamp.sec = int(self._sim_time_s)
         monitor.timestamp.nanosec = int(round((self._sim_time_s % 1.0) * 1e9)) % 1_000_000_000
         connection = message.connectionInfo
         connection.sessionState = self._state
         connection.quality = schema.enum_value("FRIConnectionQuality", self.status.quality)
-        connection.sendPeriod = int(self.config.send_period_ms)
-        connection.receiveMultiplier = self._multiplier
         ipo = message.ipoData
         if self._state in (self._states["COMMANDING_WAIT"], self._states["COMMANDING_ACTIVE"]):
-            ipo.jointPosition.value.extend(self._q_cmd.tolist())
-        ipo.clientCommandMode = self._mode
-        ipo.overlayType = schema.enum_value("OverlayType", "JOINT")
-        ipo.trackingPerformance = 1.0
-        payload = encode_monitoring(message)
+            ipo.jointPosition.value[:] = self._q_cmd.tolist()
+        else:
+            ipo.ClearField("jointPosition")  # only in the commanding states (FRI.md)
+        if self._monitoring_checked:
+            payload = message.SerializeToString()
+        else:  # the wire checks once, on the first message (the rest differ only in values)
+            payload = encode_monitoring(message)
+            self._monitoring_checked = True
 
         self.status.sequence_counter = self._sequence
         self._sent_q[self._sequence] = q.copy()
