@@ -60,6 +60,7 @@ import numpy as np
 from ..core.errors import ConfigError, InputError
 from .command_slot import CommandSlot, SharedCommandSlot
 from .commands import POSITION_SOURCES, build_command, client_command_mode
+from .receive_timestamps import ANCILLARY_BYTES, arrival_ns, enable_receive_timestamps
 from .schema import FriSchema, schema_for
 from .torque_guard import TorqueGuard, TorqueGuardConfig, TorqueGuardCounters
 from .velocity_filter import VelocityFilter
@@ -133,6 +134,8 @@ class FriClientCounters:
     stale_skipped: int = 0
     reordered: int = 0
     send_errors: int = 0
+    replies_over_period: int = 0  # sent more than one send period after the datagram arrived (kernel stamp)
+    delivered_late: int = 0  # ... of which the datagram waited over half a period before this loop got it
     internal_errors: int = 0
     command_timeouts: int = 0
     commands_received: int = 0
@@ -207,7 +210,8 @@ class FriClientReport:
 
     status: FriClientStatus
     turnaround: TurnaroundSummary
-    turnaround_cpu: TurnaroundSummary
+    turnaround_cpu: TurnaroundSummary  # CPU time of the loop within the turnaround
+    delivery: TurnaroundSummary  # kernel receive time stamp -> the loop got the datagram
     guard: TorqueGuardCounters
 
 
@@ -242,8 +246,10 @@ class FriClient:
         self.velocity_filter = VelocityFilter(NUMBER_OF_JOINTS, config.velocity_cutoff_hz)
         self.turnaround = TurnaroundHistogram(TURNAROUND_HISTOGRAM_US)
         self.turnaround_cpu = TurnaroundHistogram(TURNAROUND_HISTOGRAM_US)  # CPU time of this thread, same window
+        self.delivery = TurnaroundHistogram(TURNAROUND_HISTOGRAM_US)  # kernel arrival -> recvmsg returned
+        self._sent_ns = 0
         self.status = FriClientStatus()
-        self._summaries: tuple[float, TurnaroundSummary, TurnaroundSummary] | None = None
+        self._summaries: tuple | None = None  # (monotonic s, turnaround, turnaround_cpu, delivery)
         self._states = self.schema.enums["FRISessionState"]
         self._torque_mode = self.schema.enum_value("ClientCommandMode", "TORQUE")
         self._active = self._states["COMMANDING_ACTIVE"]
@@ -301,12 +307,13 @@ class FriClient:
         """
         now_s = time.monotonic()
         if self._summaries is None or now_s - self._summaries[0] >= turnaround_age_s:
-            self._summaries = (now_s, self.turnaround.summary(), self.turnaround_cpu.summary())
+            self._summaries = (now_s, self.turnaround.summary(), self.turnaround_cpu.summary(),
+                               self.delivery.summary())
         status, guard = self.status, self.guard.counters
         if copy:
             status, guard = replace(status, counters=replace(status.counters)), replace(guard)
         return FriClientReport(status=status, turnaround=self._summaries[1], turnaround_cpu=self._summaries[2],
-                               guard=guard)
+                               delivery=self._summaries[3], guard=guard)
 
     # --- socket thread ---
 
@@ -314,6 +321,7 @@ class FriClient:
         """Bind the socket; returns the bound address (port 0 picks a free one)."""
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        enable_receive_timestamps(sock)  # for the delivery latency (diagnostics only)
         try:
             sock.bind((self.config.bind_host, int(self.config.bind_port)))
         except OSError as exc:
@@ -370,7 +378,7 @@ class FriClient:
         idle_since = time.monotonic()
         while not self._stop.is_set():
             try:
-                data, address = sock.recvfrom(65535)
+                data, ancillary, _, address = sock.recvmsg(65535, ANCILLARY_BYTES)
             except (socket.timeout, BlockingIOError):
                 if not busy:
                     self._check_connection()
@@ -386,10 +394,11 @@ class FriClient:
                 self.status.counters.internal_errors += 1
                 time.sleep(0.01)
                 continue
-            t_rx_ns, cpu_rx_ns = time.perf_counter_ns(), time.thread_time_ns()
-            data, address, t_rx_ns, cpu_rx_ns = self._newest(sock, data, address, t_rx_ns, cpu_rx_ns)
+            received = (data, address, ancillary, time.perf_counter_ns(), time.thread_time_ns(), time.time_ns())
+            data, address, ancillary, t_rx_ns, cpu_rx_ns, wall_rx_ns = self._newest(sock, received)
             try:
-                self.handle_datagram(data, address, t_rx_ns, cpu_rx_ns)
+                if self.handle_datagram(data, address, t_rx_ns, cpu_rx_ns) is not None:
+                    self._account_delivery(ancillary, wall_rx_ns, t_rx_ns)
             except Exception as exc:  # the loop must survive anything a datagram can do
                 self.status.counters.internal_errors += 1
                 self.status.last_error = f"internal error on datagram from {address}: {exc!r}"
@@ -400,22 +409,40 @@ class FriClient:
             self._on_poll()
             idle_since = time.monotonic()
 
-    def _newest(self, sock, data, address, t_rx_ns, cpu_rx_ns):
+    def _newest(self, sock, received: tuple) -> tuple:
         """After a stall several datagrams may wait: answer only the newest monitoring
         message (the others are stale; their replies would carry stale positions).
         The older ones are still accounted: bad ones as bad, repeats as duplicates,
-        the rest as ``stale_skipped``."""
+        the rest as ``stale_skipped``. ``received`` and the result: (data, address,
+        ancillary data, perf_counter_ns, thread_time_ns, time_ns) of the datagram."""
         poller = self._poller
         while poller.poll(0):
             try:
-                newer, newer_address = sock.recvfrom(65535)
+                newer, ancillary, _, newer_address = sock.recvmsg(65535, ANCILLARY_BYTES)
             except (BlockingIOError, InterruptedError, socket.timeout):
                 break
             except OSError:
                 break
-            self._account_skipped(data, address, newer)
-            data, address, t_rx_ns, cpu_rx_ns = newer, newer_address, time.perf_counter_ns(), time.thread_time_ns()
-        return data, address, t_rx_ns, cpu_rx_ns
+            self._account_skipped(received[0], received[1], newer)
+            received = (newer, newer_address, ancillary, time.perf_counter_ns(), time.thread_time_ns(),
+                        time.time_ns())
+        return received
+
+    def _account_delivery(self, ancillary, wall_rx_ns: int, t_rx_ns: int) -> None:
+        """After a reply: how long the datagram waited in the kernel before this loop got
+        it (``delivery``: this host's scheduling, not this code), and whether the reply
+        left more than one send period after the datagram arrived (``replies_over_period``: the
+        ones the robot is likely to miss)."""
+        arrived_ns = arrival_ns(ancillary)
+        if arrived_ns is None:
+            return
+        waited_ns = wall_rx_ns - arrived_ns
+        self.delivery.add(waited_ns)
+        period_ns = max(self.status.send_period_ms, 1) * self.status.receive_multiplier * 1_000_000
+        if waited_ns + (self._sent_ns - t_rx_ns) > period_ns:
+            self.status.counters.replies_over_period += 1
+            if waited_ns > period_ns // 2:
+                self.status.counters.delivered_late += 1
 
     def _account_skipped(self, data: bytes, address, newer: bytes) -> None:
         counters = self.status.counters
@@ -519,7 +546,8 @@ class FriClient:
                 counters.send_errors += 1
                 self.status.last_error = f"send to {destination} failed: {exc}"
             else:
-                self.turnaround.add(time.perf_counter_ns() - t_rx_ns)
+                self._sent_ns = time.perf_counter_ns()
+                self.turnaround.add(self._sent_ns - t_rx_ns)
                 self.turnaround_cpu.add(time.thread_time_ns() - cpu_rx_ns)
                 self._sequence_counter = next_counter(self._sequence_counter)
                 counters.replies_sent += 1

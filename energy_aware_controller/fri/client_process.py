@@ -227,7 +227,7 @@ class FriClientProcess:
     def report(self) -> FriClientReport:
         """The child's latest report with what only this side knows filled in."""
         report = self._report or FriClientReport(FriClientStatus(), TurnaroundSummary(), TurnaroundSummary(),
-                                                 TorqueGuardCounters())
+                                                 TurnaroundSummary(), TorqueGuardCounters())
         counters = dataclasses.replace(report.status.counters, commands_received=self._commands_received,
                                        commands_rejected=self._commands_rejected)
         status = dataclasses.replace(report.status, counters=counters, torque_enabled=self._torque_enabled,
@@ -236,8 +236,7 @@ class FriClientProcess:
         guard = dataclasses.replace(report.guard, rejected=self.guard.counters.rejected,
                                     clipped=self.guard.counters.clipped,
                                     last_rejection=self.guard.counters.last_rejection)
-        return FriClientReport(status=status, turnaround=report.turnaround, turnaround_cpu=report.turnaround_cpu,
-                               guard=guard)
+        return dataclasses.replace(report, status=status, guard=guard)
 
     def process_counters(self) -> ProcessCounters:
         return dataclasses.replace(self._child_counters, states_coalesced=self.counters.states_coalesced)

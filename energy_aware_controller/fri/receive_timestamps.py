@@ -29,11 +29,20 @@ def enable_receive_timestamps(sock: socket.socket) -> bool:
     return True
 
 
-def receive_with_timestamp(sock: socket.socket, max_bytes: int = 65535) -> tuple[bytes, tuple, int]:
-    """``(data, address, arrival_ns)`` of the next datagram (raises what ``recvmsg`` raises)."""
-    data, ancillary, _, address = sock.recvmsg(max_bytes, socket.CMSG_SPACE(_TIMESPEC.size))
+ANCILLARY_BYTES = socket.CMSG_SPACE(_TIMESPEC.size)  # recvmsg's ancillary buffer for the stamp
+
+
+def arrival_ns(ancillary) -> int | None:
+    """The kernel's receive time stamp in ``recvmsg``'s ancillary data (None if absent)."""
     for level, kind, payload in ancillary:
         if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(payload) >= _TIMESPEC.size:
             seconds, nanoseconds = _TIMESPEC.unpack_from(payload)
-            return data, address, seconds * 1_000_000_000 + nanoseconds
-    return data, address, time.time_ns()
+            return seconds * 1_000_000_000 + nanoseconds
+    return None
+
+
+def receive_with_timestamp(sock: socket.socket, max_bytes: int = 65535) -> tuple[bytes, tuple, int]:
+    """``(data, address, arrival_ns)`` of the next datagram (raises what ``recvmsg`` raises)."""
+    data, ancillary, _, address = sock.recvmsg(max_bytes, ANCILLARY_BYTES)
+    arrived = arrival_ns(ancillary)
+    return data, address, time.time_ns() if arrived is None else arrived

@@ -25,8 +25,11 @@ Topics (relative, so namespaces and remapping work):
   ``joint_states`` (default 10: 100 Hz at 1 ms).
 * publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
   ``diagnostics_period_s``: session state, quality, safety state, command mode,
-  gravity check, command freshness, counters, turnaround p50/p99/max (µs, whole run),
-  the client process's id.
+  gravity check, command freshness, counters, turnaround p50/p99/max and the loop's CPU
+  time in it (µs, whole run), the delivery latency (kernel receive time stamp → the
+  loop got the datagram: this host's scheduling) and ``replies_over_period`` (sent more than
+  a send period after the datagram arrived; ``delivered_late``: of those, the
+  datagram waited over half a period for the loop), the client process's id.
 
 Gravity: in TORQUE mode the robot compensates gravity itself, so with
 ``remove_gravity`` (default) the bridge sends ``τ_cmd − g(q)``. At start-up and every
@@ -315,6 +318,9 @@ class FriBridgeNode(Node):
             "turnaround_count": turnaround.count,
             "turnaround_cpu_p50_us": report.turnaround_cpu.p50_us,
             "turnaround_cpu_p99_us": report.turnaround_cpu.p99_us,
+            "delivery_p50_us": report.delivery.p50_us,
+            "delivery_p99_us": report.delivery.p99_us,
+            "delivery_max_us": report.delivery.max_us,
             "guard_clipped": report.guard.clipped,
             "guard_rate_limited": report.guard.rate_limited,
             "last_error": status.last_error,
