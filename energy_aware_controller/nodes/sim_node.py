@@ -383,10 +383,11 @@ class SimNode(Node):
 
     @contained
     def _realtime_tick(self) -> None:
-        due = int((time.monotonic() - self._wall_start) / self.config.timestep_s)
-        due -= self._step_count - self._steps_at_wall_start
-        if due <= 0:
-            return
+        # every tick takes at least one step, more only when a whole step more is overdue
+        # (the timer skipped a period): counting steps by the wall clock alone made a tick
+        # that ran a little early do nothing and the next one take two
+        overdue = int((time.monotonic() - self._wall_start) / self.config.timestep_s)
+        due = max(overdue - (self._step_count - self._steps_at_wall_start), self._steps_per_publish)
         max_steps = int(_REALTIME_MAX_LAG_S / self.config.timestep_s)
         if due > max_steps:
             self._stats.realtime_overruns += 1

@@ -17,7 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -240,16 +240,20 @@ def test_realtime_mode_follows_the_wall_clock(driver):
 def test_realtime_catch_up_publishes_only_the_newest_state(driver):
     """Frozen for 40 ms (as if starved), the sim catches up in one go and publishes one
     state for it, not a burst of stale ones."""
+    stamps = []  # a deep queue of our own: the driver's sensor-data one (5) drops under load
+    driver.node.create_subscription(JointState, "joint_states", lambda m: stamps.append(stamp_s(m)),
+                                    QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
     with running_node("sim", sim_args(clock_mode="realtime")) as sim:
-        assert driver.spin_until(lambda: len(driver.states) > 200, 15.0), sim.output()
-        driver.states.clear()
+        assert driver.spin_until(lambda: len(stamps) > 200, 15.0), sim.output()
+        driver.spin_for(0.05)
+        before = len(stamps)
         os.killpg(sim.pid, signal.SIGSTOP)
         try:
             time.sleep(0.04)
         finally:
             os.killpg(sim.pid, signal.SIGCONT)
         driver.spin_for(0.5)
-        steps = np.round(np.diff([stamp_s(s) for s in driver.states]) / 0.001)
+        steps = np.round(np.diff(stamps[before - 1:]) / 0.001)
         assert np.all(steps >= 1)
         skipped_ahead = "skipping ahead" in sim.output()  # more than 0.1 s late on a loaded machine
-        assert skipped_ahead or steps.max() >= 20, f"largest stamp step {steps.max()} ms"
+        assert skipped_ahead or steps.max() >= 30, f"largest stamp step {steps.max()} ms: {steps[:40]}"
