@@ -382,10 +382,10 @@ class FriClient:
             except (socket.timeout, BlockingIOError):
                 if not busy:
                     self._check_connection()
-                    self._on_poll()
+                    self._poll()
                 elif time.monotonic() - idle_since > 0.1:
                     self._check_connection()
-                    self._on_poll()
+                    self._poll()
                     idle_since = time.monotonic()
                 continue
             except OSError:
@@ -400,14 +400,23 @@ class FriClient:
                 if self.handle_datagram(data, address, t_rx_ns, cpu_rx_ns) is not None:
                     self._account_delivery(ancillary, wall_rx_ns, t_rx_ns)
             except Exception as exc:  # the loop must survive anything a datagram can do
-                self.status.counters.internal_errors += 1
-                self.status.last_error = f"internal error on datagram from {address}: {exc!r}"
-                try:
-                    self._on_event("error", self.status.last_error)
-                except Exception:
-                    pass
-            self._on_poll()
+                self._internal_error(f"internal error on datagram from {address}: {exc!r}")
+            self._poll()
             idle_since = time.monotonic()
+
+    def _poll(self) -> None:
+        try:
+            self._on_poll()
+        except Exception as exc:  # noqa: BLE001 - a failing report must not end the replies
+            self._internal_error(f"internal error in the poll callback: {exc!r}")
+
+    def _internal_error(self, text: str) -> None:
+        self.status.counters.internal_errors += 1
+        self.status.last_error = text
+        try:
+            self._on_event("error", text)
+        except Exception:  # noqa: BLE001
+            pass
 
     def _newest(self, sock, received: tuple) -> tuple:
         """After a stall several datagrams may wait: answer only the newest monitoring

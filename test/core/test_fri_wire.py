@@ -257,6 +257,33 @@ def test_guard_clips_and_rate_limits():
     np.testing.assert_array_equal(guard.output_nm, np.zeros(7))
 
 
+def test_guard_step_is_clip_then_rate_limit_with_or_without_prepare():
+    rng = np.random.default_rng(3)
+    limit = np.array([176, 176, 110, 110, 110, 40, 40], dtype=float)
+    for prepared in (False, True):
+        guard, reference, limited = _guard(), np.zeros(7), 0
+        for k in range(300):
+            dt_s = (0.001, 0.002)[k // 100 % 2]  # the period may change
+            target = rng.normal(0.0, 80.0, 7)
+            if prepared:
+                guard.prepare(dt_s)
+            out = guard.step(target, dt_s)
+            step = np.clip(np.clip(target, -limit, limit) - reference, -1000.0 * dt_s, 1000.0 * dt_s)
+            limited += bool(np.any(reference + step != np.clip(target, -limit, limit)))
+            reference = reference + step
+            np.testing.assert_allclose(out, reference, rtol=0, atol=1e-9)
+        guard.prepare(0.001)  # counts the last step
+        assert guard.counters.rate_limited == limited > 0
+
+
+def test_guard_never_outputs_nan():
+    guard = _guard()
+    guard.step(np.full(7, 30.0), 0.001)
+    out = guard.step([math.nan, math.inf] + [0.0] * 5, 0.001)
+    assert np.all(np.isfinite(out))
+    np.testing.assert_allclose(out, np.zeros(7))  # a non-finite target aims at zero
+
+
 # --- velocity filter ---
 
 def test_velocity_filter_tracks_a_ramp_and_restarts_on_gaps():

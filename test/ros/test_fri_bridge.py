@@ -4,6 +4,8 @@ This test process also plays the controller: an rclpy node with a
 ``compensate_gravity`` parameter (the bridge reads it through the parameter
 service) that publishes ``effort_commands``.
 """
+import os
+import signal
 import socket
 import sys
 import time
@@ -177,3 +179,48 @@ def test_command_timeout_sends_zero_overlay(stack_factory):
                             and not np.any(stack.emulator.commanded_torque_nm()), 5.0), stack.controller.diagnostics
     assert stack.controller.diagnostics["command_fresh"] == "False"
     assert "zero overlay torque" in stack.bridge.output()
+
+
+# --- the FRI client process lives and dies with the node ---
+
+def _client_pid(stack) -> int:
+    assert stack.spin_until(lambda: "client_process_pid" in stack.controller.diagnostics, 20.0), \
+        stack.bridge.output()
+    pid = int(stack.controller.diagnostics["client_process_pid"])
+    assert pid != stack.bridge.pid and _alive(pid)
+    return pid
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def _ends(pid: int, timeout_s: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and _alive(pid):
+        time.sleep(0.05)
+    return not _alive(pid)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=lambda s: s.name)
+def test_the_client_process_ends_with_the_node(stack_factory, sig):
+    stack = stack_factory()
+    child = _client_pid(stack)
+    os.kill(stack.bridge.pid, sig)  # the node alone, not its process group
+    assert _ends(child), f"FRI client process {child} outlived the node ({sig.name})\n{stack.bridge.output()}"
+    if sig != signal.SIGKILL:
+        assert stack.bridge.popen.wait(timeout=10) == 0, stack.bridge.output()
+        assert "ended unexpectedly" not in stack.bridge.output()
+
+
+def test_a_client_process_that_dies_takes_the_node_down_loudly(stack_factory):
+    stack = stack_factory()
+    child = _client_pid(stack)
+    os.kill(child, signal.SIGKILL)
+    assert stack.bridge.popen.wait(timeout=15) == 1, stack.bridge.output()
+    output = stack.bridge.output()
+    assert f"FRI client process (pid {child}) ended unexpectedly (killed by SIGKILL)" in output, output
