@@ -34,10 +34,11 @@ messages → plain arrays → :class:`~energy_aware_controller.core.control_loop
 
 Watchdog: when ``joint_states`` stop for longer than ``watchdog_timeout_s`` (wall time,
 so it also fires when a simulator's clock stops; checked every quarter of it, within
-1-100 ms) the node stops commanding and reports ERROR. When states return: if their stamps continue the state clock (advanced by at
-most ``watchdog_timeout_s``: a lockstep simulator that stalled) it carries on with the
-same goal; otherwise (robot time passed without states, or a restart) it re-activates,
-holding the pose it finds and ramping the stiffness in (send the goal again).
+1-100 ms) the node stops commanding and reports ERROR. When states return: if their
+stamps continue the state clock (advanced by at most ``watchdog_timeout_s``: a lockstep
+simulator that stalled) it carries on with the same goal; otherwise (robot time passed
+without states, or a restart) it re-activates, holding the pose it finds and ramping the
+stiffness in (send the goal again).
 
 Parameters: every setting of the core (config/iiwa7.yaml; ``core/config.py`` lists
 type, unit, range and description) plus the node's own (``controller_parameters.py``).

@@ -399,7 +399,7 @@ class SimNode(Node):
                 self._log.warn(line)
             self._wall_start = time.monotonic()
             self._steps_at_wall_start = self._step_count
-            due = 1
+            due = self._steps_per_publish
         # catching up, the steps taken at once are published as one state, the newest: an
         # older one would be stale before anyone read it (and its answer late)
         target = self._step_count + due
