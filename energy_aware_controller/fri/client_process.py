@@ -15,7 +15,7 @@ the loop is the only Python thread of its interpreter.
     joint_states ◀── reader thread ◀══ channel (samples, events, reports) ══┘
     /diagnostics ◀── latest report
 
-* the command path is a seqlock in shared memory (:mod:`.command_slot`): the loop
+* the command path is a double-buffered seqlock in shared memory (:mod:`.command_slot`): the loop
   reads the newest command without a system call and never waits for the node;
   every command is validated (length, finite, clipped to the limits) on the node
   side before it is written, and rate-limited, gravity-corrected and checked for
@@ -31,7 +31,9 @@ the loop is the only Python thread of its interpreter.
   signal to the group reaches it), with ``PR_SET_PDEATHSIG`` so it dies with the
   node even on SIGKILL. :meth:`FriClientProcess.stop` ends it (SIGTERM, then
   SIGKILL after 2 s). Start it from the thread that lives as long as the node
-  (the main thread): PDEATHSIG fires when the starting thread ends.
+  (the main thread): PDEATHSIG fires when the starting thread ends;
+* with ``realtime_priority`` > 0 the child runs at ``SCHED_FIFO`` (no ordinary
+  process preempts it between receiving and sending), if the machine allows it.
 
 Errors: a child that cannot start (port taken, bad URDF) makes :meth:`start` raise
 :class:`~energy_aware_controller.core.errors.ConfigError` with the child's reason;
@@ -59,7 +61,7 @@ from .client_channel import ProcessCounters
 from .command_slot import SharedCommandSlot
 from .torque_guard import TorqueGuard, TorqueGuardConfig, TorqueGuardCounters
 
-_PACKAGE_PARENT = str(Path(__file__).resolve().parents[2])
+_PACKAGE_PARENT = str(Path(__file__).absolute().parents[2])  # where this package was imported from
 _RECEIVE_BYTES = 65536
 STOP_TIMEOUT_S = 2.0
 
