@@ -50,7 +50,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -70,7 +70,7 @@ from ..core.so3 import matrix_to_quaternion_xyzw
 from .controller_parameters import NODE_PARAMETERS, declare_controller_parameters
 from .node_support import Throttle, contained, run_node
 from .ros_conversions import pose_from_message
-from .serialized_messages import Float64ArrayWriter, JointStateReader, PoseStampedWriter
+from .serialized_messages import Float64ArrayWriter, JointStateReader, PoseStampedWriter, serialize_diagnostic_array
 from .wall_markers import wall_markers
 
 # effort_commands: reliable, so reliable subscribers (ros2_control's forward effort controller,
@@ -121,6 +121,7 @@ class ControllerNode(Node):
         self._constraints_pub = self.create_publisher(Float64MultiArray, "~/constraints", OUTPUT_QOS,
                                                       event_callbacks=self._count_subscribers("constraints"))
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._hardware_id = self.get_fully_qualified_name()
         self._walls_pub = self.create_publisher(MarkerArray, "~/walls", LATCHED_QOS)
         self._state_reader = JointStateReader()
         self._effort_writer = Float64ArrayWriter(len(self._joint_names))
@@ -135,7 +136,8 @@ class ControllerNode(Node):
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
         self._watchdog_timer = self.create_timer(watchdog_period_s(self._local["watchdog_timeout_s"]),
                                                  self._on_watchdog, clock=self._steady)
-        self.create_timer(self._local["diagnostics_period_s"], self._on_diagnostics, clock=self._steady)
+        self._diagnostics_due = False
+        self.create_timer(self._local["diagnostics_period_s"], self._on_diagnostics_timer, clock=self._steady)
         self._publish_walls()
         self._log.info(f"controlling {list(self._joint_names)} of {controller.robot.urdf_path.name}; "
                        f"E_max {controller.config.energy_limit_j} J, P_max {controller.config.power_limit_w} W, "
@@ -260,6 +262,22 @@ class ControllerNode(Node):
         self._last_step = step
         self._counts["ticks"] += 1
         self._tick_times_s.append(time.monotonic() - arrival)
+        if self._diagnostics_due:  # in the slack after the command, not when the next state may come
+            self._diagnostics_due = False
+            self._on_diagnostics()
+
+    @contained
+    def _on_diagnostics_timer(self) -> None:
+        """While states flow, /diagnostics goes out right after the next tick (building it
+        takes a few hundred us on a cold cache: from the timer it would often hold up the
+        state that arrives meanwhile); otherwise, or if no tick came since, from here."""
+        flowing = (not self._stale and self._last_state_arrival is not None
+                   and time.monotonic() - self._last_state_arrival < self._local["diagnostics_period_s"])
+        if flowing and not self._diagnostics_due:
+            self._diagnostics_due = True
+        else:
+            self._diagnostics_due = False
+            self._on_diagnostics()
 
     def _publish_constraints(self, tick) -> None:
         controller = self.controller
@@ -314,7 +332,6 @@ class ControllerNode(Node):
         # the matched events keep these; refreshed here too in case an executor misses one
         self._subscribers["pose"] = self._pose_pub.get_subscription_count()
         self._subscribers["constraints"] = self._constraints_pub.get_subscription_count()
-        status = DiagnosticStatus(name="controller: energy-aware impedance", hardware_id=self.get_fully_qualified_name())
         step = self._last_step
         values = {k: str(v) for k, v in self._counts.items()}
         times = np.asarray(self._tick_times_s)
@@ -347,18 +364,16 @@ class ControllerNode(Node):
             if step.saturated_joints.any():
                 warnings.append("torque saturated")
         if self._stale:
-            status.level = DiagnosticStatus.ERROR
-            status.message = f"not commanding: {self._last_problem}"
+            level, message = DiagnosticStatus.ERROR, f"not commanding: {self._last_problem}"
         elif warnings:
-            status.level = DiagnosticStatus.WARN
-            status.message = "; ".join(warnings)
+            level, message = DiagnosticStatus.WARN, "; ".join(warnings)
         else:
-            status.level = DiagnosticStatus.OK
-            status.message = "commanding"
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics_pub.publish(array)
+            level, message = DiagnosticStatus.OK, "commanding"
+        # serialized directly: building ~20 KeyValues and having rclpy convert them took
+        # ~0.5 ms, long enough to make the state that arrived meanwhile miss its period
+        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        self._diagnostics_pub.publish(serialize_diagnostic_array(
+            sec, nanosec, [(level, "controller: energy-aware impedance", message, self._hardware_id, values)]))
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         candidate = dict(self._values)

@@ -141,6 +141,9 @@ class _Buffer:
         self.data += _U32.pack(value)
         return offset
 
+    def byte(self, value: int) -> None:
+        self.data.append(value)
+
     def stamp(self) -> int:
         offset = len(self.data)
         self.data += bytes(8)
@@ -150,6 +153,10 @@ class _Buffer:
         encoded = text.encode() + b"\x00"
         self.u32(len(encoded))
         self.data += encoded
+
+    def stamp_value(self, sec: int, nanosec: int) -> None:
+        self.pad(4)
+        self.data += _STAMP.pack(sec, nanosec)
 
     def doubles(self, count: int) -> int:
         """A sequence of ``count`` zeros; returns the offset of the first."""
@@ -288,3 +295,37 @@ class ClockWriter:
     def serialize(self, sec: int, nanosec: int) -> bytes:
         _STAMP.pack_into(self._buffer, 4, sec, nanosec)
         return bytes(self._buffer)
+
+
+def serialize_diagnostic_array(sec: int, nanosec: int, statuses) -> bytes:
+    """``diagnostic_msgs/DiagnosticArray`` (header frame_id empty) from ``statuses``, each
+    ``(level, name, message, hardware_id, values)``: level an int or the message's
+    one-byte constant (``DiagnosticStatus.WARN``), values ``{key: value}`` strings.
+    A fraction of building the Python messages and having rclpy convert them."""
+    parts = [CDR_LE, _STAMP.pack(sec, nanosec), b"\x01\x00\x00\x00\x00"]  # frame_id ""
+    size = 17
+    pack = _U32.pack
+
+    def strings(texts) -> None:
+        nonlocal size
+        for text in texts:
+            encoded = text.encode()
+            pad = -size & 3  # 4-byte alignment (the origin, 4, is itself aligned)
+            parts.append(b"\x00" * pad + pack(len(encoded) + 1) + encoded + b"\x00")
+            size += pad + 5 + len(encoded)
+
+    def count(n: int) -> None:
+        nonlocal size
+        pad = -size & 3
+        parts.append(b"\x00" * pad + pack(n))
+        size += pad + 4
+
+    count(len(statuses))
+    for level, name, message, hardware_id, values in statuses:
+        parts.append(bytes((level if isinstance(level, int) else level[0],)))
+        size += 1
+        strings((name, message, hardware_id))
+        count(len(values))
+        for key, value in values.items():
+            strings((key, value))
+    return b"".join(parts)

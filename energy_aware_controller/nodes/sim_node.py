@@ -51,7 +51,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
@@ -67,7 +67,7 @@ from ..description import resolve_urdf
 from ..sim.mujoco_plant import PlantOptions
 from ..sim.simulation import IIWA7_START_POSE_RAD, Simulation
 from .node_support import Throttle, contained, declare_read_only_parameters, run_node
-from .serialized_messages import ClockWriter, JointStateWriter, read_float64_array
+from .serialized_messages import ClockWriter, JointStateWriter, read_float64_array, serialize_diagnostic_array
 
 CLOCK_MODES = ("realtime", "lockstep")
 IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
@@ -203,7 +203,9 @@ class SimNode(Node):
         # wall-time timers on the steady clock, the one the real-time pacing counts with
         # (a system clock that is stepped or slewed would shift them against it)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(self.config.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        self._diagnostics_due = False
+        self._last_command_wall: float | None = None
+        self.create_timer(self.config.diagnostics_period_s, self._on_diagnostics_timer, clock=steady)
 
         self._viewer = None
         if self.config.viewer:
@@ -289,8 +291,25 @@ class SimNode(Node):
         self._command_step = self._step_count
         if self._latency is not None:
             self._latency["commands"].append(time.perf_counter())
+        self._last_command_wall = time.monotonic()
         if self._lockstep and self._waiting_since is not None:
             self._advance()
+        if self._diagnostics_due:  # in the slack before the next step or command
+            self._diagnostics_due = False
+            self._publish_diagnostics()
+
+    @contained
+    def _on_diagnostics_timer(self) -> None:
+        """While commands flow, /diagnostics goes out right after the next one is handled
+        (from the timer it would often hold up the step or the command due meanwhile);
+        otherwise, or if no command came since, from here."""
+        flowing = (self._last_command_wall is not None
+                   and time.monotonic() - self._last_command_wall < self.config.diagnostics_period_s)
+        if flowing and not self._diagnostics_due:
+            self._diagnostics_due = True
+        else:
+            self._diagnostics_due = False
+            self._publish_diagnostics()
 
     @contained
     def _on_wrench(self, msg: WrenchStamped) -> None:
@@ -472,13 +491,9 @@ class SimNode(Node):
             "external_wrench_bodies": ",".join(self.sim.external_wrench_bodies),
             "external_joint_torques_nm": str(self.sim.external_joint_torques_nm.tolist()),
         }
-        status = DiagnosticStatus(
-            level=level, name="sim: MuJoCo plant", hardware_id="mujoco",
-            message="; ".join(problems) if problems else "running",
-            values=[KeyValue(key=k, value=v) for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(array)
+        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        self._diag_pub.publish(serialize_diagnostic_array(sec, nanosec, [
+            (level, "sim: MuJoCo plant", "; ".join(problems) if problems else "running", "mujoco", values)]))
 
     # ------------------------------------------------------------------ viewer
     def _open_viewer(self) -> None:

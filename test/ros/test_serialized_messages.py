@@ -127,3 +127,18 @@ def test_pose_stamped_writer_reads_back(frame_id):
     assert message.header.frame_id == frame_id and (message.header.stamp.sec, message.header.stamp.nanosec) == (5, 6)
     p, o = message.pose.position, message.pose.orientation
     assert (p.x, p.y, p.z, o.x, o.y, o.z, o.w) == (0.1, 0.2, 0.3, 0.0, 0.6, 0.0, 0.8)
+
+
+def test_diagnostic_array_reads_back():
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    from energy_aware_controller.nodes.serialized_messages import serialize_diagnostic_array
+
+    statuses = [(DiagnosticStatus.WARN, "controller: energy-aware impedance", "energy limit active (λ 0.5)", "/ns/c",
+                 {"ticks": "12", "E_total": "1.5", "goal": "holding pose", "": ""}),
+                (2, "second", "", "", {})]
+    message = deserialize_message(serialize_diagnostic_array(7, 8, statuses), DiagnosticArray)
+    assert (message.header.stamp.sec, message.header.stamp.nanosec, message.header.frame_id) == (7, 8, "")
+    assert [(s.level, s.name, s.message, s.hardware_id, {v.key: v.value for v in s.values}) for s in message.status] \
+        == [(DiagnosticStatus.WARN, *statuses[0][1:]), (DiagnosticStatus.ERROR, *statuses[1][1:])]
+    assert len(deserialize_message(serialize_diagnostic_array(0, 0, []), DiagnosticArray).status) == 0

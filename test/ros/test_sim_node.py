@@ -5,8 +5,6 @@ command" from "steps on its own", never measure latency.
 """
 from __future__ import annotations
 
-import os
-import signal
 import time
 
 import numpy as np
@@ -17,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -237,23 +235,27 @@ def test_realtime_mode_follows_the_wall_clock(driver):
         assert sim.wait_for_output("brakes on until the first effort command")
 
 
-def test_realtime_catch_up_publishes_only_the_newest_state(driver):
-    """Frozen for 40 ms (as if starved), the sim catches up in one go and publishes one
-    state for it, not a burst of stale ones."""
-    stamps = []  # a deep queue of our own: the driver's sensor-data one (5) drops under load
-    driver.node.create_subscription(JointState, "joint_states", lambda m: stamps.append(stamp_s(m)),
-                                    QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
-    with running_node("sim", sim_args(clock_mode="realtime")) as sim:
-        assert driver.spin_until(lambda: len(stamps) > 200, 15.0), sim.output()
-        driver.spin_for(0.05)
-        before = len(stamps)
-        os.killpg(sim.pid, signal.SIGSTOP)
-        try:
-            time.sleep(0.04)
-        finally:
-            os.killpg(sim.pid, signal.SIGCONT)
-        driver.spin_for(0.5)
-        steps = np.round(np.diff(stamps[before - 1:]) / 0.001)
-        assert np.all(steps >= 1)
-        skipped_ahead = "skipping ahead" in sim.output()  # more than 0.1 s late on a loaded machine
-        assert skipped_ahead or steps.max() >= 30, f"largest stamp step {steps.max()} ms: {steps[:40]}"
+def test_realtime_pacing_steps_once_per_tick_and_catches_up_with_one_state(ros):
+    """The real-time tick in-process (no DDS timing): on time or a little early it takes
+    one step and publishes it; 40 ms late it takes the 40 steps at once and publishes
+    only the newest state (an older one would be stale before anyone read it)."""
+    from energy_aware_controller.nodes.sim_node import SimNode
+
+    node = SimNode()
+    try:
+        published = []
+        node._publish_state = lambda: published.append(node._step_count)
+        start = node._step_count
+        node._steps_at_wall_start = start
+
+        def tick_at(elapsed_steps: float) -> None:  # the tick runs this many steps after the start
+            node._wall_start = time.monotonic() - elapsed_steps * 0.001
+            node._realtime_tick()
+        tick_at(1.2)                                   # on time (a little late)
+        assert node._step_count == start + 1 and published == [start + 1]
+        tick_at(1.9)                                   # the next one 0.3 step early: still one step
+        assert node._step_count == start + 2 and published[-1] == start + 2
+        tick_at(42.9)                                  # 40 steps late: all at once, one state
+        assert node._step_count == start + 42 and published[-2:] == [start + 2, start + 42]
+    finally:
+        node.destroy_node()
