@@ -43,7 +43,7 @@ def free_udp_port() -> int:
 def stack(request):
     period_ms, loss = request.param
     port = free_udp_port()
-    # a private context: reruns of this flaky case and other modules' contexts never meet
+    # a private context: this module's and other modules' contexts never meet
     context = Context()
     rclpy.init(context=context)
     robot_args = ["--ros-args", "-p", f"client_port:={port}", "-p", f"send_period_ms:={period_ms}",
@@ -76,7 +76,8 @@ def _stack(period_ms, context, robot_args, bridge_args):
         ready = probe.spin_until(
             lambda: len(probe.poses) > 200
             and fri.get("fri_robot", {}).get("session_state") == "COMMANDING_ACTIVE"
-            and fri.get("fri_bridge", {}).get("torque_enabled") == "True", 40.0)
+            and fri.get("fri_bridge", {}).get("torque_enabled") == "True",
+            120.0)  # the controller may first compile its kernels (after an edit of core/: ~25 s, more when loaded)
         logs = lambda: "\n".join(p.output()[-3000:] for p in (robot, bridge, controller))  # noqa: E731
         assert ready, f"{fri}\n{logs()}"
         try:
@@ -92,11 +93,19 @@ WRIST_SHAKE = pytest.mark.xfail(strict=False, reason=(
     "realtime mode at 2 ms shows the same; the emulator's velocity safety check then stops it"))
 
 
-# Known open issue: now and then (more often on a loaded machine) A3 briefly exceeds twice
-# its data-sheet velocity on the way to the goal and the emulator's safety check stops the
-# session ("commanded position of A3 jumped ..."); the controller has only a soft velocity
-# limit (velocity_limits.*). Each case gets two more tries before it counts as failed.
-@pytest.mark.flaky(reruns=2, reruns_delay=1)
+# Once flaky (about 1 run in 3 at 1 ms): A1 and A3 swung in opposite directions faster and
+# faster until one exceeded twice its data-sheet velocity and the emulator's safety check
+# stopped the session ("commanded position of A3 jumped ..."). With A2 near 0 the axes of
+# A1, A3 and A5 line up, and turning them against each other barely moves the flange:
+# a light mode that only the controller's joint damping holds, and delayed damping pumps
+# energy into it. The delay came from the FRI side: the bridge's socket thread waited for
+# the GIL behind the ROS executor (late and skipped replies, stale commands), and the
+# emulator caught up after its own stalls with bursts of cycles that advanced the arm
+# several periods on one old torque. Both are gone (the bridge answers from a process of
+# its own; the emulator's simulated time falls behind instead of bursting). On this
+# machine under two to four CPU hogs the old code stopped 2 of 14 traced runs and took A1
+# or A3 above 1.3x its limit in 5; the new one stopped none of 63 (A1/A3 at most 0.44x
+# in the 15 traced ones).
 @pytest.mark.parametrize("stack", [
     pytest.param((1, 0.0), id="1ms"),
     pytest.param((1, 0.05), id="1ms-5%loss"),
