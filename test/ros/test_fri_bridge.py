@@ -138,7 +138,9 @@ def test_joint_states_and_commands_flow_through_fri(stack_factory):
     assert stack.spin_until(lambda: stack.controller.diagnostics["session_state"] == "COMMANDING_ACTIVE", 10.0)
     diagnostics = stack.controller.diagnostics
     assert diagnostics["gravity_check"].startswith("ok")
-    assert float(diagnostics["turnaround_p50_us"]) > 0
+    # the client process computes its turnaround percentiles once a second (nan before the first)
+    assert stack.spin_until(lambda: float(stack.controller.diagnostics["turnaround_p50_us"]) > 0, 5.0), \
+        stack.controller.diagnostics
 
 
 def test_bad_datagrams_are_counted_and_the_node_survives(stack_factory):
