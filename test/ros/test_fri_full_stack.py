@@ -13,7 +13,7 @@ before the next message) would test the machine's scheduler rather than the
 protocol path (scripts/bench_fri measures that); for the same reason the
 controller's joint_states watchdog is 0.5 s instead of 50 ms. The wire, the session walk, the
 1 and 2 ms send periods and the packet loss (5 % of every datagram, both ways) are
-the real ones. The 2 ms cases are expected to fail for now: see WRIST_SHAKE.
+the real ones.
 """
 from __future__ import annotations
 
@@ -86,13 +86,6 @@ def _stack(period_ms, context, robot_args, bridge_args):
             probe.close()
 
 
-WRIST_SHAKE = pytest.mark.xfail(strict=False, reason=(
-    "at a 2 ms period the loop delay (one period: the bridge answers before the controller's "
-    "new command, plus the hold) makes the controller's joint damping B = 5 N m s/rad oscillate "
-    "the light joints (A5-A7 ~0.01 kg m^2, A1/A3 at the wall) at ~3 rad/s; the sim node in "
-    "realtime mode at 2 ms shows the same; the emulator's velocity safety check then stops it"))
-
-
 # Once flaky (about 1 run in 3 at 1 ms): A1 and A3 swung in opposite directions faster and
 # faster until one exceeded twice its data-sheet velocity and the emulator's safety check
 # stopped the session ("commanded position of A3 jumped ..."). With A2 near 0 the axes of
@@ -105,12 +98,13 @@ WRIST_SHAKE = pytest.mark.xfail(strict=False, reason=(
 # its own; the emulator's simulated time falls behind instead of bursting). On this
 # machine under two to four CPU hogs the old code stopped 2 of 14 traced runs and took A1
 # or A3 above 1.3x its limit in 5; the new one stopped none of 63 (A1/A3 at most 0.44x
-# in the 15 traced ones).
+# in the 15 traced ones). The 2 ms cases, marked as expected to fail for the same kind of
+# oscillation (then on the wrist), passed 24 of 24 runs here as well.
 @pytest.mark.parametrize("stack", [
     pytest.param((1, 0.0), id="1ms"),
     pytest.param((1, 0.05), id="1ms-5%loss"),
-    pytest.param((2, 0.0), id="2ms", marks=WRIST_SHAKE),
-    pytest.param((2, 0.05), id="2ms-5%loss", marks=WRIST_SHAKE),
+    pytest.param((2, 0.0), id="2ms"),
+    pytest.param((2, 0.05), id="2ms-5%loss"),
 ], indirect=True)
 def test_goal_reached_and_walls_kept_over_fri(stack):
     probe, fri, logs, processes = stack
