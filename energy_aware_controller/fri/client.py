@@ -306,7 +306,8 @@ class FriClient:
         in the loop's thread that serialises the report at once).
         """
         now_s = time.monotonic()
-        if self._summaries is None or now_s - self._summaries[0] >= turnaround_age_s:
+        if self._summaries is None or now_s - self._summaries[0] >= turnaround_age_s \
+                or (self._summaries[1].count == 0 and self.turnaround.count > 0):  # the first replies
             self._summaries = (now_s, self.turnaround.summary(), self.turnaround_cpu.summary(),
                                self.delivery.summary())
         status, guard = self.status, self.guard.counters
