@@ -27,7 +27,9 @@ def main() -> int:
     q = np.zeros(controller.n_joints)
     loop.step(q, np.zeros(controller.n_joints), 0.0)
     loop.step(q, np.full(controller.n_joints, 0.01), 0.001)
-    print(f"[warm_up] control kernels ready in {kernel_cache_dir()} ({time.monotonic() - started:.1f} s)")
+    from . import jit
+    print(f"[warm_up] control kernels ready in {kernel_cache_dir()} for {jit.__file__.rsplit('/core/', 1)[0]} "
+          f"({time.monotonic() - started:.1f} s)")
     return 0
 
 
