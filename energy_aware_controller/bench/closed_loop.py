@@ -42,11 +42,13 @@ def analyse(log: dict, period_s: float) -> dict:
     """Match commands to states (see module docstring)."""
     states = np.asarray(log["states"])
     commands = np.asarray(log["commands"])
-    if states.size < 2:
+    if states.size < 2 or commands.size == 0:
         return {"states": int(states.size), "commands": int(commands.size), "answered_in_time_pct": 0.0}
     index = np.searchsorted(states, commands, side="right") - 1
     valid = index >= 0
     index, commands = index[valid], commands[valid]
+    if commands.size == 0:
+        return {"states": int(states.size), "commands": 0, "answered_in_time_pct": 0.0}
     first = np.unique(index, return_index=True)[1]  # the first answer of each state
     index, commands = index[first], commands[first]
     rtt = commands - states[index]
@@ -76,15 +78,19 @@ def _per_state_us(cpu_s: dict, states, start: float, end: float) -> dict:
     return {name: 1e6 * value / count if count else float("nan") for name, value in cpu_s.items()}
 
 
-def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 3.0) -> dict:
+def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 2.0) -> dict:
+    """The pair for ``seconds``, measured from ``warmup_s`` after the controller's first tick."""
     log_path = work / f"latency-{mode}.json"
     with Children(work) as children:
         sim = psutil.Process(children.start("sim", [
             "--ros-args", "-p", f"clock_mode:={mode}", "-p", f"latency_log_file:={log_path}",
             "-p", "lockstep_timeout_s:=1.0", "-p", "command_timeout_s:=1.0"], tag=f"sim-{mode}").pid)
-        controller = psutil.Process(children.start("controller", [
+        controller_process = children.start("controller", [
             "--ros-args", "--params-file", str(config_path("iiwa7.yaml")), "-p", "use_sim_time:=true",
-            "-p", "watchdog_timeout_s:=1.0"], tag=f"controller-{mode}").pid)
+            "-p", "watchdog_timeout_s:=1.0"], tag=f"controller-{mode}")
+        controller = psutil.Process(controller_process.pid)
+        if not controller_process.wait_for_output("active: holding", 120.0):  # start-up time varies with load
+            raise RuntimeError(f"the controller never ticked:\n{controller_process.output()[-3000:]}")
         time.sleep(warmup_s)
         cpu_start = {"sim": _cpu_seconds(sim), "controller": _cpu_seconds(controller)}
         wall_start, window_start = time.monotonic(), time.perf_counter()  # perf_counter: the log's clock
@@ -95,11 +101,9 @@ def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 3.0) -> di
         load = os.getloadavg()[0]
     log = json.loads(log_path.read_text())
     cpu_per_state = _per_state_us(cpu_s, log["states"], window_start, window_end)
-    # keep the measurement window only (drop warm-up)
-    states = np.asarray(log["states"])
-    if states.size:
-        cut = states[0] + warmup_s
-        log = {"states": [t for t in log["states"] if t >= cut], "commands": [t for t in log["commands"] if t >= cut]}
+    # the CPU window only (the answers to its last states may come just after it)
+    log = {"states": [t for t in log["states"] if window_start <= t < window_end],
+           "commands": [t for t in log["commands"] if window_start <= t < window_end + 0.05]}
     result = analyse(log, 0.001)
     result["cpu_pct_of_one_core"] = cpu
     result["cpu_us_per_state"] = cpu_per_state
