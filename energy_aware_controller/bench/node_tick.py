@@ -138,11 +138,17 @@ def controller_ticks(ticks: int, listen: bool) -> dict:
             loop._last_time_s = None
         return _measure(node._on_joint_states, inputs, _Excluded(loop, "step"), reset=reset)
     finally:
-        if listener is not None:
-            _stop(listener)
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+        _tear_down(node, executor, listener)
+
+
+def _tear_down(node, executor, listener) -> None:
+    import rclpy
+
+    if listener is not None:
+        _stop(listener)
+    executor.shutdown(timeout_sec=1.0)
+    node.destroy_node()
+    rclpy.try_shutdown()
 
 
 def sim_steps(ticks: int, listen: bool) -> dict:
@@ -169,11 +175,7 @@ def sim_steps(ticks: int, listen: bool) -> dict:
         inputs = [writer.serialize(gravity + 0.5 * np.sin(i * 0.01 + np.arange(7))) for i in range(ticks)]
         return _measure(node._on_command, inputs, _Excluded(node.sim, "step"))
     finally:
-        if listener is not None:
-            _stop(listener)
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+        _tear_down(node, executor, listener)
 
 
 def main(argv=None) -> int:
