@@ -31,6 +31,7 @@ from .config import ControllerConfig, controller_config_from_parameters, load_co
     square_from_values
 from . import tick_kernel as k
 from .errors import ConfigError, InputError
+from .forward_kinematics import FramePlacements, frame_placements
 from .joint_limit_field import JointLimitField
 from .pose import Pose
 from .robot_model import RobotModel
@@ -188,6 +189,8 @@ class EnergyAwareController:
         rest = np.clip(np.zeros(n), self.joint_limit_field.lower_rad, self.joint_limit_field.upper_rad)
         self.compute_checked(rest, np.zeros(n), self.ee_pose(rest), 1.0, 0.001)
         controller_tick.disable_compile()
+        if self._placements.compiled:
+            frame_placements.disable_compile()
 
     def _build_kernel_tables(self) -> None:
         """The constant inputs of :func:`.tick_kernel.controller_tick`."""
@@ -196,6 +199,7 @@ class EnergyAwareController:
         self._used_points = used
         self._frame_ids = [self._ee_frame_id, self._base_frame_id] + [self._point_frame_ids[i] for i in used]
         self._frames = np.empty((len(self._frame_ids), 4, 4))
+        self._placements = FramePlacements(model, self._frame_ids)
         self._point_table = np.array([[*self.points[i].offset_in_link_m, self.points[i].radius_m] for i in used],
                                      dtype=float).reshape(len(used), 4)
         self._supports = np.array([support_mask(model, self._ee_frame_id)]
@@ -277,7 +281,7 @@ class EnergyAwareController:
         scale in [0, 1]): the control loop's hot path. With ``control_period_s`` the
         damping scale β is capped for digital stability (:mod:`.damping_injection`)."""
         q, dq = _kernel_array(q), _kernel_array(dq)
-        state = RobotState(self.robot.model, self._data, q, dq, self._frame_ids, self._frames)
+        state = RobotState(self.robot.model, self._data, q, dq, self._frame_ids, self._frames, self._placements)
         settings = self._settings.copy()
         settings[k.PERIOD] = control_period_s if control_period_s is not None and control_period_s > 0.0 else 0.0
         settings[k.STIFFNESS_SCALE] = stiffness_scale

@@ -16,16 +16,21 @@ def spin(node: Node) -> None:
     EventsExecutor is about twice as fast as the default executor here. In this wheel
     its ``spin()`` / ``spin_once()`` without a timeout never run callbacks, so spin in
     bounded slices (``spin_until_future_complete`` on a future nothing completes, with
-    a timeout) and check ``rclpy.ok()`` between them.
+    a timeout) and check ``rclpy.ok()`` between them. A node with a
+    ``spin_slice(executor, seconds)`` method runs its own slices instead.
     """
     from rclpy.experimental import EventsExecutor
 
     executor = EventsExecutor()
     executor.add_node(node)
     never_done = Future()
+    spin_slice = getattr(node, "spin_slice", None)  # a node that paces itself (the sim in real time)
     try:
         while rclpy.ok():
-            executor.spin_until_future_complete(never_done, timeout_sec=0.5)
+            if spin_slice is not None:
+                spin_slice(executor, 0.5)
+            else:
+                executor.spin_until_future_complete(never_done, timeout_sec=0.5)
     except Exception:
         if rclpy.ok():
             raise
@@ -77,8 +82,34 @@ def contained(callback):
     return wrapper
 
 
+_PR_SET_TIMERSLACK = 29  # linux/prctl.h
+
+
+def tighten_timer_slack() -> bool:
+    """Ask Linux for 1 ns timer slack for this thread and the threads it starts later.
+
+    The default slack (50 µs) lets the kernel fire a timed wait up to 50 µs late so it
+    can batch wake-ups; at a 1 ms cycle that is 5 % of the period, on every timer, every
+    timed wait of the executor and every DDS thread. Called before ``rclpy.init`` so
+    the middleware's threads inherit it. Not Linux (or no libc): nothing changes;
+    returns whether it took effect.
+    """
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
 def run_node(node_class, name: str, args=None) -> int:
     """The ``main()`` of a node: init, build, spin on the EventsExecutor, always clean up.
+
+    Timer slack is tightened first (:func:`tighten_timer_slack`).
 
     A configuration problem at start-up (ConfigError, a missing file, a parameter of
     the wrong type or out of range) is one FATAL line naming it and exit code 1, not a
@@ -89,6 +120,7 @@ def run_node(node_class, name: str, args=None) -> int:
 
     from ..core.errors import ConfigError
 
+    tighten_timer_slack()
     rclpy.init(args=args)
     # SIGINT / SIGTERM end the spin between callbacks (a KeyboardInterrupt raised inside a
     # callback would be logged by the executor as a FATAL callback failure)

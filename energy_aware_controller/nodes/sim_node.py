@@ -7,8 +7,11 @@ Topics (relative names, so namespaces and remapping work):
   velocity, effort = applied joint torque (motor torque; while braked the torque the
   brakes hold); stamp = sim time. Every ``publish_every_n_steps`` steps, written into a
   preallocated CDR buffer.
-* publishes ``/clock`` (rosgraph_msgs/Clock) right after every joint state, same time
-  (skipped while nobody subscribes).
+* publishes ``/clock`` (rosgraph_msgs/Clock) right after a joint state, with its time,
+  once every ``clock_period_s`` of sim time (default 0.01 s: 100 Hz, so nodes on sim
+  time see it advance in 10 ms steps; 0 = with every joint state). Each /clock costs
+  every ``use_sim_time`` node a message (~80 µs of CPU in rclpy), so not every step
+  by default. Skipped while nobody subscribes.
 * publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
   ``diagnostics_period_s`` of wall time: OK; WARN when commands were clamped or
   refused, lockstep steps timed out, real time was not kept, or the brakes are on
@@ -58,6 +61,7 @@ from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -72,6 +76,12 @@ from .serialized_messages import ClockWriter, JointStateWriter, read_float64_arr
 CLOCK_MODES = ("realtime", "lockstep")
 IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
 _REALTIME_MAX_LAG_S = 0.1
+# real time: how much earlier than a deadline the executor's timed wait ends (then the
+# rest is waited out on the clock); starts here, follows how late the waits return
+_WAKE_EARLY_START_S = 100e-6
+_WAKE_EARLY_MAX_S = 300e-6
+_WAKE_EARLY_GAIN = 0.05
+_NEVER_DONE = Future()
 
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE)
@@ -103,6 +113,7 @@ class SimNodeConfig:
     payload_com_in_flange_m: tuple[float, float, float]
     viewer: bool
     diagnostics_period_s: float
+    clock_period_s: float = 0.01
     latency_log_file: str = ""
 
     def __post_init__(self) -> None:
@@ -144,7 +155,9 @@ _PARAMETERS = {
         "start configuration (rad), one per joint; default: flange at ~(0.42, 0, 0.60) m, "
         "elbow bent, away from singularities and joint limits", None),
     "timestep_s": (0.001, "physics step (s)", (0.0001, 0.01)),
-    "publish_every_n_steps": (1, "publish joint_states and /clock every N physics steps", (1, 1000)),
+    "publish_every_n_steps": (1, "publish joint_states every N physics steps", (1, 1000)),
+    "clock_period_s": (0.01, "sim time between /clock messages (s), each sent with the joint state that "
+                       "reaches it; 0 = with every joint state", (0.0, 1.0)),
     "clock_mode": ("realtime", "'realtime' (paced by the wall clock) or 'lockstep' "
                    "(each publish waits for the answering command)", None),
     "lockstep_timeout_s": (0.1, "lockstep: wall time to wait for a command before stepping "
@@ -192,6 +205,8 @@ class SimNode(Node):
         self._state_writer = JointStateWriter(self.sim.joint_names)
         self._clock_writer = ClockWriter()
         self._clock_subscribers = 0  # kept by the matched events: /clock only while someone listens
+        self._clock_steps = max(1, int(round(self.config.clock_period_s / self.config.timestep_s)))
+        self._next_clock_step = 0  # the step count from which the next state also goes out as /clock
         self._state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self._clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS,
                                                 event_callbacks=PublisherEventCallbacks(matched=self._on_clock_matched))
@@ -217,12 +232,13 @@ class SimNode(Node):
                               clock=steady)
             self._publish_state()
         else:
-            self.create_timer(self.config.timestep_s * self._steps_per_publish, self._realtime_tick, clock=steady)
             self._publish_state()
+        self._wake_early_s = _WAKE_EARLY_START_S
         self._log.info(
             f"simulating {urdf.name} ({self._n} joints {list(self.sim.joint_names)}), "
             f"{self.config.clock_mode}, dt={self.config.timestep_s} s, publishing every "
-            f"{self._steps_per_publish} step(s); brakes on until the first effort command")
+            f"{self._steps_per_publish} step(s), /clock every {self._clock_steps} step(s); "
+            "brakes on until the first effort command")
 
     # ------------------------------------------------------------------ parameters
     def _read_parameters(self) -> SimNodeConfig:
@@ -243,6 +259,7 @@ class SimNode(Node):
                 payload_com_in_flange_m=tuple(float(v) for v in values["payload_com_in_flange_m"]),
                 viewer=bool(values["viewer"]),
                 diagnostics_period_s=float(values["diagnostics_period_s"]),
+                clock_period_s=float(values["clock_period_s"]),
                 latency_log_file=str(values["latency_log_file"]),
             )
         except (TypeError, ValueError) as exc:
@@ -400,6 +417,37 @@ class SimNode(Node):
             self._log.warn(line)
         self._advance()
 
+    def spin_slice(self, executor, seconds: float) -> None:
+        """Run the executor for ``seconds``; in real time, step on the wall clock's deadlines.
+
+        The step is not an rclpy timer: its timer thread wakes, queues the callback and
+        wakes the executor, two wake-ups per period that each come late on this VM.
+        Here the executor waits for events until just before the next deadline (by
+        ``_wake_early_s``, learnt from how late its timed waits return), and the last
+        few tens of µs are waited out on the steady clock, so states go out on time.
+        """
+        if self._lockstep:
+            executor.spin_until_future_complete(_NEVER_DONE, timeout_sec=seconds)
+            return
+        end = time.monotonic() + seconds
+        dt = self.config.timestep_s
+        while True:
+            now = time.monotonic()
+            if now >= end:
+                return
+            deadline = self._wall_start + (self._step_count - self._steps_at_wall_start
+                                           + self._steps_per_publish) * dt
+            wait = deadline - now - self._wake_early_s
+            if wait > 0.0:
+                executor.spin_once(timeout_sec=min(wait, end - now))
+                late = time.monotonic() - (now + wait)
+                if late > 0.0:  # the wait returned late (an event returns it early)
+                    self._wake_early_s += _WAKE_EARLY_GAIN * (min(late, _WAKE_EARLY_MAX_S) - self._wake_early_s)
+                continue
+            while time.monotonic() < deadline:
+                pass
+            self._realtime_tick()
+
     @contained
     def _realtime_tick(self) -> None:
         # every tick takes at least one step, more only when a whole step more is overdue
@@ -441,8 +489,9 @@ class SimNode(Node):
             self._latency["states"].append(time.perf_counter())
         # after the state (the controller answers the state, not the clock), and only
         # while someone listens
-        if self._clock_subscribers:
+        if self._clock_subscribers and self._step_count >= self._next_clock_step:
             self._clock_pub.publish(self._clock_writer.serialize(sec, nanosec))
+            self._next_clock_step = (self._step_count // self._clock_steps + 1) * self._clock_steps
         if self._lockstep:
             self._waiting_since = time.monotonic()
         if self._viewer is not None:

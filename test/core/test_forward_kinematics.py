@@ -1,0 +1,88 @@
+"""Compiled frame placements against pinocchio's own oMf (the oracle)."""
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from energy_aware_controller.core.controller import EnergyAwareController
+from energy_aware_controller.core.forward_kinematics import FramePlacements
+from energy_aware_controller.core.robot_state import RobotState
+from energy_aware_controller.description import iiwa7_urdf_path
+from helpers import IIWA_CONFIG
+
+pytestmark = pytest.mark.core
+
+
+def pinocchio_frames(model, q, frame_ids):
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    return np.array([data.oMf[f].homogeneous for f in frame_ids])
+
+
+def test_every_iiwa_frame_matches_pinocchio():
+    model = pin.buildModelFromUrdf(str(iiwa7_urdf_path()))
+    frame_ids = list(range(model.nframes))
+    placements = FramePlacements(model, frame_ids)
+    assert placements.compiled
+    out = np.empty((len(frame_ids), 4, 4))
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        q = rng.uniform(model.lowerPositionLimit, model.upperPositionLimit)
+        placements.compute(q, out)
+        np.testing.assert_allclose(out, pinocchio_frames(model, q, frame_ids), atol=1e-12)
+
+
+def _mixed_chain() -> pin.Model:
+    """Unaligned revolute, prismatic (aligned and not), offsets and rotated placements."""
+    model = pin.Model()
+    rng = np.random.default_rng(11)
+    parent = 0
+    joints = [pin.JointModelRevoluteUnaligned(np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])),
+              pin.JointModelPZ(), pin.JointModelRX(),
+              pin.JointModelPrismaticUnaligned(np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5])),
+              pin.JointModelRY()]
+    for i, joint in enumerate(joints):
+        placement = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.2)
+        parent = model.addJoint(parent, joint, placement, f"j{i}")
+        model.addJointFrame(parent)
+        model.appendBodyToJoint(parent, pin.Inertia.Random(), pin.SE3.Identity())
+        model.addBodyFrame(f"b{i}", parent, pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.1), -1)
+    return model
+
+
+def test_prismatic_and_unaligned_joints_match_pinocchio():
+    model = _mixed_chain()
+    frame_ids = list(range(model.nframes))
+    placements = FramePlacements(model, frame_ids)
+    assert placements.compiled
+    out = np.empty((len(frame_ids), 4, 4))
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        q = rng.uniform(-2.0, 2.0, model.nq)
+        placements.compute(q, out)
+        np.testing.assert_allclose(out, pinocchio_frames(model, q, frame_ids), atol=1e-12)
+
+
+def test_other_joints_read_pinocchio_instead():
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "continuous")  # cos/sin: nq = 2
+    model.addJointFrame(j)
+    model.appendBodyToJoint(j, pin.Inertia.Random(), pin.SE3.Identity())
+    model.addBodyFrame("body", j, pin.SE3(np.eye(3), np.array([0.1, 0.0, 0.0])), -1)
+    frame_ids = [model.getFrameId("body")]
+    placements = FramePlacements(model, frame_ids)
+    assert not placements.compiled
+    q = pin.randomConfiguration(model)
+    data = model.createData()
+    frames = RobotState(model, data, q, np.zeros(model.nv), frame_ids, placements=placements).frames
+    np.testing.assert_allclose(frames, pinocchio_frames(model, q, frame_ids), atol=1e-12)
+
+
+def test_the_controller_ticks_with_the_compiled_frames():
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG)
+    assert controller._placements.compiled
+    q = np.array([0.1, 0.5, -0.2, -1.4, 0.3, 0.9, 0.2])
+    data = controller.robot.model.createData()
+    reference = RobotState(controller.robot.model, data, q, np.zeros(7), controller._frame_ids).frames
+    compiled = RobotState(controller.robot.model, controller.robot.model.createData(), q, np.zeros(7),
+                          controller._frame_ids, placements=controller._placements).frames
+    np.testing.assert_allclose(compiled, reference, atol=1e-12)
