@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import functools
+import gc
 import time
 
 import rclpy
@@ -109,7 +110,8 @@ def tighten_timer_slack() -> bool:
 def run_node(node_class, name: str, args=None) -> int:
     """The ``main()`` of a node: init, build, spin on the EventsExecutor, always clean up.
 
-    Timer slack is tightened first (:func:`tighten_timer_slack`).
+    Timer slack is tightened first (:func:`tighten_timer_slack`); the start-up heap is
+    frozen (``gc.freeze``) before spinning.
 
     A configuration problem at start-up (ConfigError, a missing file, a parameter of
     the wrong type or out of range) is one FATAL line naming it and exit code 1, not a
@@ -134,6 +136,11 @@ def run_node(node_class, name: str, args=None) -> int:
     node = None
     try:
         node = node_class()
+        # what start-up built lives as long as the node: out of the collector's sight, so
+        # a full collection later scans only what came since (~60 ms for the start-up heap
+        # of pinocchio, numba and rclpy, 60 missed cycles at 1 kHz)
+        gc.collect()
+        gc.freeze()
         spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -32,9 +32,17 @@ Topics (relative names, so namespaces and remapping work):
 
 Clock modes (``clock_mode``):
 
-* ``realtime``: steps paced by the wall clock (steady clock). When late it catches up,
-  publishing only the newest state of the steps it takes at once (an older one would
-  be stale before anyone read it); more than 0.1 s behind it gives up and reports it.
+* ``realtime``: paced by the wall clock (steady clock): a state every
+  ``publish_every_n_steps · timestep_s``. The first valid command after a state takes
+  the steps to the next state at once, as soon as it arrives; the deadline then only
+  publishes that state (so states go out on time, without the physics' run time in
+  front of them). With no command by the deadline the steps are taken then, with the
+  last valid command. A later command (a second one, or one that arrives once the
+  next steps are taken) is kept as the last valid command and drives the steps after
+  the next state if no newer one comes; wrenches and joint torques that arrive once
+  the steps are taken act from the next ones. When late it catches up, publishing
+  only the newest state of the steps it takes at once (an older one would be stale
+  before anyone read it); more than 0.1 s behind it gives up and reports it.
 * ``lockstep``: after publishing a state the sim waits for a command that arrives after
   that publish, then immediately takes the next ``publish_every_n_steps`` steps with it
   and publishes again. With no valid command within ``lockstep_timeout_s`` of wall
@@ -80,7 +88,7 @@ _REALTIME_MAX_LAG_S = 0.1
 # rest is waited out on the clock); starts here, follows how late the waits return
 _WAKE_EARLY_START_S = 100e-6
 _WAKE_EARLY_MAX_S = 300e-6
-_WAKE_EARLY_GAIN = 0.05
+_WAKE_EARLY_UP, _WAKE_EARLY_DOWN = 0.2, 0.01
 _NEVER_DONE = Future()
 
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -193,6 +201,7 @@ class SimNode(Node):
         self._throttle = Throttle()
 
         self._step_count = 0
+        self._published_step = 0  # the step count of the last state published
         self._command_nm = np.zeros(self._n)
         self._command_step: int | None = None  # step count when the last valid command came
         self._timeout_steps = int(np.floor(self.config.command_timeout_s / self.config.timestep_s))
@@ -309,8 +318,11 @@ class SimNode(Node):
         if self._latency is not None:
             self._latency["commands"].append(time.perf_counter())
         self._last_command_wall = time.monotonic()
-        if self._lockstep and self._waiting_since is not None:
-            self._advance()
+        if self._lockstep:
+            if self._waiting_since is not None:
+                self._advance()
+        elif self._step_count == self._published_step:
+            self._step_ahead()
         if self._diagnostics_due:  # in the slack before the next step or command
             self._diagnostics_due = False
             self._publish_diagnostics()
@@ -435,26 +447,37 @@ class SimNode(Node):
             now = time.monotonic()
             if now >= end:
                 return
-            deadline = self._wall_start + (self._step_count - self._steps_at_wall_start
+            deadline = self._wall_start + (self._published_step - self._steps_at_wall_start
                                            + self._steps_per_publish) * dt
             wait = deadline - now - self._wake_early_s
             if wait > 0.0:
                 executor.spin_once(timeout_sec=min(wait, end - now))
                 late = time.monotonic() - (now + wait)
                 if late > 0.0:  # the wait returned late (an event returns it early)
-                    self._wake_early_s += _WAKE_EARLY_GAIN * (min(late, _WAKE_EARLY_MAX_S) - self._wake_early_s)
+                    # fast up, slow down: a high percentile of the lateness, not its mean
+                    gain = _WAKE_EARLY_UP if late > self._wake_early_s else _WAKE_EARLY_DOWN
+                    self._wake_early_s += gain * (min(late, _WAKE_EARLY_MAX_S) - self._wake_early_s)
                 continue
             while time.monotonic() < deadline:
                 pass
             self._realtime_tick()
 
+    def _step_ahead(self) -> None:
+        """Real time: the first valid command after a publish takes the steps to the next
+        state at once; the deadline then only publishes it (see the module docstring)."""
+        for _ in range(self._steps_per_publish):
+            self._step_once()
+
     @contained
     def _realtime_tick(self) -> None:
-        # every tick takes at least one step, more only when a whole step more is overdue
-        # (the timer skipped a period): counting steps by the wall clock alone made a tick
-        # that ran a little early do nothing and the next one take two
+        # every tick publishes the state of at least one period, more steps only when a
+        # whole step more is overdue (a deadline was missed): counting steps by the wall
+        # clock alone made a tick that ran a little early do nothing and the next one take
+        # two. Steps already taken ahead (on the command) count.
+        n = self._steps_per_publish
         overdue = int((time.monotonic() - self._wall_start) / self.config.timestep_s)
-        due = max(overdue - (self._step_count - self._steps_at_wall_start), self._steps_per_publish)
+        ahead = self._step_count - self._published_step
+        due = max(overdue - (self._step_count - self._steps_at_wall_start), n - ahead)
         max_steps = int(_REALTIME_MAX_LAG_S / self.config.timestep_s)
         if due > max_steps:
             self._stats.realtime_overruns += 1
@@ -465,22 +488,23 @@ class SimNode(Node):
             if line:
                 self._log.warn(line)
             self._wall_start = time.monotonic()
-            self._steps_at_wall_start = self._step_count
-            due = self._steps_per_publish
+            self._steps_at_wall_start = self._published_step
+            due = n - ahead
         # catching up, the steps taken at once are published as one state, the newest: an
         # older one would be stale before anyone read it (and its answer late)
         target = self._step_count + due
-        last_publish = target - target % self._steps_per_publish
+        target += -target % n  # states go out every n steps
         while self._step_count < target:
             self._step_once()
-            if self._step_count == last_publish:
-                self._publish_state()
+        if self._step_count > self._published_step:
+            self._publish_state()
 
     # ------------------------------------------------------------------ outputs
     def _sim_time_s(self) -> float:
         return self._step_count * self._dt_ns * 1e-9
 
     def _publish_state(self) -> None:
+        self._published_step = self._step_count
         sec, nanosec = divmod(self._step_count * self._dt_ns, 1_000_000_000)
         sim = self.sim
         self._state_pub.publish(self._state_writer.serialize(sec, nanosec, sim.q_rad, sim.qd_rad_per_s,

@@ -16,6 +16,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -29,6 +30,10 @@ from ros_probe import ros_init, spin_until
 pytestmark = pytest.mark.ros
 
 Q0 = np.array(IIWA7_START_POSE_RAD)
+
+
+def _serialized_command(values) -> bytes:
+    return serialize_message(Float64MultiArray(data=[float(v) for v in values]))
 
 
 def stamp_s(msg: JointState) -> float:
@@ -120,7 +125,7 @@ def sim_args(**params) -> list[str]:
 
 def test_lockstep_waits_for_each_command_and_checks_them(driver):
     with running_node("sim", sim_args(clock_mode="lockstep", lockstep_timeout_s=1.5,
-                                      command_timeout_s=10.0)) as sim:
+                                      command_timeout_s=10.0, clock_period_s=0.0)) as sim:
         assert driver.spin_until(lambda: driver.states, 15.0), sim.output()
         assert driver.wait_for_sim_subscriptions()
         first = driver.states[-1]
@@ -163,7 +168,7 @@ def test_lockstep_waits_for_each_command_and_checks_them(driver):
                                              and "clamped" in s.message for s in driver.diagnostics), 3.0)
         assert driver.spin_until(
             lambda: driver.clocks and driver.clocks[-1].clock == driver.states[-1].header.stamp, 3.0), \
-            "/clock should carry the time of the last joint state"
+            "/clock (clock_period_s 0) should carry the time of the last joint state"
         assert sim.alive()
 
 
@@ -231,20 +236,32 @@ def test_realtime_mode_follows_the_wall_clock(driver):
         assert 0.3 * wall < stamps[-1] - stamps[0] < 1.5 * wall
         steps = np.round(np.diff(stamps) / 0.001)
         assert np.all(steps % 2 == 0) and np.all(steps > 0), "publish every 2 steps"
-        assert driver.clocks
+        # /clock: every clock_period_s (default 10 ms) of sim time, each with a state's time
+        # (the first one as soon as someone subscribes, then on multiples of the period)
+        clocks = [c.clock.sec + 1e-9 * c.clock.nanosec for c in driver.clocks[1:]]
+        assert len(clocks) > 10
+        assert set(clocks[-10:]) <= set(stamps)
+        assert np.all(np.round(np.diff(clocks) / 0.001) >= 10), np.diff(clocks)
+        assert np.median(np.diff(clocks)) == pytest.approx(0.010, abs=1e-9)
         assert sim.wait_for_output("brakes on until the first effort command")
 
 
 def test_realtime_pacing_steps_once_per_tick_and_catches_up_with_one_state(ros):
     """The real-time tick in-process (no DDS timing): on time or a little early it takes
     one step and publishes it; 40 ms late it takes the 40 steps at once and publishes
-    only the newest state (an older one would be stale before anyone read it)."""
+    only the newest state (an older one would be stale before anyone read it). A
+    command takes the next step at once, and the deadline only publishes it."""
     from energy_aware_controller.nodes.sim_node import SimNode
 
     node = SimNode()
     try:
         published = []
-        node._publish_state = lambda: published.append(node._step_count)
+        publish = node._publish_state
+
+        def record():
+            publish()
+            published.append(node._step_count)
+        node._publish_state = record
         start = node._step_count
         node._steps_at_wall_start = start
 
@@ -257,5 +274,15 @@ def test_realtime_pacing_steps_once_per_tick_and_catches_up_with_one_state(ros):
         assert node._step_count == start + 2 and published[-1] == start + 2
         tick_at(42.9)                                  # 40 steps late: all at once, one state
         assert node._step_count == start + 42 and published[-2:] == [start + 2, start + 42]
+
+        # a command steps ahead to the next state at once; its deadline only publishes it
+        node._on_command(_serialized_command([0.0] * 7))
+        assert node._step_count == start + 43 and published[-1] == start + 42
+        node._on_command(_serialized_command([0.0] * 7))  # a second one: kept, no more steps
+        assert node._step_count == start + 43
+        tick_at(43.1)
+        assert node._step_count == start + 43 and published[-1] == start + 43
+        tick_at(44.1)                                  # no command came: the deadline steps
+        assert node._step_count == start + 44 and published[-1] == start + 44
     finally:
         node.destroy_node()
