@@ -95,10 +95,28 @@ class ControllerTick:
     min_wall_distance_m: float
     max_jla_torque_nm: float
     ee_pose: Pose
-    wall_contacts: tuple[WallContact, ...]
     stiffness_scale: float
     point_distances_m: np.ndarray         # per constrained point (config order): smallest signed
     #                                       distance to an enabled wall, inf when none acts on it
+    contact_table: np.ndarray | None = None  # the kernel's (point, wall) pair table (virtual_walls.PAIR_*)
+    contact_names: tuple = ((), ())          # (wall names, names of the points in the table)
+    _contacts: tuple | None = None
+
+    @property
+    def wall_contacts(self) -> tuple[WallContact, ...]:
+        """The (wall, point) pairs whose field acts this tick: built from the pair table
+        when first asked for (most ticks only send the torque), then kept."""
+        if self._contacts is None:
+            table = self.contact_table
+            if table is None or not table.size:
+                self._contacts = ()
+            else:
+                walls, names = self.contact_names
+                self._contacts = tuple(
+                    WallContact(walls[w], names[u], float(table[u, w, PAIR_SIGNED]), float(table[u, w, PAIR_SIGMA]),
+                                table[u, w, PAIR_FORCE_WORLD:PAIR_FORCE_WORLD + 3])
+                    for u, w in zip(*np.nonzero(table[:, :, 0])))
+        return self._contacts
 
     @property
     def stored_energy_j(self) -> float:
@@ -220,8 +238,7 @@ class EnergyAwareController:
         self._settings = settings
         self._velocity_limits = np.zeros((2, n)) if self._soft_velocity_limit is None \
             else np.stack((self._soft_velocity_limit, self._velocity_gain))
-        self._wall_names = [w.name for w in self.wall_field.walls]
-        self._used_point_names = [self.points[i].name for i in used]
+        self._contact_names = ([w.name for w in self.wall_field.walls], [self.points[i].name for i in used])
 
     def _joint_vector(self, values, default: np.ndarray, name: str) -> np.ndarray:
         if not values:
@@ -290,13 +307,6 @@ class EnergyAwareController:
             _kernel_array(goal.rotation), _kernel_array(goal.position_m), self._co_stiffness.stack, settings, self.damping_nms_per_rad,
             self.torque_limits_nm, self.joint_limit_field.table, self._velocity_limits, self.wall_field.table,
             self.wall_field.acts, self._point_table, self._supports, self._used_points, len(self.points))
-        contacts = ()
-        if values[k.ACTIVE_PAIRS]:
-            walls, names = self._wall_names, self._used_point_names
-            contacts = tuple(WallContact(walls[w], names[u], float(pairs[u, w, PAIR_SIGNED]),
-                                         float(pairs[u, w, PAIR_SIGMA]),
-                                         pairs[u, w, PAIR_FORCE_WORLD:PAIR_FORCE_WORLD + 3])
-                             for u, w in zip(*np.nonzero(pairs[:, :, 0])))
         e_total, t_kinetic, u_spring, lam, p_motion, beta, capped, min_distance, max_jla = values[:9].tolist()
         return ControllerTick(
             torque_nm=torques[k.TORQUE], torque_unsaturated_nm=torques[k.UNSATURATED],
@@ -307,6 +317,7 @@ class EnergyAwareController:
             e_total_j=e_total, t_kinetic_j=t_kinetic, u_spring_j=u_spring, e_max_j=self.config.energy_limit_j,
             lam=lam, p_motion_w=p_motion, p_max_w=self.config.power_limit_w, beta=beta, beta_capped=capped != 0.0,
             min_wall_distance_m=min_distance, max_jla_torque_nm=max_jla,
-            ee_pose=Pose.trusted(ee[:, 3], ee[:, :3]), wall_contacts=contacts,
-            stiffness_scale=stiffness_scale, point_distances_m=point_distances,
+            ee_pose=Pose.trusted(ee[:, 3], ee[:, :3]), stiffness_scale=stiffness_scale,
+            point_distances_m=point_distances, contact_table=pairs if values[k.ACTIVE_PAIRS] else None,
+            contact_names=self._contact_names,
         )

@@ -178,8 +178,9 @@ _PARAMETERS = {
     "payload_com_in_flange_m": ([0.0, 0.0, 0.0], "payload centre of mass in the flange frame (m)", None),
     "viewer": (False, "open the MuJoCo viewer (needs a display; headless when false)", None),
     "diagnostics_period_s": (0.5, "wall-time period of /diagnostics (s)", (0.1, 1.0)),
-    "latency_log_file": ("", "benchmarks: at shutdown write the wall times (s) of every state published and "
-                         "every valid command received to this JSON file; '' = off", None),
+    "latency_log_file": ("", "benchmarks: at shutdown write the wall times (s, perf_counter) of every state published "
+                         "(when its publish returned) and every valid command received (when its callback "
+                         "began) to this JSON file; '' = off", None),
 }
 
 
@@ -282,6 +283,7 @@ class SimNode(Node):
 
     @contained
     def _on_command(self, raw: bytes) -> None:
+        received = time.perf_counter()
         try:
             command = read_float64_array(raw)
         except ValueError as exc:
@@ -316,7 +318,7 @@ class SimNode(Node):
         self._command_nm = command
         self._command_step = self._step_count
         if self._latency is not None:
-            self._latency["commands"].append(time.perf_counter())
+            self._latency["commands"].append(received)
         self._last_command_wall = time.monotonic()
         if self._lockstep:
             if self._waiting_since is not None:
