@@ -10,7 +10,9 @@ not when a kernel it calls (in another file) does. The cache used here lives in 
 directory named after a hash of every core source file, so any edit to the core
 starts from a fresh cache. It is ``$EAC_KERNEL_CACHE_DIR`` if set, else
 ``$XDG_CACHE_HOME/energy_aware_controller`` (``~/.cache/...``); if that is not
-writable numba falls back to its own locations.
+writable numba falls back to its own locations. Each import marks the cache used;
+``warm_up`` deletes the caches of other core versions that no import has used for
+14 days (one is left behind by every edit of the core).
 """
 from __future__ import annotations
 
@@ -41,6 +43,43 @@ def kernel_cache_dir() -> Path:
 
 
 _CACHE_DIR = str(kernel_cache_dir())
+LAST_USED_FILE = ".last_used"
+UNUSED_CACHE_AGE_S = 14 * 24 * 3600
+
+
+def mark_cache_used() -> None:
+    """Touch this cache's ``.last_used`` (what :func:`prune_unused_caches` goes by)."""
+    try:
+        os.makedirs(_CACHE_DIR, exist_ok=True)
+        Path(_CACHE_DIR, LAST_USED_FILE).touch()
+    except OSError:
+        pass  # not writable: numba uses its own locations, nothing to mark
+
+
+def prune_unused_caches(max_age_s: float = UNUSED_CACHE_AGE_S) -> list[Path]:
+    """Delete the sibling ``kernels-*`` caches (other versions of the core) not used for
+    ``max_age_s`` (default 14 days); returns what was deleted. A cache another checkout
+    still uses is marked at each of its imports, so it stays."""
+    import shutil
+    import time
+
+    current = Path(_CACHE_DIR)
+    removed = []
+    for candidate in current.parent.glob("kernels-*"):
+        if candidate == current or not candidate.is_dir():
+            continue
+        marker = candidate / LAST_USED_FILE
+        try:
+            used = (marker if marker.exists() else candidate).stat().st_mtime
+        except OSError:
+            continue
+        if time.time() - used > max_age_s:
+            shutil.rmtree(candidate, ignore_errors=True)
+            removed.append(candidate)
+    return removed
+
+
+mark_cache_used()
 
 
 def kernel(function):

@@ -3,7 +3,8 @@
 The first process that builds a controller after an install or an edit of the core
 compiles the kernels (:mod:`.jit`), which takes tens of seconds; every later one loads
 them in well under a second. Running this once after the build keeps that delay out
-of the nodes' start-up and the tests.
+of the nodes' start-up and the tests. It also deletes the caches of other versions of
+the core that have not been used for 14 days (:func:`.jit.prune_unused_caches`).
 
     python -m energy_aware_controller.core.warm_up
 """
@@ -30,6 +31,8 @@ def main() -> int:
     from . import jit
     print(f"[warm_up] control kernels ready in {kernel_cache_dir()} for {jit.__file__.rsplit('/core/', 1)[0]} "
           f"({time.monotonic() - started:.1f} s)")
+    for removed in jit.prune_unused_caches():
+        print(f"[warm_up] deleted {removed} (kernels of another version of the core, unused for 14 days)")
     return 0
 
 

@@ -279,13 +279,7 @@ class FriClient:
         Raises:
             InputError: wrong length / non-finite (counted; the previous one stays).
         """
-        try:
-            torque = self.guard.validate(torque_nm)
-        except InputError as exc:
-            self.status.counters.commands_rejected += 1
-            self.status.last_error = str(exc)
-            raise
-        self.status.counters.commands_received += 1
+        torque = self.guard.validate(torque_nm)  # counts it (report() copies the counts into status)
         self.commands.write(torque, time.monotonic() if now_s is None else now_s)
 
     def set_torque_enabled(self, enabled: bool, reason: str = "") -> None:
@@ -311,6 +305,7 @@ class FriClient:
             self._summaries = (now_s, self.turnaround.summary(), self.turnaround_cpu.summary(),
                                self.delivery.summary())
         status, guard = self.status, self.guard.counters
+        status.counters.commands_received, status.counters.commands_rejected = guard.accepted, guard.rejected
         if copy:
             status, guard = replace(status, counters=replace(status.counters)), replace(guard)
         return FriClientReport(status=status, turnaround=self._summaries[1], turnaround_cpu=self._summaries[2],

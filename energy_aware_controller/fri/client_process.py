@@ -54,7 +54,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from ..core.errors import ConfigError, InputError
+from ..core.errors import ConfigError
 from . import client_channel as channel_messages
 from .client import FriClientConfig, FriClientReport, FriClientStatus, RobotSample, TurnaroundSummary
 from .client_channel import ProcessCounters
@@ -101,9 +101,6 @@ class FriClientProcess:
         self.start_timeout_s = float(start_timeout_s)
         self.guard = TorqueGuard(TorqueGuardConfig(tuple(config.torque_limit_nm), config.max_torque_rate_nm_per_s))
         self.counters = ProcessCounters()  # this side's, merged with the child's in process_counters()
-        self._commands_received = 0
-        self._commands_rejected = 0
-        self._last_rejection = ""
         self._torque_enabled = False
         self._disabled_reason = "not yet checked"
         self._report: FriClientReport | None = None
@@ -203,13 +200,7 @@ class FriClientProcess:
         Raises:
             InputError: wrong length / non-finite (counted; the previous one stays).
         """
-        try:
-            torque = self.guard.validate(torque_nm)
-        except InputError as exc:
-            self._commands_rejected += 1
-            self._last_rejection = str(exc)
-            raise
-        self._commands_received += 1
+        torque = self.guard.validate(torque_nm)  # counts it (report() reads the counts)
         if self._commands is not None:
             self._commands.write(torque, time.monotonic() if now_s is None else now_s)
 
@@ -230,14 +221,14 @@ class FriClientProcess:
         """The child's latest report with what only this side knows filled in."""
         report = self._report or FriClientReport(FriClientStatus(), TurnaroundSummary(), TurnaroundSummary(),
                                                  TurnaroundSummary(), TorqueGuardCounters())
-        counters = dataclasses.replace(report.status.counters, commands_received=self._commands_received,
-                                       commands_rejected=self._commands_rejected)
+        mine = self.guard.counters  # validated here, on the node's side
+        counters = dataclasses.replace(report.status.counters, commands_received=mine.accepted,
+                                       commands_rejected=mine.rejected)
         status = dataclasses.replace(report.status, counters=counters, torque_enabled=self._torque_enabled,
                                      torque_disabled_reason=self._disabled_reason,
-                                     last_error=report.status.last_error or self._last_rejection)
-        guard = dataclasses.replace(report.guard, rejected=self.guard.counters.rejected,
-                                    clipped=self.guard.counters.clipped,
-                                    last_rejection=self.guard.counters.last_rejection)
+                                     last_error=report.status.last_error or mine.last_rejection)
+        guard = dataclasses.replace(report.guard, accepted=mine.accepted, rejected=mine.rejected,
+                                    clipped=mine.clipped, last_rejection=mine.last_rejection)
         return dataclasses.replace(report, status=status, guard=guard)
 
     def process_counters(self) -> ProcessCounters:

@@ -42,6 +42,7 @@ class TorqueGuardConfig:
 
 @dataclass
 class TorqueGuardCounters:
+    accepted: int = 0  # commands that passed validate()
     rejected: int = 0
     clipped: int = 0
     rate_limited: int = 0
@@ -72,7 +73,8 @@ class TorqueGuard:
         """The command clipped to the limits.
 
         Raises:
-            InputError: wrong length or a non-finite value (counted as rejected).
+            InputError: wrong length or a non-finite value (counted as rejected; a
+            command that passes is counted as accepted).
         """
         try:
             torque = np.asarray(torque_nm, dtype=float).reshape(-1)
@@ -86,6 +88,7 @@ class TorqueGuard:
         clipped = np.clip(torque, -self._limit, self._limit)
         if np.any(clipped != torque):
             self.counters.clipped += 1
+        self.counters.accepted += 1
         return clipped
 
     def step(self, target_nm, dt_s: float) -> list[float]:
