@@ -7,7 +7,9 @@ state, round-trip p99 ≤ 1 ms at 1 kHz real time, lockstep ≥ 2× real time.
    processes for ``--seconds``; the sim logs the wall time of every state it publishes
    and every command it receives (its ``latency_log_file`` parameter). Each command
    is matched to the last state published before it: round trip = command − state;
-   "in time" = it came before the next state. CPU per process from psutil, as % of
+   "in time" = it came before the next state; a missed state is counted either as
+   "round trip over one period" or, when its command still came within one period,
+   as lost to a short interval (the next state went out early). CPU per process from psutil, as % of
    one core and per state (CPU time / states published in the same window: on a
    shared, noisy machine the steadier number).
 2. **Floors**: the same measurement through a bare rclpy echo (bench/dds_echo.py),
@@ -56,12 +58,22 @@ def analyse(log: dict, period_s: float) -> dict:
     in_time = commands < next_state
     counted = states.size - 1  # the last state has no "next" to beat
     in_time_count = int(np.sum(in_time[index < counted]))
+    # each state's first command after it (in time or not): a miss whose command still came
+    # within one period of its state lost to a short interval (the next state went out early
+    # or this one late), the others to a slow round trip
+    after = np.searchsorted(commands, states[:-1], side="left")
+    has_after = after < commands.size
+    first_after = np.where(has_after, commands[np.minimum(after, commands.size - 1)], np.inf)
+    missed = first_after >= states[1:]
     return {
         "states": int(states.size), "commands": int(log["commands"].__len__()),
         "answered_in_time_pct": 100.0 * in_time_count / counted,
         "unanswered_states": int(counted - np.sum(index < counted)),
+        "missed_within_one_period": int(np.sum(missed & (first_after - states[:-1] < period_s))),
+        "missed_round_trip_over_one_period": int(np.sum(missed & (first_after - states[:-1] >= period_s))),
         "round_trip": summarize_us(rtt),
         "publish_interval": summarize_us(np.diff(states)),
+        "publish_interval_p1_us": float(np.percentile(np.diff(states), 1) * 1e6),
         "simulated_s": states.size * period_s,
         "wall_s": float(states[-1] - states[0]),
     }
@@ -172,6 +184,10 @@ def main(argv=None) -> int:
     print(f"real time: {realtime['answered_in_time_pct']:.2f} % of {realtime['states']} states answered before "
           f"the next; round trip median {rt.get('median_us', nan):.0f} us, p99 {rt.get('p99_us', nan):.0f} us; "
           f"{cpu(realtime)}")
+    print(f"  missed: {realtime.get('missed_round_trip_over_one_period', 0)} with a round trip over one period, "
+          f"{realtime.get('missed_within_one_period', 0)} answered within one period but after an early next state; "
+          f"publish interval p1 {realtime.get('publish_interval_p1_us', nan):.0f} us, "
+          f"p99 {realtime.get('publish_interval', {}).get('p99_us', nan):.0f} us")
     for label, phase in (("bare rclpy echo", floor), ("bare rclpy echo of CDR bytes", floor_raw)):
         trip = phase.get("round_trip", {})
         print(f"floor ({label}): {phase['answered_in_time_pct']:.2f} % in time; round trip median "
