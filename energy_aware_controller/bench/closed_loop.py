@@ -38,7 +38,7 @@ import psutil
 
 from ..description import config_path
 from ..processes import Children
-from .stats import machine_info, summarize_us, write_json
+from .stats import cpu_time_ticks, machine_info, steal_pct, summarize_us, write_json
 
 def analyse(log: dict, period_s: float) -> dict:
     """Match commands to states (see module docstring)."""
@@ -106,8 +106,10 @@ def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 2.0) -> di
         time.sleep(warmup_s)
         cpu_start = {"sim": _cpu_seconds(sim), "controller": _cpu_seconds(controller)}
         wall_start, window_start = time.monotonic(), time.perf_counter()  # perf_counter: the log's clock
+        ticks_start = cpu_time_ticks()
         time.sleep(seconds)
         wall, window_end = time.monotonic() - wall_start, time.perf_counter()
+        steal = steal_pct(ticks_start, cpu_time_ticks())
         cpu_s = {name: _cpu_seconds(p) - cpu_start[name] for name, p in (("sim", sim), ("controller", controller))}
         cpu = {name: 100.0 * value / wall for name, value in cpu_s.items()}
         load = os.getloadavg()[0]
@@ -120,6 +122,7 @@ def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 2.0) -> di
     result["cpu_pct_of_one_core"] = cpu
     result["cpu_us_per_state"] = cpu_per_state
     result["load_average_1min_at_end"] = load
+    result["cpu_steal_pct"] = steal
     if mode == "lockstep" and result.get("wall_s"):
         result["real_time_factor"] = result["simulated_s"] / result["wall_s"]
     return result
@@ -133,9 +136,11 @@ def run_floor(seconds: float, work: Path, raw: bool = False) -> dict:
     try:
         echo_process = psutil.Process(echo.pid)
         echo_cpu_start = _cpu_seconds(echo_process)
+        ticks_start = cpu_time_ticks()
         ping = subprocess.run(module + ["--role", "ping", "--seconds", str(seconds), "--output", str(out)],
                               timeout=seconds + 60, capture_output=True, start_new_session=True)
         echo_cpu_s = _cpu_seconds(echo_process) - echo_cpu_start
+        steal = steal_pct(ticks_start, cpu_time_ticks())
         if ping.returncode != 0:
             raise RuntimeError(f"dds_echo ping failed: {ping.stderr.decode()[-2000:]}")
     finally:
@@ -148,6 +153,7 @@ def run_floor(seconds: float, work: Path, raw: bool = False) -> dict:
     result = analyse(json.loads(out.read_text()), 0.001)
     # the echo's CPU over the ping's whole run (start-up included) per state answered
     result["echo_cpu_us_per_message"] = 1e6 * echo_cpu_s / max(result["commands"], 1)
+    result["cpu_steal_pct"] = steal
     return result
 
 
@@ -180,7 +186,8 @@ def main(argv=None) -> int:
     def cpu(phase: dict) -> str:
         pct, per = phase["cpu_pct_of_one_core"], phase["cpu_us_per_state"]
         return (f"CPU sim {pct['sim']:.0f} % ({per['sim']:.0f} us/state), controller {pct['controller']:.0f} % "
-                f"({per['controller']:.0f} us/state) of one core; load {phase['load_average_1min_at_end']:.1f}")
+                f"({per['controller']:.0f} us/state) of one core; load {phase['load_average_1min_at_end']:.1f}; "
+                f"steal {phase['cpu_steal_pct']:.1f} %")
     print(f"real time: {realtime['answered_in_time_pct']:.2f} % of {realtime['states']} states answered before "
           f"the next; round trip median {rt.get('median_us', nan):.0f} us, p99 {rt.get('p99_us', nan):.0f} us; "
           f"{cpu(realtime)}")
@@ -192,7 +199,7 @@ def main(argv=None) -> int:
         trip = phase.get("round_trip", {})
         print(f"floor ({label}): {phase['answered_in_time_pct']:.2f} % in time; round trip median "
               f"{trip.get('median_us', nan):.0f} us, p99 {trip.get('p99_us', nan):.0f} us; echo CPU "
-              f"{phase['echo_cpu_us_per_message']:.0f} us/message")
+              f"{phase['echo_cpu_us_per_message']:.0f} us/message; steal {phase['cpu_steal_pct']:.1f} %")
     print(f"ratio round trip median / floor (rclpy echo) {result['ratio_round_trip_median_to_floor']:.2f}")
     print(f"lockstep: real-time factor {lockstep.get('real_time_factor', nan):.2f}; {cpu(lockstep)}")
     print(f"wrote {write_json(args.output, result)}")

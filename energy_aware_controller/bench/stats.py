@@ -32,6 +32,26 @@ def time_calls(function: Callable[[], object], repetitions: int, warmup: int = 2
     return samples
 
 
+def cpu_time_ticks() -> tuple[int, int]:
+    """(steal, total) clock ticks of all CPUs so far, from /proc/stat; (0, 0) without it.
+
+    Steal is the time the hypervisor ran something else while this machine's vCPUs
+    wanted to run: on a shared virtual machine it tells a noisy run from a slow program.
+    """
+    try:
+        with open("/proc/stat") as handle:
+            fields = [int(v) for v in handle.readline().split()[1:]]
+    except (OSError, ValueError):
+        return 0, 0
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
+def steal_pct(start: tuple[int, int], end: tuple[int, int]) -> float:
+    """Steal as % of all CPU time between two :func:`cpu_time_ticks` readings."""
+    total = end[1] - start[1]
+    return 100.0 * (end[0] - start[0]) / total if total > 0 else float("nan")
+
+
 def machine_info() -> dict:
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     return {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
