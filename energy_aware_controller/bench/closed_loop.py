@@ -18,7 +18,11 @@ state, round-trip p99 ≤ 1 ms at 1 kHz real time, lockstep ≥ 2× real time.
 3. **Lockstep**: the same pair with clock_mode lockstep; real-time factor = simulated
    time / wall time from the sim's log.
 
-    python -m energy_aware_controller.bench.closed_loop [--seconds 30] [--output FILE]
+The real-time and lockstep pairs run ``--repeats`` times (default 3, each after the
+other); the run with the median answer rate (real time) and the median real-time
+factor (lockstep) is reported in full, every run in one line, with its steal time.
+
+    python -m energy_aware_controller.bench.closed_loop [--seconds 30] [--repeats 3] [--output FILE]
 """
 from __future__ import annotations
 
@@ -157,26 +161,62 @@ def run_floor(seconds: float, work: Path, raw: bool = False) -> dict:
     return result
 
 
+def _run_summary(run: dict) -> dict:
+    return {"answered_in_time_pct": run.get("answered_in_time_pct"),
+            "round_trip_p99_us": run.get("round_trip", {}).get("p99_us"),
+            "real_time_factor": run.get("real_time_factor"), "cpu_steal_pct": run.get("cpu_steal_pct"),
+            "load_average_1min_at_end": run.get("load_average_1min_at_end")}
+
+
+def _run_line(run: dict) -> str:
+    summary = _run_summary(run)
+    nan = float("nan")
+    if summary["real_time_factor"] is not None:
+        head = f"real-time factor {summary['real_time_factor']:.2f}"
+    else:
+        head = (f"{summary['answered_in_time_pct']:.2f} % in time, round trip p99 "
+                f"{summary['round_trip_p99_us'] or nan:.0f} us")
+    return f"{head}; steal {summary['cpu_steal_pct']:.1f} %, load {summary['load_average_1min_at_end']:.1f}"
+
+
+def _median_run(runs: list[dict], key: str) -> dict:
+    """The run whose ``key`` is the median (the lower middle one of an even count)."""
+    ranked = sorted(runs, key=lambda r: r.get(key) if r.get(key) is not None else float("-inf"))
+    return ranked[(len(ranked) - 1) // 2]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=30.0, help="measurement time per phase (s)")
     parser.add_argument("--lockstep-seconds", type=float, default=10.0)
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="runs of the real-time and the lockstep pair; the median run of each is reported")
     parser.add_argument("--output", default="bench_results/closed_loop.json")
     args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error(f"--repeats must be at least 1, got {args.repeats}")
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    realtime_runs, lockstep_runs = [], []
     with tempfile.TemporaryDirectory(prefix="eac-bench-") as tmp:
         work = Path(tmp)
-        print(f"real time 1 kHz, {args.seconds:.0f} s ...", flush=True)
-        realtime = run_pair("realtime", args.seconds, work)
+        for run in range(1, args.repeats + 1):
+            print(f"[{run}/{args.repeats}] real time 1 kHz, {args.seconds:.0f} s ...", flush=True)
+            realtime_runs.append(run_pair("realtime", args.seconds, work))
+            print(f"[{run}/{args.repeats}]   {_run_line(realtime_runs[-1])}", flush=True)
+            print(f"[{run}/{args.repeats}] lockstep, {args.lockstep_seconds:.0f} s ...", flush=True)
+            lockstep_runs.append(run_pair("lockstep", args.lockstep_seconds, work))
+            print(f"[{run}/{args.repeats}]   {_run_line(lockstep_runs[-1])}", flush=True)
         print(f"floor (bare rclpy echo), {args.seconds:.0f} s ...", flush=True)
         floor = run_floor(args.seconds, work)
         print(f"floor (bare rclpy echo of CDR bytes), {args.seconds:.0f} s ...", flush=True)
         floor_raw = run_floor(args.seconds, work, raw=True)
-        print(f"lockstep, {args.lockstep_seconds:.0f} s ...", flush=True)
-        lockstep = run_pair("lockstep", args.lockstep_seconds, work)
+    realtime = _median_run(realtime_runs, "answered_in_time_pct")
+    lockstep = _median_run(lockstep_runs, "real_time_factor")
     result = {"benchmark": "closed_loop", "realtime": realtime, "floor_dds_echo": floor,
               "floor_dds_echo_raw": floor_raw, "lockstep": lockstep,
+              "realtime_runs": [_run_summary(r) for r in realtime_runs],
+              "lockstep_runs": [_run_summary(r) for r in lockstep_runs],
               "targets": {"answered_in_time_pct": 99.0, "round_trip_p99_us": 1000.0, "lockstep_rtf": 2.0},
               "machine": machine_info()}
     rt, fl = realtime.get("round_trip", {}), floor.get("round_trip", {})
@@ -188,7 +228,9 @@ def main(argv=None) -> int:
         return (f"CPU sim {pct['sim']:.0f} % ({per['sim']:.0f} us/state), controller {pct['controller']:.0f} % "
                 f"({per['controller']:.0f} us/state) of one core; load {phase['load_average_1min_at_end']:.1f}; "
                 f"steal {phase['cpu_steal_pct']:.1f} %")
-    print(f"real time: {realtime['answered_in_time_pct']:.2f} % of {realtime['states']} states answered before "
+    print("runs (real time): " + "; ".join(_run_line(r) for r in realtime_runs))
+    print("runs (lockstep): " + "; ".join(_run_line(r) for r in lockstep_runs))
+    print(f"median run, real time: {realtime['answered_in_time_pct']:.2f} % of {realtime['states']} states answered before "
           f"the next; round trip median {rt.get('median_us', nan):.0f} us, p99 {rt.get('p99_us', nan):.0f} us; "
           f"{cpu(realtime)}")
     print(f"  missed: {realtime.get('missed_round_trip_over_one_period', 0)} with a round trip over one period, "
@@ -201,7 +243,7 @@ def main(argv=None) -> int:
               f"{trip.get('median_us', nan):.0f} us, p99 {trip.get('p99_us', nan):.0f} us; echo CPU "
               f"{phase['echo_cpu_us_per_message']:.0f} us/message; steal {phase['cpu_steal_pct']:.1f} %")
     print(f"ratio round trip median / floor (rclpy echo) {result['ratio_round_trip_median_to_floor']:.2f}")
-    print(f"lockstep: real-time factor {lockstep.get('real_time_factor', nan):.2f}; {cpu(lockstep)}")
+    print(f"median run, lockstep: real-time factor {lockstep.get('real_time_factor', nan):.2f}; {cpu(lockstep)}")
     print(f"wrote {write_json(args.output, result)}")
     return 0
 

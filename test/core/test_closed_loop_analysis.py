@@ -25,3 +25,11 @@ def test_in_time_and_the_two_kinds_of_miss():
 
 def test_no_commands_is_zero_not_a_crash():
     assert analyse({"states": [0.0, 0.001, 0.002], "commands": []}, 1e-3)["answered_in_time_pct"] == 0.0
+
+
+def test_the_median_run_is_reported():
+    from energy_aware_controller.bench.closed_loop import _median_run
+
+    runs = [{"real_time_factor": 1.05}, {"real_time_factor": 2.58}, {"real_time_factor": 2.18}]
+    assert _median_run(runs, "real_time_factor")["real_time_factor"] == 2.18
+    assert _median_run(runs[:2], "real_time_factor")["real_time_factor"] == 1.05  # even: the lower middle
