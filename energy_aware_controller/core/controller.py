@@ -66,46 +66,76 @@ class WallContact:
     force_world_n: np.ndarray
 
 
-@dataclass(slots=True)
 class ControllerTick:
-    """Everything one tick computed (a plain record: slots, not frozen, as it is built
-    every tick). Torques in N m, energies in J, powers in W."""
+    """Everything one tick computed: a view of the kernel's outputs, each quantity read
+    when asked for (a tick that only sends its torque builds nothing). Torques in N m,
+    energies in J, powers in W; the arrays are views of the kernel's own output arrays,
+    new for every tick.
 
-    torque_nm: np.ndarray                 # the command: sum, then saturated
-    torque_unsaturated_nm: np.ndarray
-    saturated_joints: np.ndarray          # bool mask
-    motion_torque_nm: np.ndarray          # τ_Motion (λ-scaled)
-    damping_torque_nm: np.ndarray         # τ_Damping = β B q̇
-    wall_torque_nm: np.ndarray            # τ_CC (enters eq. 2 with a minus)
-    joint_limit_torque_nm: np.ndarray     # τ_JLA
-    field_damping_torque_nm: np.ndarray   # damping inside the wall and joint-limit zones and beyond
-    #                                       the soft velocity limits (added; an extension to the
-    #                                       paper, core/field_damping.py)
-    coriolis_torque_nm: np.ndarray        # C(q, q̇) q̇ (zero when not compensated)
-    gravity_torque_nm: np.ndarray         # g(q) (zero when not compensated)
-    e_total_j: float                      # T + U before scaling
-    t_kinetic_j: float
-    u_spring_j: float                     # unscaled U
-    e_max_j: float
-    lam: float
-    p_motion_w: float
-    p_max_w: float
-    beta: float
-    beta_capped: bool                     # β held below eq. (15)'s value for digital stability
-    min_wall_distance_m: float
-    max_jla_torque_nm: float
-    ee_pose: Pose
-    stiffness_scale: float
-    point_distances_m: np.ndarray         # per constrained point (config order): smallest signed
-    #                                       distance to an enabled wall, inf when none acts on it
-    contact_table: np.ndarray | None = None  # the kernel's (point, wall) pair table (virtual_walls.PAIR_*)
-    contact_names: tuple = ((), ())          # (wall names, names of the points in the table)
-    _contacts: tuple | None = None
+    Torques: ``torque_nm`` (the command: sum, then saturated), ``torque_unsaturated_nm``,
+    ``saturated_joints`` (bool mask), ``motion_torque_nm`` (τ_Motion, λ-scaled),
+    ``damping_torque_nm`` (τ_Damping = β B q̇), ``wall_torque_nm`` (τ_CC, enters eq. 2
+    with a minus), ``joint_limit_torque_nm`` (τ_JLA), ``field_damping_torque_nm``
+    (damping inside the wall and joint-limit zones and beyond the soft velocity limits;
+    an extension to the paper, core/field_damping.py), ``coriolis_torque_nm`` (C(q, q̇) q̇,
+    zero when not compensated), ``gravity_torque_nm`` (g(q), zero when not compensated).
+
+    Scalars: ``e_total_j`` (T + U before scaling), ``t_kinetic_j``, ``u_spring_j``
+    (unscaled U), ``e_max_j``, ``lam``, ``p_motion_w``, ``p_max_w``, ``beta``,
+    ``beta_capped`` (β held below eq. (15)'s value for digital stability),
+    ``min_wall_distance_m``, ``max_jla_torque_nm``, ``stiffness_scale``.
+
+    Also ``ee_pose`` (base frame), ``point_distances_m`` (per constrained point, config
+    order: smallest signed distance to an enabled wall, inf when none acts on it) and
+    ``wall_contacts``.
+    """
+
+    __slots__ = ("_torques", "_values", "_ee", "point_distances_m", "contact_table", "contact_names",
+                 "e_max_j", "p_max_w", "stiffness_scale", "_contacts", "_pose")
+
+    def __init__(self, torques: np.ndarray, values: np.ndarray, ee: np.ndarray, point_distances_m: np.ndarray,
+                 contact_table: np.ndarray | None, contact_names: tuple, e_max_j: float, p_max_w: float,
+                 stiffness_scale: float):
+        self._torques, self._values, self._ee = torques, values, ee
+        self.point_distances_m = point_distances_m
+        self.contact_table = contact_table  # the kernel's (point, wall) pair table (virtual_walls.PAIR_*), or None
+        self.contact_names = contact_names  # (wall names, names of the points in the table)
+        self.e_max_j, self.p_max_w, self.stiffness_scale = e_max_j, p_max_w, stiffness_scale
+        self._contacts = None
+        self._pose = None
+
+    # torques (rows of the kernel's torque table)
+    torque_nm = property(lambda self: self._torques[k.TORQUE])
+    torque_unsaturated_nm = property(lambda self: self._torques[k.UNSATURATED])
+    saturated_joints = property(lambda self: self._torques[k.SATURATED] != 0.0)
+    motion_torque_nm = property(lambda self: self._torques[k.MOTION])
+    damping_torque_nm = property(lambda self: self._torques[k.DAMPING])
+    wall_torque_nm = property(lambda self: self._torques[k.WALL])
+    joint_limit_torque_nm = property(lambda self: self._torques[k.JOINT_LIMIT])
+    field_damping_torque_nm = property(lambda self: self._torques[k.FIELD_DAMPING])
+    coriolis_torque_nm = property(lambda self: self._torques[k.CORIOLIS])
+    gravity_torque_nm = property(lambda self: self._torques[k.GRAVITY])
+    # scalars (entries of the kernel's value table)
+    e_total_j = property(lambda self: float(self._values[k.E_TOTAL]))
+    t_kinetic_j = property(lambda self: float(self._values[k.T_KINETIC]))
+    u_spring_j = property(lambda self: float(self._values[k.U_SPRING]))
+    lam = property(lambda self: float(self._values[k.LAMBDA]))
+    p_motion_w = property(lambda self: float(self._values[k.P_MOTION]))
+    beta = property(lambda self: float(self._values[k.BETA]))
+    beta_capped = property(lambda self: bool(self._values[k.BETA_CAPPED] != 0.0))
+    min_wall_distance_m = property(lambda self: float(self._values[k.MIN_WALL_DISTANCE]))
+    max_jla_torque_nm = property(lambda self: float(self._values[k.MAX_JLA_TORQUE]))
+
+    @property
+    def ee_pose(self) -> Pose:
+        if self._pose is None:
+            self._pose = Pose.trusted(self._ee[:, 3], self._ee[:, :3])
+        return self._pose
 
     @property
     def wall_contacts(self) -> tuple[WallContact, ...]:
         """The (wall, point) pairs whose field acts this tick: built from the pair table
-        when first asked for (most ticks only send the torque), then kept."""
+        when first asked for, then kept."""
         if self._contacts is None:
             table = self.contact_table
             if table is None or not table.size:
@@ -126,10 +156,13 @@ class ControllerTick:
     @property
     def energy(self) -> np.ndarray:
         """The ``~/energy`` vector in the order of :data:`ENERGY_LABELS`."""
-        return np.array([self.e_total_j, self.t_kinetic_j, self.u_spring_j, self.e_max_j, self.lam,
-                         self.p_motion_w, self.p_max_w, self.beta, self.min_wall_distance_m,
-                         self.max_jla_torque_nm])
+        v = self._values
+        return np.array([v[k.E_TOTAL], v[k.T_KINETIC], v[k.U_SPRING], self.e_max_j, v[k.LAMBDA], v[k.P_MOTION],
+                         self.p_max_w, v[k.BETA], v[k.MIN_WALL_DISTANCE], v[k.MAX_JLA_TORQUE]], dtype=float)
 
+    def __repr__(self) -> str:
+        return (f"ControllerTick(torque_nm={self.torque_nm.tolist()}, e_total_j={self.e_total_j}, lam={self.lam}, "
+                f"beta={self.beta}, min_wall_distance_m={self.min_wall_distance_m})")
 
 
 class EnergyAwareController:
@@ -307,17 +340,6 @@ class EnergyAwareController:
             _kernel_array(goal.rotation), _kernel_array(goal.position_m), self._co_stiffness.stack, settings, self.damping_nms_per_rad,
             self.torque_limits_nm, self.joint_limit_field.table, self._velocity_limits, self.wall_field.table,
             self.wall_field.acts, self._point_table, self._supports, self._used_points, len(self.points))
-        e_total, t_kinetic, u_spring, lam, p_motion, beta, capped, min_distance, max_jla = values[:9].tolist()
-        return ControllerTick(
-            torque_nm=torques[k.TORQUE], torque_unsaturated_nm=torques[k.UNSATURATED],
-            saturated_joints=torques[k.SATURATED] != 0.0, motion_torque_nm=torques[k.MOTION],
-            damping_torque_nm=torques[k.DAMPING], wall_torque_nm=torques[k.WALL],
-            joint_limit_torque_nm=torques[k.JOINT_LIMIT], field_damping_torque_nm=torques[k.FIELD_DAMPING],
-            coriolis_torque_nm=torques[k.CORIOLIS], gravity_torque_nm=torques[k.GRAVITY],
-            e_total_j=e_total, t_kinetic_j=t_kinetic, u_spring_j=u_spring, e_max_j=self.config.energy_limit_j,
-            lam=lam, p_motion_w=p_motion, p_max_w=self.config.power_limit_w, beta=beta, beta_capped=capped != 0.0,
-            min_wall_distance_m=min_distance, max_jla_torque_nm=max_jla,
-            ee_pose=Pose.trusted(ee[:, 3], ee[:, :3]), stiffness_scale=stiffness_scale,
-            point_distances_m=point_distances, contact_table=pairs if values[k.ACTIVE_PAIRS] else None,
-            contact_names=self._contact_names,
-        )
+        return ControllerTick(torques, values, ee, point_distances, pairs if values[k.ACTIVE_PAIRS] else None,
+                              self._contact_names, self.config.energy_limit_j, self.config.power_limit_w,
+                              stiffness_scale)

@@ -236,13 +236,14 @@ def test_realtime_mode_follows_the_wall_clock(driver):
         assert 0.3 * wall < stamps[-1] - stamps[0] < 1.5 * wall
         steps = np.round(np.diff(stamps) / 0.001)
         assert np.all(steps % 2 == 0) and np.all(steps > 0), "publish every 2 steps"
-        # /clock: every clock_period_s (default 10 ms) of sim time, each with a state's time
-        # (the first one as soon as someone subscribes, then on multiples of the period)
-        clocks = [c.clock.sec + 1e-9 * c.clock.nanosec for c in driver.clocks[1:]]
+        # /clock: every clock_period_s (default 10 ms) of sim time, each with the time of the
+        # state that reaches it (a multiple of the 2 ms publish period; after a late state
+        # the next /clock can come sooner). Best-effort subscription: one may be lost.
+        clocks = np.array([c.clock.sec + 1e-9 * c.clock.nanosec for c in driver.clocks])
         assert len(clocks) > 10
-        assert set(clocks[-10:]) <= set(stamps)
-        assert np.all(np.round(np.diff(clocks) / 0.001) >= 10), np.diff(clocks)
-        assert np.median(np.diff(clocks)) == pytest.approx(0.010, abs=1e-9)
+        np.testing.assert_allclose(np.round(clocks / 0.002) * 0.002, clocks, atol=1e-9)
+        steps = np.round(np.diff(clocks) / 0.001)
+        assert np.all(steps > 0) and np.median(steps) == 10, steps
         assert sim.wait_for_output("brakes on until the first effort command")
 
 
