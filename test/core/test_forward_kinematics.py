@@ -18,17 +18,22 @@ def pinocchio_frames(model, q, frame_ids):
     return np.array([data.oMf[f].homogeneous for f in frame_ids])
 
 
-def test_every_iiwa_frame_matches_pinocchio():
-    model = pin.buildModelFromUrdf(str(iiwa7_urdf_path()))
+def assert_every_frame_matches_pinocchio(model, configurations):
+    """The compiled placements of every frame of ``model`` equal pinocchio's at each q."""
     frame_ids = list(range(model.nframes))
     placements = FramePlacements(model, frame_ids)
     assert placements.compiled
     out = np.empty((len(frame_ids), 4, 4))
-    rng = np.random.default_rng(3)
-    for _ in range(100):
-        q = rng.uniform(model.lowerPositionLimit, model.upperPositionLimit)
+    for q in configurations:
         placements.compute(q, out)
         np.testing.assert_allclose(out, pinocchio_frames(model, q, frame_ids), atol=1e-12)
+
+
+def test_every_iiwa_frame_matches_pinocchio():
+    model = pin.buildModelFromUrdf(str(iiwa7_urdf_path()))
+    rng = np.random.default_rng(3)
+    assert_every_frame_matches_pinocchio(
+        model, [rng.uniform(model.lowerPositionLimit, model.upperPositionLimit) for _ in range(100)])
 
 
 def _mixed_chain() -> pin.Model:
@@ -51,15 +56,8 @@ def _mixed_chain() -> pin.Model:
 
 def test_prismatic_and_unaligned_joints_match_pinocchio():
     model = _mixed_chain()
-    frame_ids = list(range(model.nframes))
-    placements = FramePlacements(model, frame_ids)
-    assert placements.compiled
-    out = np.empty((len(frame_ids), 4, 4))
     rng = np.random.default_rng(5)
-    for _ in range(50):
-        q = rng.uniform(-2.0, 2.0, model.nq)
-        placements.compute(q, out)
-        np.testing.assert_allclose(out, pinocchio_frames(model, q, frame_ids), atol=1e-12)
+    assert_every_frame_matches_pinocchio(model, [rng.uniform(-2.0, 2.0, model.nq) for _ in range(50)])
 
 
 def test_other_joints_read_pinocchio_instead():
