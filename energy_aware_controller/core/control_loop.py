@@ -27,27 +27,28 @@
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .controller import ControllerTick, EnergyAwareController
 from .errors import InputError
 from .pose import Pose
-from .saturation import shape_torque
 
 _NO_LAST_TASK = np.zeros(0)
 
 
-@dataclass(slots=True)
 class LoopStep:
-    """One step of the loop: the command and the tick behind it."""
+    """One step of the loop: the command and the tick behind it (the shaping is the
+    tick's own, computed in the same compiled call)."""
 
-    torque_nm: np.ndarray         # what to send: rate-limited, then saturated
-    tick: ControllerTick
-    rate_limited_joints: np.ndarray
-    saturated_joints: np.ndarray
-    activated: bool               # this step (re-)activated the loop
+    __slots__ = ("tick", "activated")
+
+    def __init__(self, tick: ControllerTick, activated: bool):
+        self.tick = tick
+        self.activated = activated  # this step (re-)activated the loop
+
+    torque_nm = property(lambda self: self.tick.command_nm, doc="what to send: rate-limited, then saturated")
+    rate_limited_joints = property(lambda self: self.tick.rate_limited_joints)
+    saturated_joints = property(lambda self: self.tick.command_saturated_joints)
 
 
 class ControlLoop:
@@ -63,8 +64,6 @@ class ControlLoop:
         self._last_time_s: float | None = None
         self._last_task_nm: np.ndarray | None = None  # the rate-limited task torque of the last step
         self._resume_within_s: float | None = None  # set while suspended
-        n = controller.n_joints  # compile (or load) the torque shaping before the first step
-        shape_torque(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), 1.0, np.ones(n))
 
     # -- configuration changes keep the loop's state ----------------------------------------
     def replace_controller(self, controller: EnergyAwareController) -> None:
@@ -143,14 +142,11 @@ class ControlLoop:
             self._last_task_nm = None
             activated = True
         period_s = None if activated or self._last_time_s is None else time_s - self._last_time_s
-        tick = self.controller.compute_checked(q_rad, dq_rad_per_s, self._goal, self.stiffness_scale(time_s),
-                                               period_s)
         rate = self.controller.config.torque_rate_limit_nm_per_s
         last_task = _NO_LAST_TASK if self._last_task_nm is None else self._last_task_nm
         max_change = rate * (time_s - self._last_time_s) if rate > 0.0 and self._last_task_nm is not None else 0.0
-        torque, task, rate_limited, saturated = shape_torque(
-            tick.torque_unsaturated_nm, tick.joint_limit_torque_nm, tick.field_damping_torque_nm,
-            tick.wall_torque_nm, last_task, max_change, self.controller.torque_limits_nm)
-        self._last_task_nm = task
+        tick = self.controller.compute_checked(q_rad, dq_rad_per_s, self._goal, self.stiffness_scale(time_s),
+                                               period_s, last_task, max_change)
+        self._last_task_nm = tick.task_nm
         self._last_time_s = time_s
-        return LoopStep(torque, tick, rate_limited, saturated, activated)
+        return LoopStep(tick, activated)

@@ -14,11 +14,15 @@
 then saturated to the per-joint torque limits. Torques reach the joints only through
 Jacobian transposes, so singular configurations are harmless.
 
-Kinematics and dynamics are computed once per tick (:class:`RobotState`); the
-arithmetic of the tick is one compiled kernel (:mod:`.tick_kernel`).
+A tick is one compiled call (:func:`.tick_kernel.chain_controller_tick`): the chain's
+kinematics and dynamics (:mod:`.chain_dynamics`, checked against pinocchio), eq. (2)
+and the control loop's torque shaping. ``dynamics="pinocchio"``, and any model with
+joints the chain tables do not cover, reads M, J, C q̇ + g, g and the frames from
+pinocchio instead (:class:`RobotState`).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
@@ -31,13 +35,14 @@ from .config import ControllerConfig, controller_config_from_parameters, load_co
     square_from_values
 from . import tick_kernel as k
 from .errors import ConfigError, InputError
-from .forward_kinematics import FramePlacements, frame_placements
+from .chain_dynamics import ChainDynamics
+from .forward_kinematics import FramePlacements
 from .joint_limit_field import JointLimitField
 from .pose import Pose
 from .robot_model import RobotModel
 from .robot_state import RobotState, support_mask
 from .saturation import all_finite
-from .tick_kernel import controller_tick
+from .tick_kernel import chain_controller_tick, controller_tick
 from .virtual_walls import PAIR_FORCE_WORLD, PAIR_SIGMA, PAIR_SIGNED, WallField
 
 ENERGY_LABELS = ("E_total", "T_kinetic", "U_spring", "E_max", "lambda", "P_motion", "P_max", "beta",
@@ -46,6 +51,9 @@ ENERGY_LABELS = ("E_total", "T_kinetic", "U_spring", "E_max", "lambda", "P_motio
 
 # reported as min_wall_distance when no wall is enabled or in reach of any point
 NO_WALL_DISTANCE_M = float("inf")
+
+DYNAMICS_SOURCES = ("auto", "pinocchio")
+_NO_LAST_TASK = np.zeros(0)  # no rate limit
 
 
 def _kernel_array(values) -> np.ndarray:
@@ -85,6 +93,11 @@ class ControllerTick:
     ``beta_capped`` (β held below eq. (15)'s value for digital stability),
     ``min_wall_distance_m``, ``max_jla_torque_nm``, ``stiffness_scale``.
 
+    The control loop's shaping of the same tick: ``command_nm`` (what the loop sends:
+    the task part rate-limited, plus the fields, then saturated; equal to ``torque_nm``
+    when there is no rate limit), ``task_nm`` (its rate-limited task part),
+    ``rate_limited_joints`` and ``command_saturated_joints`` (bool masks).
+
     Also ``ee_pose`` (base frame), ``point_distances_m`` (per constrained point, config
     order: smallest signed distance to an enabled wall, inf when none acts on it) and
     ``wall_contacts``.
@@ -115,6 +128,10 @@ class ControllerTick:
     field_damping_torque_nm = property(lambda self: self._torques[k.FIELD_DAMPING])
     coriolis_torque_nm = property(lambda self: self._torques[k.CORIOLIS])
     gravity_torque_nm = property(lambda self: self._torques[k.GRAVITY])
+    command_nm = property(lambda self: self._torques[k.COMMAND])
+    task_nm = property(lambda self: self._torques[k.TASK])
+    rate_limited_joints = property(lambda self: self._torques[k.RATE_LIMITED] != 0.0)
+    command_saturated_joints = property(lambda self: self._torques[k.COMMAND_SATURATED] != 0.0)
     # scalars (entries of the kernel's value table)
     e_total_j = property(lambda self: float(self._values[k.E_TOTAL]))
     t_kinetic_j = property(lambda self: float(self._values[k.T_KINETIC]))
@@ -169,10 +186,13 @@ class EnergyAwareController:
     """The paper's controller for any URDF arm (see module docstring).
 
     Build with :meth:`from_yaml` (a ROS 2 parameter file) or :meth:`from_parameters`;
-    call :meth:`compute` once per tick.
+    call :meth:`compute` once per tick. ``dynamics``: "auto" (the compiled chain
+    dynamics when the model's joints allow, else pinocchio) or "pinocchio".
     """
 
-    def __init__(self, config: ControllerConfig, robot: RobotModel | None = None):
+    def __init__(self, config: ControllerConfig, robot: RobotModel | None = None, dynamics: str = "auto"):
+        if dynamics not in DYNAMICS_SOURCES:
+            raise ConfigError(f"dynamics must be one of {DYNAMICS_SOURCES}, got {dynamics!r}")
         if robot is None:
             try:
                 urdf = resolve_urdf(config.robot_description_file)
@@ -234,27 +254,27 @@ class EnergyAwareController:
                                     [pt.radius_m for pt in config.points])
         base_frame = robot.model.frames[self._base_frame_id]
         self._base_is_world = bool(base_frame.parentJoint == 0 and base_frame.placement.isIdentity())
-        self._build_kernel_tables()
+        self._build_kernel_tables(dynamics)
         # compile (or load from the cache) before the first real tick; after that a call with
         # other argument types is an error, never a compilation of many seconds mid-motion
         rest = np.clip(np.zeros(n), self.joint_limit_field.lower_rad, self.joint_limit_field.upper_rad)
-        self.compute_checked(rest, np.zeros(n), self.ee_pose(rest), 1.0, 0.001)
-        controller_tick.disable_compile()
-        if self._placements.compiled:
-            frame_placements.disable_compile()
+        warm = self.compute_checked(rest, np.zeros(n), self.ee_pose(rest), 1.0, 0.001)
+        self.compute_checked(rest, np.zeros(n), self.ee_pose(rest), 1.0, 0.001, warm.task_nm, 1.0)
+        (chain_controller_tick if self.dynamics_compiled else controller_tick).disable_compile()
 
-    def _build_kernel_tables(self) -> None:
-        """The constant inputs of :func:`.tick_kernel.controller_tick`."""
+    def _build_kernel_tables(self, dynamics: str) -> None:
+        """The constant inputs of :func:`.tick_kernel.controller_tick` and, when the chain
+        tables cover the model, of :func:`.tick_kernel.chain_controller_tick`."""
         model, config, n = self.robot.model, self.config, self.n_joints
         used = self.wall_field.used_points
-        self._used_points = used
         self._frame_ids = [self._ee_frame_id, self._base_frame_id] + [self._point_frame_ids[i] for i in used]
         self._frames = np.empty((len(self._frame_ids), 4, 4))
-        self._placements = FramePlacements(model, self._frame_ids)
-        self._point_table = np.array([[*self.points[i].offset_in_link_m, self.points[i].radius_m] for i in used],
-                                     dtype=float).reshape(len(used), 4)
-        self._supports = np.array([support_mask(model, self._ee_frame_id)]
-                                  + [support_mask(model, self._point_frame_ids[i]) for i in used])
+        placements = FramePlacements(model, self._frame_ids)
+        chain = ChainDynamics(model, placements)
+        self.dynamics_compiled = dynamics == "auto" and chain.compiled
+        self._chain_tables = (placements.parents, placements.kinds, placements.axes, placements.q_index,
+                              placements.joint_placements, chain.bodies, chain.armature, chain.gravity_world,
+                              placements.frame_joints, placements.frame_placements_in_joint)
         jl = config.joint_limits
         settings = np.zeros(k.SETTINGS)
         settings[k.E_MAX] = config.energy_limit_j
@@ -268,9 +288,16 @@ class EnergyAwareController:
         settings[k.VELOCITY_LIMITS] = float(self._soft_velocity_limit is not None)
         settings[k.BASE_IS_WORLD] = float(self._base_is_world)
         settings[k.HAS_COUPLING] = float(self._co_stiffness.has_coupling)
-        self._settings = settings
-        self._velocity_limits = np.zeros((2, n)) if self._soft_velocity_limit is None \
+        velocity_limits = np.zeros((2, n)) if self._soft_velocity_limit is None \
             else np.stack((self._soft_velocity_limit, self._velocity_gain))
+        point_table = np.array([[*self.points[i].offset_in_link_m, self.points[i].radius_m] for i in used],
+                               dtype=float).reshape(len(used), 4)
+        supports = np.array([support_mask(model, self._ee_frame_id)]
+                            + [support_mask(model, self._point_frame_ids[i]) for i in used])
+        self._tables = tuple(_kernel_array(t) for t in (
+            self._co_stiffness.stack, settings, self.damping_nms_per_rad, self.torque_limits_nm,
+            self.joint_limit_field.table, velocity_limits, self.wall_field.table)) + (
+            self.wall_field.acts, point_table, supports, used, len(self.points))
         self._contact_names = ([w.name for w in self.wall_field.walls], [self.points[i].name for i in used])
 
     def _joint_vector(self, values, default: np.ndarray, name: str) -> np.ndarray:
@@ -306,7 +333,8 @@ class EnergyAwareController:
         array = np.asarray(values, dtype=float)
         if array.shape != (self.n_joints,):
             raise InputError(f"{name} must have {self.n_joints} values, got shape {array.shape}")
-        if not all_finite(array):
+        # one dot product: finite unless a value is inf/NaN (or so large its square overflows)
+        if not math.isfinite(array.dot(array)) and not all_finite(array):
             raise InputError(f"{name} must be finite, got {array.tolist()}")
         return array
 
@@ -326,20 +354,25 @@ class EnergyAwareController:
         return self.compute_checked(q, dq, goal, stiffness_scale)
 
     def compute_checked(self, q: np.ndarray, dq: np.ndarray, goal: Pose, stiffness_scale: float,
-                        control_period_s: float | None = None) -> ControllerTick:
+                        control_period_s: float | None = None, last_task_nm: np.ndarray = _NO_LAST_TASK,
+                        max_change_nm: float = 0.0) -> ControllerTick:
         """:meth:`compute` for inputs already validated (float arrays of n finite values,
         scale in [0, 1]): the control loop's hot path. With ``control_period_s`` the
-        damping scale β is capped for digital stability (:mod:`.damping_injection`)."""
+        damping scale β is capped for digital stability (:mod:`.damping_injection`).
+        ``last_task_nm`` (the last tick's ``task_nm``) and ``max_change_nm`` (> 0) rate-limit
+        the task part of the tick's ``command_nm``."""
         q, dq = _kernel_array(q), _kernel_array(dq)
-        state = RobotState(self.robot.model, self._data, q, dq, self._frame_ids, self._frames, self._placements)
-        settings = self._settings.copy()
-        settings[k.PERIOD] = control_period_s if control_period_s is not None and control_period_s > 0.0 else 0.0
-        settings[k.STIFFNESS_SCALE] = stiffness_scale
-        torques, values, ee, point_distances, pairs = controller_tick(
-            q, dq, state.mass_matrix, state.jacobian_world, state.nonlinear_nm, state.gravity_nm, state.frames,
-            _kernel_array(goal.rotation), _kernel_array(goal.position_m), self._co_stiffness.stack, settings, self.damping_nms_per_rad,
-            self.torque_limits_nm, self.joint_limit_field.table, self._velocity_limits, self.wall_field.table,
-            self.wall_field.acts, self._point_table, self._supports, self._used_points, len(self.points))
+        period_s = float(control_period_s) if control_period_s is not None and control_period_s > 0.0 else 0.0
+        if self.dynamics_compiled:
+            torques, values, ee, point_distances, pairs = chain_controller_tick(
+                q, dq, *self._chain_tables, goal.kernel_rotation, goal.kernel_position_m, stiffness_scale, period_s,
+                last_task_nm, max_change_nm, *self._tables)
+        else:
+            state = RobotState(self.robot.model, self._data, q, dq, self._frame_ids, self._frames)
+            torques, values, ee, point_distances, pairs = controller_tick(
+                q, dq, state.mass_matrix, state.jacobian_world, state.nonlinear_nm, state.gravity_nm, state.frames,
+                goal.kernel_rotation, goal.kernel_position_m, stiffness_scale, period_s, last_task_nm, max_change_nm,
+                *self._tables)
         return ControllerTick(torques, values, ee, point_distances, pairs if values[k.ACTIVE_PAIRS] else None,
                               self._contact_names, self.config.energy_limit_j, self.config.power_limit_w,
                               stiffness_scale)

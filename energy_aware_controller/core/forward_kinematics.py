@@ -83,8 +83,14 @@ def frame_placements(q, parents, kinds, axes, q_index, joint_placements, frame_j
         _joint_motion(kinds[j], axes[j], q[q_index[j]], motion)
         _compose(joint_placements[j], motion, local)
         _compose(joints_out[parents[j]], local, joints_out[j])
+    frames_from_joints(joints_out, frame_joints, frame_placements_in_joint, frames_out)
+
+
+@kernel
+def frames_from_joints(joints, frame_joints, frame_placements_in_joint, frames_out):
+    """``frames_out[k]`` = oMi[parentJoint(k)] · placement(k), from the joints' oMi."""
     for k in range(frame_joints.shape[0]):
-        _compose(joints_out[frame_joints[k]], frame_placements_in_joint[k], frames_out[k])
+        _compose(joints[frame_joints[k]], frame_placements_in_joint[k], frames_out[k])
 
 
 class FramePlacements:

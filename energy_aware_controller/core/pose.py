@@ -47,5 +47,23 @@ class Pose:
                    quaternion_xyzw_to_matrix(quaternion_xyzw, "goal orientation quaternion"))
 
     @property
+    def kernel_rotation(self) -> np.ndarray:
+        """``rotation`` as the compiled tick reads it (float64, C-contiguous, writable), made once."""
+        return self._kernel_arrays()[0]
+
+    @property
+    def kernel_position_m(self) -> np.ndarray:
+        """``position_m`` as the compiled tick reads it, made once."""
+        return self._kernel_arrays()[1]
+
+    def _kernel_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        arrays = self.__dict__.get("_kernel")
+        if arrays is None:
+            arrays = tuple(array if array.flags.c_contiguous and array.flags.writeable and array.dtype == float
+                           else np.array(array, dtype=float) for array in (self.rotation, self.position_m))
+            object.__setattr__(self, "_kernel", arrays)
+        return arrays
+
+    @property
     def quaternion_xyzw(self) -> np.ndarray:
         return matrix_to_quaternion_xyzw(self.rotation)

@@ -15,7 +15,6 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .forward_kinematics import FramePlacements
 from .jit import kernel
 
 
@@ -60,18 +59,19 @@ def directional_jacobian_row(jacobian_world, support, point_world_m, direction_w
 
 
 class RobotState:
-    """One tick's q, q̇ and the pinocchio quantities derived from them.
+    """One tick's q, q̇ and the pinocchio quantities derived from them (the controller's
+    ``dynamics="pinocchio"`` path; :mod:`.chain_dynamics` computes the same in the
+    compiled tick).
 
     The arrays are views of the pinocchio data: valid until its next tick (the
     controller's kernel consumes them at once). ``frames`` holds the homogeneous
-    world poses of ``frame_ids``, in that order: from ``placements`` (the compiled
-    forward kinematics of the same frames) when given, else read from pinocchio.
+    world poses of ``frame_ids``, in that order.
     """
 
     __slots__ = ("q_rad", "dq_rad_per_s", "mass_matrix", "jacobian_world", "nonlinear_nm", "gravity_nm", "frames")
 
     def __init__(self, model: pin.Model, data: pin.Data, q_rad: np.ndarray, dq_rad_per_s: np.ndarray,
-                 frame_ids=(), frames_out: np.ndarray | None = None, placements: FramePlacements | None = None):
+                 frame_ids=(), frames_out: np.ndarray | None = None):
         self.q_rad = q_rad
         self.dq_rad_per_s = dq_rad_per_s
         pin.computeAllTerms(model, data, q_rad, dq_rad_per_s)
@@ -80,11 +80,8 @@ class RobotState:
         self.jacobian_world = data.J
         self.nonlinear_nm = data.nle
         frames = np.empty((len(frame_ids), 4, 4)) if frames_out is None else frames_out
-        if placements is not None and placements.compiled:  # the same poses, compiled (forward_kinematics.py)
-            placements.compute(q_rad, frames)
-        else:
-            pin.updateFramePlacements(model, data)
-            oMf = data.oMf
-            for k, frame_id in enumerate(frame_ids):
-                frames[k] = oMf[frame_id].homogeneous
+        pin.updateFramePlacements(model, data)
+        oMf = data.oMf
+        for k, frame_id in enumerate(frame_ids):
+            frames[k] = oMf[frame_id].homogeneous
         self.frames = frames

@@ -24,30 +24,29 @@ def saturate_torque_nm(torque_nm: np.ndarray, limit_nm: np.ndarray) -> tuple[np.
 
 
 @kernel
-def shape_torque(unsaturated_nm, joint_limit_nm, field_damping_nm, wall_nm, last_task_nm, max_change_nm, limit_nm):
+def shape_torque_into(unsaturated_nm, joint_limit_nm, field_damping_nm, wall_nm, last_task_nm, max_change_nm,
+                      limit_nm, command_out, task_out, limited_out, saturated_out):
     """The loop's command from a tick's unsaturated torque: the task part (everything but
     the constraint fields ``τ_JLA + field damping − τ_CC``) rate-limited against
     ``last_task_nm`` (each joint changes by at most ``max_change_nm``; no limit when it
     is ≤ 0 or there is no last task, an empty array), plus the fields (never limited),
-    then saturated. Returns (command, the limited task, rate-limited mask, saturated mask)."""
+    then saturated. Fills the command, the limited task and the rate-limited and
+    saturated masks (1.0 where so)."""
     n = unsaturated_nm.shape[0]
-    command = np.empty(n)
-    task = np.empty(n)
-    limited = np.zeros(n, dtype=np.bool_)
-    saturated = np.zeros(n, dtype=np.bool_)
     limit_rate = max_change_nm > 0.0 and last_task_nm.shape[0] == n
     for i in range(n):
         fields = joint_limit_nm[i] + field_damping_nm[i] - wall_nm[i]
-        task[i] = unsaturated_nm[i] - fields
+        task = unsaturated_nm[i] - fields
+        limited_out[i] = 0.0
         if limit_rate:
-            change = task[i] - last_task_nm[i]
+            change = task - last_task_nm[i]
             if abs(change) > max_change_nm:
-                task[i] = last_task_nm[i] + min(max(change, -max_change_nm), max_change_nm)
-                limited[i] = True
-        value = task[i] + fields
-        command[i] = min(max(value, -limit_nm[i]), limit_nm[i])
-        saturated[i] = command[i] != value
-    return command, task, limited, saturated
+                task = last_task_nm[i] + min(max(change, -max_change_nm), max_change_nm)
+                limited_out[i] = 1.0
+        task_out[i] = task
+        value = task + fields
+        command_out[i] = min(max(value, -limit_nm[i]), limit_nm[i])
+        saturated_out[i] = 1.0 if command_out[i] != value else 0.0
 
 
 @kernel

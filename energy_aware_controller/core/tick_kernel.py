@@ -3,10 +3,14 @@
 
     τ = τ_Motion − τ_Damping − τ_CC + τ_JLA + τ_field damping + C(q, q̇) q̇ + g(q)
 
-The kernel reads the pinocchio quantities of :class:`~.robot_state.RobotState` and
-the controller's tables, and returns fresh arrays (a tick's record is never
-overwritten by the next tick). The layouts of its inputs and outputs are the
-constants below; :mod:`.controller` is the only caller.
+then the control loop's torque shaping (rate limit of the task part, saturation:
+:func:`.saturation.shape_torque_into`). :func:`chain_controller_tick` computes the
+kinematics and dynamics itself (:mod:`.chain_dynamics`, :mod:`.forward_kinematics`)
+and then runs :func:`controller_tick`, which reads them as given (pinocchio's, from
+:class:`~.robot_state.RobotState`, for models the chain tables do not cover): one
+compiled call per tick. Both return fresh arrays (a tick's record is never overwritten
+by the next tick). The layouts of inputs and outputs are the constants below;
+:mod:`.controller` is the only caller.
 """
 from __future__ import annotations
 
@@ -18,25 +22,30 @@ from .field_damping import add_joint_limit_damping, add_velocity_limit_damping, 
 from .jit import kernel
 from .joint_limit_field import joint_limit_torque_and_stiffness
 from .robot_state import add_wrench_torque, directional_jacobian_row
-from .saturation import saturate_torque
+from .chain_dynamics import chain_dynamics
+from .forward_kinematics import frames_from_joints
+from .saturation import saturate_torque, shape_torque_into
 from .small_linalg import cholesky_lower, inverse_quadratic_form
 from .spatial_spring import spring_energy_and_body_wrench
 from .virtual_walls import (PAIR_ACTIVE, PAIR_DAMPING, PAIR_NORMAL, PAIR_STIFFNESS, PAIR_WRENCH,
                             evaluate_wall_field)
 
-# rows of the torque output (N m; SATURATED is 1.0 where the joint was clipped)
-TORQUE, UNSATURATED, MOTION, DAMPING, WALL, JOINT_LIMIT, FIELD_DAMPING, CORIOLIS, GRAVITY, SATURATED = range(10)
-TORQUE_ROWS = 10
+# rows of the torque output (N m; SATURATED is 1.0 where the joint was clipped). The
+# shaped rows: COMMAND (what the loop sends), TASK (its rate-limited task part),
+# RATE_LIMITED and COMMAND_SATURATED (1.0 where so)
+(TORQUE, UNSATURATED, MOTION, DAMPING, WALL, JOINT_LIMIT, FIELD_DAMPING, CORIOLIS, GRAVITY, SATURATED,
+ COMMAND, TASK, RATE_LIMITED, COMMAND_SATURATED) = range(14)
+TORQUE_ROWS = 14
 
 # entries of the scalar output
 (E_TOTAL, T_KINETIC, U_SPRING, LAMBDA, P_MOTION, BETA, BETA_CAPPED, MIN_WALL_DISTANCE, MAX_JLA_TORQUE,
  ACTIVE_PAIRS) = range(10)
 VALUES = 10
 
-# entries of the settings input
-(E_MAX, P_MAX, PERIOD, COMPENSATE_CORIOLIS, COMPENSATE_GRAVITY, JLA_ENABLED, JLA_GAIN, JLA_SATURATION,
- JLA_DAMPING_RATIO, VELOCITY_LIMITS, BASE_IS_WORLD, HAS_COUPLING, STIFFNESS_SCALE) = range(13)
-SETTINGS = 13
+# entries of the settings input (constant for a configuration)
+(E_MAX, P_MAX, COMPENSATE_CORIOLIS, COMPENSATE_GRAVITY, JLA_ENABLED, JLA_GAIN, JLA_SATURATION,
+ JLA_DAMPING_RATIO, VELOCITY_LIMITS, BASE_IS_WORLD, HAS_COUPLING) = range(11)
+SETTINGS = 11
 
 # frames input: 0 the end-effector, 1 the base, then the used constrained points' link frames
 EE_FRAME, BASE_FRAME, FIRST_POINT_FRAME = 0, 1, 2
@@ -44,13 +53,17 @@ EE_FRAME, BASE_FRAME, FIRST_POINT_FRAME = 0, 1, 2
 
 @kernel
 def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goal_rotation, goal_position_m,
-                    co_stiffness_stack, settings, damping, torque_limits, joint_limit_table, velocity_limits,
-                    wall_table, wall_acts, point_table, supports, used_points, n_points):
-    """One tick. ``point_table`` (U × 4): offset in the link frame and radius of each used
-    point; ``supports`` (1 + U) × n: the joints moving the end-effector, then each used
-    point; ``velocity_limits`` rows: soft limit, gain. Returns (torques TORQUE_ROWS × n,
-    values, end-effector pose in the base frame 3 × 4 = [R | p], per-point smallest wall
-    distance (n_points, +inf where no wall acts), wall pairs U × W × PAIR_COLUMNS)."""
+                    stiffness_scale, period_s, last_task_nm, max_change_nm, co_stiffness_stack, settings, damping,
+                    torque_limits, joint_limit_table, velocity_limits, wall_table, wall_acts, point_table, supports,
+                    used_points, n_points):
+    """One tick. ``stiffness_scale`` ∈ [0, 1] multiplies the spring; ``period_s`` > 0 caps
+    β for digital stability (0: not capped); ``last_task_nm``, ``max_change_nm``: the
+    rate limit of the shaping (an empty array: none). ``point_table`` (U × 4): offset in
+    the link frame and radius of each used point; ``supports`` (1 + U) × n: the joints
+    moving the end-effector, then each used point; ``velocity_limits`` rows: soft limit,
+    gain. Returns (torques TORQUE_ROWS × n, values, end-effector pose in the base frame
+    3 × 4 = [R | p], per-point smallest wall distance (n_points, +inf where no wall
+    acts), wall pairs U × W × PAIR_COLUMNS)."""
     n = q.shape[0]
     torques = np.zeros((TORQUE_ROWS, n))
     values = np.zeros(VALUES)
@@ -94,7 +107,7 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
                                                                                          - goal_position_m[2])
     wrench = np.empty(6)
     spring = spring_energy_and_body_wrench(co_stiffness_stack, settings[HAS_COUPLING] != 0.0, rotation_ee_in_desired,
-                                           position_ee_in_desired, settings[STIFFNESS_SCALE], wrench)
+                                           position_ee_in_desired, stiffness_scale, wrench)
     spring = max(spring, 0.0)  # ≥ 0 analytically; clip round-off at the goal
     lam = energy_scaling_factor(kinetic, spring, settings[E_MAX])
     force_world = np.zeros(3)
@@ -116,7 +129,7 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
         spring_power += motion[i] * dq[i]
         damping_power += damping_dq[i] * dq[i]
     beta, capped, motion_scale = inject_damping(spring_power, damping_power, settings[P_MAX], mass_diagonal,
-                                                damping_diagonal, settings[PERIOD])
+                                                damping_diagonal, period_s)
     for i in range(n):
         motion[i] *= motion_scale
         torques[DAMPING, i] = beta * damping_dq[i]
@@ -182,9 +195,9 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
     # soft velocity limits (gain capped at M_ii / Δt when the period is known)
     if settings[VELOCITY_LIMITS] != 0.0:
         gain = velocity_limits[1].copy()
-        if settings[PERIOD] > 0.0:
+        if period_s > 0.0:
             for i in range(n):
-                gain[i] = min(gain[i], mass_diagonal[i] / settings[PERIOD])
+                gain[i] = min(gain[i], mass_diagonal[i] / period_s)
         add_velocity_limit_damping(dq, velocity_limits[0], gain, field_damping)
 
     for i in range(n):
@@ -195,6 +208,9 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
         torques[UNSATURATED, i] = (motion[i] - torques[DAMPING, i] - torques[WALL, i] + torques[JOINT_LIMIT, i]
                                    + field_damping[i] + torques[CORIOLIS, i] + torques[GRAVITY, i])
     saturate_torque(torques[UNSATURATED], torque_limits, torques[TORQUE], torques[SATURATED])
+    shape_torque_into(torques[UNSATURATED], torques[JOINT_LIMIT], field_damping, torques[WALL], last_task_nm,
+                      max_change_nm, torque_limits, torques[COMMAND], torques[TASK], torques[RATE_LIMITED],
+                      torques[COMMAND_SATURATED])
 
     values[E_TOTAL] = kinetic + spring
     values[T_KINETIC] = kinetic
@@ -207,3 +223,27 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
     values[MAX_JLA_TORQUE] = max_jla
     values[ACTIVE_PAIRS] = active_pairs
     return torques, values, ee, point_distances, pairs
+
+
+@kernel
+def chain_controller_tick(q, dq, parents, kinds, axes, q_index, joint_placements, bodies, armature, gravity_world,
+                          frame_joints, frame_placements_in_joint, goal_rotation, goal_position_m, stiffness_scale,
+                          period_s, last_task_nm, max_change_nm, co_stiffness_stack, settings, damping,
+                          torque_limits, joint_limit_table, velocity_limits, wall_table, wall_acts, point_table,
+                          supports, used_points, n_points):
+    """:func:`controller_tick` with M, J, C q̇ + g, g and the frames computed from the
+    chain tables (:class:`.chain_dynamics.ChainDynamics`, :class:`.forward_kinematics.FramePlacements`)."""
+    n = q.shape[0]
+    joints = np.empty((parents.shape[0], 4, 4))
+    mass = np.empty((n, n))
+    jacobian_world = np.empty((6, n))
+    nonlinear = np.empty(n)
+    gravity = np.empty(n)
+    frames = np.empty((frame_joints.shape[0], 4, 4))
+    chain_dynamics(q, dq, parents, kinds, axes, q_index, joint_placements, bodies, armature, gravity_world, joints,
+                   mass, jacobian_world, nonlinear, gravity)
+    frames_from_joints(joints, frame_joints, frame_placements_in_joint, frames)
+    return controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goal_rotation, goal_position_m,
+                           stiffness_scale, period_s, last_task_nm, max_change_nm, co_stiffness_stack, settings,
+                           damping, torque_limits, joint_limit_table, velocity_limits, wall_table, wall_acts,
+                           point_table, supports, used_points, n_points)

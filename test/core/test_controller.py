@@ -178,3 +178,38 @@ def test_every_parameter_in_the_yaml_is_in_the_schema():
     assert set(values) <= names
     for spec in parameter_specs(values):
         assert spec.description
+
+
+def test_compiled_dynamics_tick_equals_the_pinocchio_tick(controller):
+    """The one-call tick (chain dynamics, checked against pinocchio in
+    test_chain_dynamics.py) gives every output of the tick that reads pinocchio, walls,
+    joint-limit fields and the rate-limited shaping included."""
+    oracle = EnergyAwareController(controller.config, dynamics="pinocchio")
+    assert controller.dynamics_compiled and not oracle.dynamics_compiled
+    rng = np.random.default_rng(21)
+    lower, upper = controller.robot.limits.lower_rad, controller.robot.limits.upper_rad
+    active_walls = 0
+    for i in range(60):
+        q = Q_BENT + rng.normal(scale=0.15, size=7) if i % 2 else rng.uniform(lower, upper)
+        q = np.clip(q, lower, upper)
+        dq = rng.normal(scale=0.8, size=7)
+        ee = controller.ee_pose(q)
+        goal = Pose(ee.position_m + rng.normal(scale=0.1, size=3), ee.rotation)
+        last_task = rng.normal(scale=5.0, size=7)
+        ticks = [c.compute_checked(q, dq, goal, 0.7, 0.001, last_task, 0.5) for c in (controller, oracle)]
+        for name in ("torque_nm", "command_nm", "task_nm", "motion_torque_nm", "damping_torque_nm", "wall_torque_nm",
+                     "joint_limit_torque_nm", "field_damping_torque_nm", "coriolis_torque_nm", "gravity_torque_nm",
+                     "energy", "point_distances_m"):
+            np.testing.assert_allclose(getattr(ticks[0], name), getattr(ticks[1], name), rtol=1e-9, atol=1e-9,
+                                       err_msg=name)
+        for name in ("rate_limited_joints", "command_saturated_joints", "saturated_joints"):
+            np.testing.assert_array_equal(getattr(ticks[0], name), getattr(ticks[1], name), err_msg=name)
+        np.testing.assert_allclose(ticks[0].ee_pose.position_m, ticks[1].ee_pose.position_m, atol=1e-12)
+        active_walls += len(ticks[0].wall_contacts)
+        assert len(ticks[0].wall_contacts) == len(ticks[1].wall_contacts)
+    assert active_walls > 0  # the wall fields were exercised
+
+
+def test_unknown_dynamics_source_rejected(controller):
+    with pytest.raises(ConfigError, match="dynamics must be one of"):
+        EnergyAwareController(controller.config, dynamics="mujoco")

@@ -3,11 +3,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.forward_kinematics import FramePlacements
 from energy_aware_controller.core.robot_state import RobotState
 from energy_aware_controller.description import iiwa7_urdf_path
-from helpers import IIWA_CONFIG
 
 pytestmark = pytest.mark.core
 
@@ -60,27 +58,19 @@ def test_prismatic_and_unaligned_joints_match_pinocchio():
     assert_every_frame_matches_pinocchio(model, [rng.uniform(-2.0, 2.0, model.nq) for _ in range(50)])
 
 
-def test_other_joints_read_pinocchio_instead():
+def test_other_joints_are_not_compiled():
     model = pin.Model()
     j = model.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "continuous")  # cos/sin: nq = 2
     model.addJointFrame(j)
     model.appendBodyToJoint(j, pin.Inertia.Random(), pin.SE3.Identity())
     model.addBodyFrame("body", j, pin.SE3(np.eye(3), np.array([0.1, 0.0, 0.0])), -1)
-    frame_ids = [model.getFrameId("body")]
-    placements = FramePlacements(model, frame_ids)
-    assert not placements.compiled
-    q = pin.randomConfiguration(model)
-    data = model.createData()
-    frames = RobotState(model, data, q, np.zeros(model.nv), frame_ids, placements=placements).frames
-    np.testing.assert_allclose(frames, pinocchio_frames(model, q, frame_ids), atol=1e-12)
+    assert not FramePlacements(model, [model.getFrameId("body")]).compiled
 
 
-def test_the_controller_ticks_with_the_compiled_frames():
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG)
-    assert controller._placements.compiled
+def test_robot_state_reads_pinocchio_frames():
+    """The pinocchio path of the controller reads the same frames."""
+    model = pin.buildModelFromUrdf(str(iiwa7_urdf_path()))
+    frame_ids = list(range(model.nframes))
     q = np.array([0.1, 0.5, -0.2, -1.4, 0.3, 0.9, 0.2])
-    data = controller.robot.model.createData()
-    reference = RobotState(controller.robot.model, data, q, np.zeros(7), controller._frame_ids).frames
-    compiled = RobotState(controller.robot.model, controller.robot.model.createData(), q, np.zeros(7),
-                          controller._frame_ids, placements=controller._placements).frames
-    np.testing.assert_allclose(compiled, reference, atol=1e-12)
+    frames = RobotState(model, model.createData(), q, np.zeros(7), frame_ids).frames
+    np.testing.assert_allclose(frames, pinocchio_frames(model, q, frame_ids), atol=1e-12)
