@@ -40,9 +40,13 @@ Clock modes (``clock_mode``):
   last valid command. A later command (a second one, or one that arrives once the
   next steps are taken) is kept as the last valid command and drives the steps after
   the next state if no newer one comes; wrenches and joint torques that arrive once
-  the steps are taken act from the next ones. When late it catches up, publishing
-  only the newest state of the steps it takes at once (an older one would be stale
-  before anyone read it); more than 0.1 s behind it gives up and reports it.
+  the steps are taken act from the next ones. A state published late does not make the
+  next one early: states go out at least 0.9 periods apart, so the sim makes up a late
+  publish by at most a tenth of a period per state (a robot's cycle does not shorten
+  to make up for a late one, and the controller keeps nearly a whole period to
+  answer). More than a step behind it catches up, publishing only the newest state of
+  the steps it takes at once (an older one would be stale before anyone read it); more
+  than 0.1 s behind it gives up and reports it.
 * ``lockstep``: after publishing a state the sim waits for a command that arrives after
   that publish, then immediately takes the next ``publish_every_n_steps`` steps with it
   and publishes again. With no valid command within ``lockstep_timeout_s`` of wall
@@ -89,6 +93,8 @@ _REALTIME_MAX_LAG_S = 0.1
 _WAKE_EARLY_START_S = 100e-6
 _WAKE_EARLY_MAX_S = 300e-6
 _WAKE_EARLY_UP, _WAKE_EARLY_DOWN = 0.2, 0.01
+# real time: states go out at least this many periods apart (a late one delays the next)
+_MIN_PUBLISH_INTERVAL_PERIODS = 0.9
 _NEVER_DONE = Future()
 
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -237,6 +243,7 @@ class SimNode(Node):
             self._open_viewer()
         self._wall_start = time.monotonic()
         self._steps_at_wall_start = 0
+        self._last_publish_wall = self._wall_start
         if self._lockstep:
             self.create_timer(max(self.config.lockstep_timeout_s / 4.0, 0.001), self._check_lockstep_timeout,
                               clock=steady)
@@ -444,13 +451,11 @@ class SimNode(Node):
             executor.spin_until_future_complete(_NEVER_DONE, timeout_sec=seconds)
             return
         end = time.monotonic() + seconds
-        dt = self.config.timestep_s
         while True:
             now = time.monotonic()
             if now >= end:
                 return
-            deadline = self._wall_start + (self._published_step - self._steps_at_wall_start
-                                           + self._steps_per_publish) * dt
+            deadline = self.next_publish_deadline()
             wait = deadline - now - self._wake_early_s
             if wait > 0.0:
                 executor.spin_once(timeout_sec=min(wait, end - now))
@@ -463,6 +468,15 @@ class SimNode(Node):
             while time.monotonic() < deadline:
                 pass
             self._realtime_tick()
+
+    def next_publish_deadline(self) -> float:
+        """Real time: when the next state is due (steady clock, s): on the grid of periods
+        from the start, but at least 0.9 periods after the last publish (a late state does
+        not make the next one early; see the module docstring)."""
+        period_s = self._steps_per_publish * self.config.timestep_s
+        grid = self._wall_start + (self._published_step - self._steps_at_wall_start) * self.config.timestep_s \
+            + period_s
+        return max(grid, self._last_publish_wall + _MIN_PUBLISH_INTERVAL_PERIODS * period_s)
 
     def _step_ahead(self) -> None:
         """Real time: the first valid command after a publish takes the steps to the next
@@ -509,6 +523,7 @@ class SimNode(Node):
         self._published_step = self._step_count
         sec, nanosec = divmod(self._step_count * self._dt_ns, 1_000_000_000)
         sim = self.sim
+        self._last_publish_wall = time.monotonic()
         self._state_pub.publish(self._state_writer.serialize(sec, nanosec, sim.q_rad, sim.qd_rad_per_s,
                                                              sim.applied_torque_nm))
         if self._latency is not None:
