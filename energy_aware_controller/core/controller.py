@@ -42,8 +42,8 @@ from .pose import Pose
 from .robot_model import RobotModel
 from .robot_state import RobotState, support_mask
 from .saturation import all_finite
-from .tick_kernel import chain_controller_tick, controller_tick
-from .virtual_walls import PAIR_FORCE_WORLD, PAIR_SIGMA, PAIR_SIGNED, WallField
+from .tick_kernel import chain_controller_tick, pinocchio_controller_tick, record_layout
+from .virtual_walls import PAIR_COLUMNS, PAIR_FORCE_WORLD, PAIR_SIGMA, PAIR_SIGNED, WallField
 
 ENERGY_LABELS = ("E_total", "T_kinetic", "U_spring", "E_max", "lambda", "P_motion", "P_max", "beta",
                  "min_wall_distance", "max_jla_torque")
@@ -61,6 +61,25 @@ def _kernel_array(values) -> np.ndarray:
     only when it is not already)."""
     array = np.ascontiguousarray(values, dtype=float)
     return array if array.flags.writeable else array.copy()
+
+
+@dataclass(frozen=True, slots=True)
+class RecordLayout:
+    """Where a tick's outputs sit in the kernel's record (:func:`.tick_kernel.record_layout`)."""
+
+    n: int
+    n_used: int
+    n_walls: int
+    values: int
+    ee: int
+    distances: int
+    pairs: int
+    end: int
+
+    @classmethod
+    def of(cls, n: int, n_points: int, n_used: int, n_walls: int) -> "RecordLayout":
+        _, values, ee, distances, pairs, end = record_layout(n, n_points, n_used, n_walls)
+        return cls(n, n_used, n_walls, values, ee, distances, pairs, end)
 
 
 @dataclass(slots=True)
@@ -103,16 +122,15 @@ class ControllerTick:
     ``wall_contacts``.
     """
 
-    __slots__ = ("_torques", "_values", "_ee", "point_distances_m", "contact_table", "contact_names",
-                 "e_max_j", "p_max_w", "stiffness_scale", "_contacts", "_pose")
+    __slots__ = ("_record", "_layout", "_torques", "_values", "contact_names", "e_max_j", "p_max_w",
+                 "stiffness_scale", "_contacts", "_pose")
 
-    def __init__(self, torques: np.ndarray, values: np.ndarray, ee: np.ndarray, point_distances_m: np.ndarray,
-                 contact_table: np.ndarray | None, contact_names: tuple, e_max_j: float, p_max_w: float,
-                 stiffness_scale: float):
-        self._torques, self._values, self._ee = torques, values, ee
-        self.point_distances_m = point_distances_m
-        self.contact_table = contact_table  # the kernel's (point, wall) pair table (virtual_walls.PAIR_*), or None
-        self.contact_names = contact_names  # (wall names, names of the points in the table)
+    def __init__(self, record: np.ndarray, layout: "RecordLayout", contact_names: tuple, e_max_j: float,
+                 p_max_w: float, stiffness_scale: float):
+        self._record, self._layout = record, layout  # the kernel's record (tick_kernel.record_layout)
+        self._torques = record[:layout.values].reshape(k.TORQUE_ROWS, layout.n)
+        self._values = record[layout.values:layout.ee]
+        self.contact_names = contact_names  # (wall names, names of the points in the pair table)
         self.e_max_j, self.p_max_w, self.stiffness_scale = e_max_j, p_max_w, stiffness_scale
         self._contacts = None
         self._pose = None
@@ -146,8 +164,22 @@ class ControllerTick:
     @property
     def ee_pose(self) -> Pose:
         if self._pose is None:
-            self._pose = Pose.trusted(self._ee[:, 3], self._ee[:, :3])
+            layout = self._layout
+            ee = self._record[layout.ee:layout.distances].reshape(3, 4)
+            self._pose = Pose.trusted(ee[:, 3], ee[:, :3])
         return self._pose
+
+    @property
+    def point_distances_m(self) -> np.ndarray:
+        return self._record[self._layout.distances:self._layout.pairs]
+
+    @property
+    def contact_table(self) -> np.ndarray | None:
+        """The kernel's (point, wall) pair table (virtual_walls.PAIR_*), None when no pair acts."""
+        if not self._values[k.ACTIVE_PAIRS]:
+            return None
+        layout = self._layout
+        return self._record[layout.pairs:layout.end].reshape(layout.n_used, layout.n_walls, PAIR_COLUMNS)
 
     @property
     def wall_contacts(self) -> tuple[WallContact, ...]:
@@ -260,11 +292,11 @@ class EnergyAwareController:
         rest = np.clip(np.zeros(n), self.joint_limit_field.lower_rad, self.joint_limit_field.upper_rad)
         warm = self.compute_checked(rest, np.zeros(n), self.ee_pose(rest), 1.0, 0.001)
         self.compute_checked(rest, np.zeros(n), self.ee_pose(rest), 1.0, 0.001, warm.task_nm, 1.0)
-        (chain_controller_tick if self.dynamics_compiled else controller_tick).disable_compile()
+        (chain_controller_tick if self.dynamics_compiled else pinocchio_controller_tick).disable_compile()
 
     def _build_kernel_tables(self, dynamics: str) -> None:
-        """The constant inputs of :func:`.tick_kernel.controller_tick` and, when the chain
-        tables cover the model, of :func:`.tick_kernel.chain_controller_tick`."""
+        """The constant inputs of the tick's entry points, packed as :mod:`.tick_kernel` lays
+        them out."""
         model, config, n = self.robot.model, self.config, self.n_joints
         used = self.wall_field.used_points
         self._frame_ids = [self._ee_frame_id, self._base_frame_id] + [self._point_frame_ids[i] for i in used]
@@ -272,11 +304,21 @@ class EnergyAwareController:
         placements = FramePlacements(model, self._frame_ids)
         chain = ChainDynamics(model, placements)
         self.dynamics_compiled = dynamics == "auto" and chain.compiled
-        self._chain_tables = (placements.parents, placements.kinds, placements.axes, placements.q_index,
-                              placements.joint_placements, chain.bodies, chain.armature, chain.gravity_world,
-                              placements.frame_joints, placements.frame_placements_in_joint)
+        joint_table = np.zeros((model.njoints, k.JOINT_COLUMNS))
+        joint_table[:, k.J_PARENT] = placements.parents
+        joint_table[:, k.J_KIND] = placements.kinds
+        joint_table[:, k.J_Q_INDEX] = placements.q_index
+        joint_table[:, k.J_AXIS:k.J_AXIS + 3] = placements.axes
+        joint_table[:, k.J_PLACEMENT:k.J_PLACEMENT + 16] = placements.joint_placements.reshape(-1, 16)
+        joint_table[:, k.J_BODY:k.J_BODY + 13] = chain.bodies
+        joint_table[1:, k.J_ARMATURE] = chain.armature[placements.q_index[1:]] if chain.compiled else 0.0
+        frame_table = np.zeros((len(self._frame_ids), k.FRAME_COLUMNS))
+        frame_table[:, k.F_JOINT] = placements.frame_joints
+        frame_table[:, k.F_PLACEMENT:] = placements.frame_placements_in_joint.reshape(-1, 16)
+        self._chain_tables = (joint_table, frame_table)
         jl = config.joint_limits
-        settings = np.zeros(k.SETTINGS)
+        settings = np.zeros(k.PACKED_SETTINGS)
+        settings[k.GRAVITY_WORLD:k.GRAVITY_WORLD + 3] = chain.gravity_world
         settings[k.E_MAX] = config.energy_limit_j
         settings[k.P_MAX] = config.power_limit_w
         settings[k.COMPENSATE_CORIOLIS] = float(config.compensate_coriolis)
@@ -294,10 +336,14 @@ class EnergyAwareController:
                                dtype=float).reshape(len(used), 4)
         supports = np.array([support_mask(model, self._ee_frame_id)]
                             + [support_mask(model, self._point_frame_ids[i]) for i in used])
-        self._tables = tuple(_kernel_array(t) for t in (
-            self._co_stiffness.stack, settings, self.damping_nms_per_rad, self.torque_limits_nm,
-            self.joint_limit_field.table, velocity_limits, self.wall_field.table)) + (
-            self.wall_field.acts, point_table, supports, used, len(self.points))
+        joint_rows = np.vstack((self.damping_nms_per_rad, self.torque_limits_nm, self.joint_limit_field.table,
+                                velocity_limits, supports))
+        n_walls = len(self.wall_field.walls)
+        point_rows = np.hstack((point_table, np.asarray(self.wall_field.acts, dtype=float).reshape(len(used), n_walls),
+                                np.asarray(used, dtype=float).reshape(len(used), 1)))
+        self._tables = tuple(_kernel_array(t) for t in (self._co_stiffness.stack, settings, joint_rows, point_rows,
+                                                         self.wall_field.table)) + (len(self.points),)
+        self._record_layout = RecordLayout.of(n, len(self.points), len(used), n_walls)
         self._contact_names = ([w.name for w in self.wall_field.walls], [self.points[i].name for i in used])
 
     def _joint_vector(self, values, default: np.ndarray, name: str) -> np.ndarray:
@@ -364,15 +410,12 @@ class EnergyAwareController:
         q, dq = _kernel_array(q), _kernel_array(dq)
         period_s = float(control_period_s) if control_period_s is not None and control_period_s > 0.0 else 0.0
         if self.dynamics_compiled:
-            torques, values, ee, point_distances, pairs = chain_controller_tick(
-                q, dq, *self._chain_tables, goal.kernel_rotation, goal.kernel_position_m, stiffness_scale, period_s,
-                last_task_nm, max_change_nm, *self._tables)
+            record = chain_controller_tick(q, dq, *self._chain_tables, goal.kernel_matrix, stiffness_scale, period_s,
+                                           last_task_nm, max_change_nm, *self._tables)
         else:
             state = RobotState(self.robot.model, self._data, q, dq, self._frame_ids, self._frames)
-            torques, values, ee, point_distances, pairs = controller_tick(
+            record = pinocchio_controller_tick(
                 q, dq, state.mass_matrix, state.jacobian_world, state.nonlinear_nm, state.gravity_nm, state.frames,
-                goal.kernel_rotation, goal.kernel_position_m, stiffness_scale, period_s, last_task_nm, max_change_nm,
-                *self._tables)
-        return ControllerTick(torques, values, ee, point_distances, pairs if values[k.ACTIVE_PAIRS] else None,
-                              self._contact_names, self.config.energy_limit_j, self.config.power_limit_w,
-                              stiffness_scale)
+                goal.kernel_matrix, stiffness_scale, period_s, last_task_nm, max_change_nm, *self._tables)
+        return ControllerTick(record, self._record_layout, self._contact_names, self.config.energy_limit_j,
+                              self.config.power_limit_w, stiffness_scale)

@@ -47,22 +47,15 @@ class Pose:
                    quaternion_xyzw_to_matrix(quaternion_xyzw, "goal orientation quaternion"))
 
     @property
-    def kernel_rotation(self) -> np.ndarray:
-        """``rotation`` as the compiled tick reads it (float64, C-contiguous, writable), made once."""
-        return self._kernel_arrays()[0]
-
-    @property
-    def kernel_position_m(self) -> np.ndarray:
-        """``position_m`` as the compiled tick reads it, made once."""
-        return self._kernel_arrays()[1]
-
-    def _kernel_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        arrays = self.__dict__.get("_kernel")
-        if arrays is None:
-            arrays = tuple(array if array.flags.c_contiguous and array.flags.writeable and array.dtype == float
-                           else np.array(array, dtype=float) for array in (self.rotation, self.position_m))
-            object.__setattr__(self, "_kernel", arrays)
-        return arrays
+    def kernel_matrix(self) -> np.ndarray:
+        """[R | p] (3 × 4, float64, C-contiguous) as the compiled tick reads it, made once."""
+        matrix = self.__dict__.get("_kernel_matrix")
+        if matrix is None:
+            matrix = np.empty((3, 4))
+            matrix[:, :3] = self.rotation
+            matrix[:, 3] = self.position_m
+            object.__setattr__(self, "_kernel_matrix", matrix)
+        return matrix
 
     @property
     def quaternion_xyzw(self) -> np.ndarray:

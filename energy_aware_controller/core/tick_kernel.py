@@ -4,30 +4,31 @@
     τ = τ_Motion − τ_Damping − τ_CC + τ_JLA + τ_field damping + C(q, q̇) q̇ + g(q)
 
 then the control loop's torque shaping (rate limit of the task part, saturation:
-:func:`.saturation.shape_torque_into`). :func:`chain_controller_tick` computes the
-kinematics and dynamics itself (:mod:`.chain_dynamics`, :mod:`.forward_kinematics`)
-and then runs :func:`controller_tick`, which reads them as given (pinocchio's, from
-:class:`~.robot_state.RobotState`, for models the chain tables do not cover): one
-compiled call per tick. Both return fresh arrays (a tick's record is never overwritten
-by the next tick). The layouts of inputs and outputs are the constants below;
-:mod:`.controller` is the only caller.
+:func:`.saturation.shape_torque_into`). :func:`controller_tick` reads the kinematics
+and dynamics as given; the controller calls one of two entry points on packed tables:
+:func:`chain_controller_tick` computes them itself (:mod:`.chain_dynamics`,
+:mod:`.forward_kinematics`), :func:`pinocchio_controller_tick` takes pinocchio's (from
+:class:`~.robot_state.RobotState`, for models the chain tables do not cover). One
+compiled call per tick; each returns a fresh record (a tick's record is never
+overwritten by the next tick). The layouts of inputs and outputs are the constants
+below; :mod:`.controller` is the only caller.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from .chain_dynamics import chain_dynamics
 from .damping_injection import inject_damping
 from .energy_scaling import energy_scaling_factor
 from .field_damping import add_joint_limit_damping, add_velocity_limit_damping, add_wall_damping
+from .forward_kinematics import frames_from_joints
 from .jit import kernel
 from .joint_limit_field import joint_limit_torque_and_stiffness
 from .robot_state import add_wrench_torque, directional_jacobian_row
-from .chain_dynamics import chain_dynamics
-from .forward_kinematics import frames_from_joints
 from .saturation import saturate_torque, shape_torque_into
 from .small_linalg import cholesky_lower, inverse_quadratic_form
 from .spatial_spring import spring_energy_and_body_wrench
-from .virtual_walls import (PAIR_ACTIVE, PAIR_DAMPING, PAIR_NORMAL, PAIR_STIFFNESS, PAIR_WRENCH,
+from .virtual_walls import (PAIR_ACTIVE, PAIR_COLUMNS, PAIR_DAMPING, PAIR_NORMAL, PAIR_STIFFNESS, PAIR_WRENCH,
                             evaluate_wall_field)
 
 # rows of the torque output (N m; SATURATED is 1.0 where the joint was clipped). The
@@ -225,25 +226,137 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
     return torques, values, ee, point_distances, pairs
 
 
+# ---------------------------------------------------------------------------------------
+# The two entry points the controller calls: few arguments (each costs the dispatch
+# ~0.25 µs, several times that when the caches are cold) and one record out (each
+# returned array costs about 1 µs). The constant tables are packed by the controller:
+#
+# joint table (chain_controller_tick), one row per pinocchio joint (row 0 the universe):
+J_PARENT, J_KIND, J_Q_INDEX, J_AXIS, J_PLACEMENT, J_BODY, J_ARMATURE = 0, 1, 2, 3, 6, 22, 35
+JOINT_COLUMNS = 36  # parent, kind, q index, axis (3), placement in the parent (4 × 4), body (13), armature
+# frame table, one row per frame the tick reads (EE_FRAME, BASE_FRAME, then the points'):
+F_JOINT, F_PLACEMENT = 0, 1
+FRAME_COLUMNS = 17  # parent joint, placement in it (4 × 4)
+# joint rows, each n long: damping (n rows), torque limits, the joint-limit table (3 rows),
+# the velocity limits (2 rows), the supports (1 + U rows)
+R_DAMPING = 0
+# point rows, one per used point: offset in the link (3), radius, the walls acting (W), its index
+P_OFFSET, P_RADIUS, P_ACTS = 0, 3, 4
+# gravity (world, m/s²) in the settings after the scalar entries
+GRAVITY_WORLD = SETTINGS
+PACKED_SETTINGS = SETTINGS + 3
+
+
+def record_layout(n: int, n_points: int, n_used: int, n_walls: int) -> tuple[int, int, int, int, int, int]:
+    """Offsets in the record an entry point returns: torques (TORQUE_ROWS × n), values
+    (VALUES), end-effector pose (3 × 4), point distances (n_points), pairs (U × W ×
+    PAIR_COLUMNS), and the end."""
+    torques = 0
+    values = torques + TORQUE_ROWS * n
+    ee = values + VALUES
+    distances = ee + 12
+    pairs = distances + n_points
+    return torques, values, ee, distances, pairs, pairs + n_used * n_walls * PAIR_COLUMNS
+
+
 @kernel
-def chain_controller_tick(q, dq, parents, kinds, axes, q_index, joint_placements, bodies, armature, gravity_world,
-                          frame_joints, frame_placements_in_joint, goal_rotation, goal_position_m, stiffness_scale,
-                          period_s, last_task_nm, max_change_nm, co_stiffness_stack, settings, damping,
-                          torque_limits, joint_limit_table, velocity_limits, wall_table, wall_acts, point_table,
-                          supports, used_points, n_points):
-    """:func:`controller_tick` with M, J, C q̇ + g, g and the frames computed from the
-    chain tables (:class:`.chain_dynamics.ChainDynamics`, :class:`.forward_kinematics.FramePlacements`)."""
+def _controller_tables(n, joint_rows, point_rows, n_walls):
+    """The controller tables of :func:`controller_tick` out of the packed rows."""
+    damping = joint_rows[R_DAMPING:R_DAMPING + n]
+    torque_limits = joint_rows[n]
+    joint_limit_table = joint_rows[n + 1:n + 4]
+    velocity_limits = joint_rows[n + 4:n + 6]
+    supports = joint_rows[n + 6:]
+    n_used = point_rows.shape[0]
+    point_table = np.ascontiguousarray(point_rows[:, :P_ACTS])
+    wall_acts = np.ascontiguousarray(point_rows[:, P_ACTS:P_ACTS + n_walls])
+    used_points = np.empty(n_used, dtype=np.int64)
+    for u in range(n_used):
+        used_points[u] = int(point_rows[u, P_ACTS + n_walls])
+    return damping, torque_limits, joint_limit_table, velocity_limits, supports, point_table, wall_acts, used_points
+
+
+@kernel
+def _packed_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goal, stiffness_scale, period_s,
+                 last_task_nm, max_change_nm, co_stiffness_stack, settings, joint_rows, point_rows, wall_table,
+                 n_points):
+    """:func:`controller_tick` on the packed tables, its outputs in one record (:func:`record_layout`)."""
     n = q.shape[0]
-    joints = np.empty((parents.shape[0], 4, 4))
+    n_walls = wall_table.shape[0]
+    damping, torque_limits, joint_limit_table, velocity_limits, supports, point_table, wall_acts, used_points = \
+        _controller_tables(n, joint_rows, point_rows, n_walls)
+    goal_rotation = np.ascontiguousarray(goal[:, :3])
+    goal_position = np.ascontiguousarray(goal[:, 3])
+    torques, values, ee, point_distances, pairs = controller_tick(
+        q, dq, mass, jacobian_world, nonlinear, gravity, frames, goal_rotation, goal_position, stiffness_scale,
+        period_s, last_task_nm, max_change_nm, co_stiffness_stack, settings, damping, torque_limits,
+        joint_limit_table, velocity_limits, wall_table, wall_acts, point_table, supports, used_points, n_points)
+    n_used = point_rows.shape[0]
+    size_torques, size_pairs = TORQUE_ROWS * n, n_used * n_walls * PAIR_COLUMNS
+    record = np.empty(size_torques + VALUES + 12 + n_points + size_pairs)
+    record[:size_torques] = torques.ravel()
+    at = size_torques
+    record[at:at + VALUES] = values
+    at += VALUES
+    record[at:at + 12] = ee.ravel()
+    at += 12
+    record[at:at + n_points] = point_distances
+    at += n_points
+    record[at:at + size_pairs] = pairs.ravel()
+    return record
+
+
+@kernel
+def pinocchio_controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goal, stiffness_scale,
+                              period_s, last_task_nm, max_change_nm, co_stiffness_stack, settings, joint_rows,
+                              point_rows, wall_table, n_points):
+    """One tick from the dynamics and frames given (pinocchio's): the record of
+    :func:`record_layout`. ``goal`` is [R | p] (3 × 4) in the base frame."""
+    return _packed_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goal, stiffness_scale, period_s,
+                        last_task_nm, max_change_nm, co_stiffness_stack, settings, joint_rows, point_rows,
+                        wall_table, n_points)
+
+
+@kernel
+def chain_controller_tick(q, dq, joint_table, frame_table, goal, stiffness_scale, period_s, last_task_nm,
+                          max_change_nm, co_stiffness_stack, settings, joint_rows, point_rows, wall_table, n_points):
+    """One tick with M, J, C q̇ + g, g and the frames computed from the chain tables
+    (:mod:`.chain_dynamics`, :mod:`.forward_kinematics`): the record of :func:`record_layout`."""
+    n = q.shape[0]
+    n_joints = joint_table.shape[0]
+    parents = np.empty(n_joints, dtype=np.int64)
+    kinds = np.empty(n_joints, dtype=np.int64)
+    q_index = np.empty(n_joints, dtype=np.int64)
+    axes = np.ascontiguousarray(joint_table[:, J_AXIS:J_AXIS + 3])
+    joint_placements = np.empty((n_joints, 4, 4))
+    bodies = np.ascontiguousarray(joint_table[:, J_BODY:J_BODY + 13])
+    armature = np.zeros(n)
+    for j in range(n_joints):
+        parents[j] = int(joint_table[j, J_PARENT])
+        kinds[j] = int(joint_table[j, J_KIND])
+        q_index[j] = int(joint_table[j, J_Q_INDEX])
+        for r in range(4):
+            for c in range(4):
+                joint_placements[j, r, c] = joint_table[j, J_PLACEMENT + 4 * r + c]
+        if j > 0:
+            armature[q_index[j]] = joint_table[j, J_ARMATURE]
+    n_frames = frame_table.shape[0]
+    frame_joints = np.empty(n_frames, dtype=np.int64)
+    frame_placements = np.empty((n_frames, 4, 4))
+    for f in range(n_frames):
+        frame_joints[f] = int(frame_table[f, F_JOINT])
+        for r in range(4):
+            for c in range(4):
+                frame_placements[f, r, c] = frame_table[f, F_PLACEMENT + 4 * r + c]
+    joints = np.empty((n_joints, 4, 4))
     mass = np.empty((n, n))
     jacobian_world = np.empty((6, n))
     nonlinear = np.empty(n)
     gravity = np.empty(n)
-    frames = np.empty((frame_joints.shape[0], 4, 4))
-    chain_dynamics(q, dq, parents, kinds, axes, q_index, joint_placements, bodies, armature, gravity_world, joints,
-                   mass, jacobian_world, nonlinear, gravity)
-    frames_from_joints(joints, frame_joints, frame_placements_in_joint, frames)
-    return controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goal_rotation, goal_position_m,
-                           stiffness_scale, period_s, last_task_nm, max_change_nm, co_stiffness_stack, settings,
-                           damping, torque_limits, joint_limit_table, velocity_limits, wall_table, wall_acts,
-                           point_table, supports, used_points, n_points)
+    frames = np.empty((n_frames, 4, 4))
+    chain_dynamics(q, dq, parents, kinds, axes, q_index, joint_placements, bodies, armature,
+                   settings[GRAVITY_WORLD:GRAVITY_WORLD + 3], joints, mass, jacobian_world, nonlinear, gravity)
+    frames_from_joints(joints, frame_joints, frame_placements, frames)
+    return _packed_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goal, stiffness_scale, period_s,
+                        last_task_nm, max_change_nm, co_stiffness_stack, settings, joint_rows, point_rows,
+                        wall_table, n_points)
