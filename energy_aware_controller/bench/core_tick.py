@@ -1,8 +1,9 @@
 """Per-tick time of the control core on the iiwa 7 (issue: median ≤ 100 µs, p99 ≤ 250 µs).
 
-The tick is one call of ``EnergyAwareController.compute`` (pinocchio's terms plus the
-compiled kernel of :mod:`..core.tick_kernel`); the control loop's step around it is
-reported too. Configuration: Table I with walls C1–C3 acting on the origins of links 2–7 and joint
+The tick is one call of ``EnergyAwareController.compute`` (one compiled call of
+:mod:`..core.tick_kernel`: the chain dynamics, eq. 2 and the torque shaping); the
+control loop's step around it is reported too, and the same tick with
+``dynamics="pinocchio"`` (pinocchio's terms read through Python, then the kernel). Configuration: Table I with walls C1–C3 acting on the origins of links 2–7 and joint
 limit avoidance on. Ticks cycle through recorded-like states: a slow motion near the
 walls (fields active part of the time) so that both the free and the constrained
 paths are timed. The floor is pinocchio's ``computeAllTerms`` alone on the same model,
@@ -72,16 +73,24 @@ def run(repetitions: int) -> dict:
         clock[0] += 0.001
         loop.step(q, dq, clock[0])
 
+    oracle = EnergyAwareController(controller.config, dynamics="pinocchio")
+
+    def pinocchio_tick():
+        q, dq = sweep[index[0] & 511]
+        index[0] += 1
+        oracle.compute(q, dq, goal)
+
     def floor():
         q, dq = sweep[index[0] & 511]
         index[0] += 1
         pin.computeAllTerms(model, data, q, dq)
 
-    tick_samples, loop_samples, floor_samples = [], [], []
+    tick_samples, loop_samples, pinocchio_samples, floor_samples = [], [], [], []
     rounds = 20
     for _ in range(rounds):  # interleaved so machine noise hits all alike
         tick_samples += time_calls(tick, repetitions // rounds, warmup=50)
         loop_samples += time_calls(loop_step, repetitions // rounds, warmup=50)
+        pinocchio_samples += time_calls(pinocchio_tick, repetitions // rounds, warmup=50)
         floor_samples += time_calls(floor, repetitions // rounds, warmup=50)
     result = {
         "benchmark": "core_tick",
@@ -89,6 +98,7 @@ def run(repetitions: int) -> dict:
         "fraction_of_ticks_with_active_wall_field": active / len(sweep),
         "tick": summarize_us(tick_samples),
         "control_loop_step": summarize_us(loop_samples),
+        "tick_with_pinocchio_dynamics": summarize_us(pinocchio_samples),
         "floor_computeAllTerms": summarize_us(floor_samples),
         "targets_us": {"median": 100.0, "p99": 250.0},
         "machine": machine_info(),
@@ -109,6 +119,8 @@ def main(argv=None) -> int:
     s = result["control_loop_step"]
     print(f"loop step   median {s['median_us']:7.1f} us   p99 {s['p99_us']:7.1f} us   (the tick plus goal, ramp, "
           "rate limit and saturation of ControlLoop.step)")
+    p = result["tick_with_pinocchio_dynamics"]
+    print(f"tick, pinocchio's dynamics   median {p['median_us']:7.1f} us   p99 {p['p99_us']:7.1f} us")
     print(f"floor (computeAllTerms) median {f['median_us']:5.1f} us   p99 {f['p99_us']:7.1f} us")
     print(f"ratio tick/floor (median) {result['ratio_median_to_floor']:.1f}; wall field active in "
           f"{100 * result['fraction_of_ticks_with_active_wall_field']:.0f} % of ticks; "

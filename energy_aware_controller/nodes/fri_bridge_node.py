@@ -36,12 +36,15 @@ Gravity: in TORQUE mode the robot compensates gravity itself, so with
 ``gravity_check_period_s`` it reads the controller's ``compensate_gravity`` parameter
 through ``<controller_node>/get_parameters``; until a read shows that exactly one
 side handles gravity (remove_gravity == compensate_gravity), it sends zero overlay
-torque (the robot holds itself) and reports ERROR. ``gravity_check:=false`` skips
-the check (for a controller that is not this package's node) with a warning.
+torque (the robot holds itself) and reports ERROR. A read unanswered for
+max(1 s, 2 · gravity_check_period_s) is given up (a service reply can be lost under
+load) and asked again. ``gravity_check:=false`` skips the check (for a controller that
+is not this package's node) with a warning.
 """
 from __future__ import annotations
 
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterType
@@ -151,7 +154,8 @@ class FriBridgeNode(Node):
                                        report_period_s=min(0.05, float(values["diagnostics_period_s"]) / 2),
                                        realtime_priority=realtime_priority)
         self._gravity_status = "not checked yet"
-        self._check_pending = False
+        self._check_pending = None  # (future, time sent) of the read in flight
+        self._gravity_reply_timeout_s = max(1.0, 2.0 * float(values["gravity_check_period_s"]))
         self._controller = self._resolve_controller(str(values["controller_node"]))
         if bool(values["gravity_check"]):
             self._param_client = self.create_client(GetParameters, f"{self._controller}/get_parameters")
@@ -187,18 +191,29 @@ class FriBridgeNode(Node):
     # --- gravity configuration check ---
 
     def _check_gravity(self) -> None:
-        if self._check_pending:
-            return
+        pending = self._check_pending
+        if pending is not None:
+            future, sent = pending
+            if time.monotonic() - sent < self._gravity_reply_timeout_s:
+                return
+            # a request or its reply was lost (a service's reply can fail to send under
+            # load): give up on it and ask again, or the check would wait forever
+            self._param_client.remove_pending_request(future)
+            self._check_pending = None
+            self._set_gravity_verdict(False, f"{self._controller} did not answer the compensate_gravity read "
+                                             f"within {self._gravity_reply_timeout_s:.1f} s (asking again)")
         if not self._param_client.service_is_ready():
             self._set_gravity_verdict(False, f"controller node {self._controller} not found "
                                              "(no get_parameters service)")
             return
-        self._check_pending = True
         future = self._param_client.call_async(GetParameters.Request(names=["compensate_gravity"]))
+        self._check_pending = (future, time.monotonic())
         future.add_done_callback(self._on_gravity_reply)
 
     def _on_gravity_reply(self, future) -> None:
-        self._check_pending = False
+        if self._check_pending is None or self._check_pending[0] is not future:
+            return  # a reply to a request given up on
+        self._check_pending = None
         try:
             values = future.result().values
         except Exception as exc:  # service went away mid-call

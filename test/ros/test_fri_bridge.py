@@ -171,6 +171,17 @@ def test_gravity_mismatch_refuses_torques(stack_factory):
     assert "gravity check" in stack.bridge.output()
 
 
+def test_an_unanswered_gravity_read_is_asked_again(stack_factory):
+    """A get_parameters read that gets no reply (here: the controller's executor does not
+    run; under load a reply can be lost) is given up after 1 s and asked again; once
+    the controller answers, torques are enabled."""
+    stack = stack_factory(controller_name="stalled_controller")
+    assert stack.bridge.wait_for_output("did not answer the compensate_gravity read", 15.0), stack.bridge.output()
+    assert stack.spin_until(lambda: stack.controller.diagnostics.get("torque_enabled") == "True", 20.0), \
+        (stack.controller.diagnostics, stack.bridge.output())
+    assert "ok: /stalled_controller compensate_gravity=True" in stack.controller.diagnostics["gravity_check"]
+
+
 def test_command_timeout_sends_zero_overlay(stack_factory):
     stack = stack_factory()
     stack.extra_nm = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3])
