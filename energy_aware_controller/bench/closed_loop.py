@@ -98,9 +98,10 @@ def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 2.0) -> di
     """The pair for ``seconds``, measured from ``warmup_s`` after the controller's first tick."""
     log_path = work / f"latency-{mode}.json"
     with Children(work) as children:
-        sim = psutil.Process(children.start("sim", [
+        sim_process = children.start("sim", [
             "--ros-args", "-p", f"clock_mode:={mode}", "-p", f"latency_log_file:={log_path}",
-            "-p", "lockstep_timeout_s:=1.0", "-p", "command_timeout_s:=1.0"], tag=f"sim-{mode}").pid)
+            "-p", "lockstep_timeout_s:=1.0", "-p", "command_timeout_s:=1.0"], tag=f"sim-{mode}")
+        sim = psutil.Process(sim_process.pid)
         controller_process = children.start("controller", [
             "--ros-args", "--params-file", str(config_path("iiwa7.yaml")), "-p", "use_sim_time:=true",
             "-p", "watchdog_timeout_s:=1.0"], tag=f"controller-{mode}")
@@ -117,6 +118,9 @@ def run_pair(mode: str, seconds: float, work: Path, warmup_s: float = 2.0) -> di
         cpu_s = {name: _cpu_seconds(p) - cpu_start[name] for name, p in (("sim", sim), ("controller", controller))}
         cpu = {name: 100.0 * value / wall for name, value in cpu_s.items()}
         load = os.getloadavg()[0]
+    if not log_path.exists():  # the sim writes it when it shuts down
+        raise RuntimeError(f"the sim wrote no latency log {log_path} (exit code {sim_process.popen.returncode}); "
+                           f"its output:\n{sim_process.output()[-3000:]}")
     log = json.loads(log_path.read_text())
     cpu_per_state = _per_state_us(cpu_s, log["states"], window_start, window_end)
     # the CPU window only (the answers to its last states may come just after it)
