@@ -213,3 +213,18 @@ def test_compiled_dynamics_tick_equals_the_pinocchio_tick(controller):
 def test_unknown_dynamics_source_rejected(controller):
     with pytest.raises(ConfigError, match="dynamics must be one of"):
         EnergyAwareController(controller.config, dynamics="mujoco")
+
+
+def test_a_payload_reaches_the_compiled_dynamics():
+    """The payload is added to the model's inertias; the chain tables read them, so the
+    compiled tick's gravity holds the payload like pinocchio's does (and differs from
+    the bare arm's by the payload's weight)."""
+    loaded = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"payload.mass_kg": 2.0,
+                                                                     "payload.com_in_ee_m": [0.0, 0.05, 0.1]})
+    bare = EnergyAwareController.from_yaml(IIWA_CONFIG)
+    oracle = EnergyAwareController(loaded.config, robot=loaded.robot, dynamics="pinocchio")
+    q = np.array([0.3, 0.7, -0.2, -1.2, 0.4, 0.8, 0.1])
+    goal = loaded.ee_pose(q)
+    ticks = [c.compute(q, np.zeros(7), goal) for c in (loaded, oracle, bare)]
+    np.testing.assert_allclose(ticks[0].gravity_torque_nm, ticks[1].gravity_torque_nm, rtol=1e-10, atol=1e-10)
+    assert abs(ticks[0].gravity_torque_nm[1] - ticks[2].gravity_torque_nm[1]) > 1.0  # 2 kg on a ~0.6 m lever
