@@ -95,6 +95,12 @@ _STATIC = [
                   "then per-joint saturation; 0 = off", "N m/s", 0.0, 1e7),
     ParameterSpec("stiffness_ramp_s", "double", 0.5,
                   "on (re-)activation the spring stiffness ramps from 0 to full over this time", "s", 0.0, 60.0),
+    ParameterSpec("goal_filter_time_constant_s", "double", 0.02,
+                  "the goal the spring pulls to follows each new goal pose as a first-order filter of this time "
+                  "constant (position along the line, rotation along the geodesic): a goal stream's steps (a "
+                  "100 Hz trajectory) reach the joints as ramps, not as torque jumps that the power cap answers "
+                  "with a jump of its own (an extension to the paper; core/goal_filter.py); 0 = each goal acts "
+                  "at once, the paper's", "s", 0.0, 10.0),
     ParameterSpec("joint_limits.enabled", "bool", True, "joint limit avoidance (eq. 23) on/off"),
     ParameterSpec("joint_limits.lower_rad", "double[]", [], "lower limits; empty = the URDF's", "rad"),
     ParameterSpec("joint_limits.upper_rad", "double[]", [], "upper limits; empty = the URDF's", "rad"),
@@ -217,6 +223,7 @@ class ControllerConfig:
     torque_limits_nm: tuple[float, ...]
     torque_rate_limit_nm_per_s: float
     stiffness_ramp_s: float
+    goal_filter_time_constant_s: float
     velocity_limit_fraction: float
     velocity_limit_gain_nms_per_rad: float
     joint_limits: JointLimitSettings
@@ -386,6 +393,7 @@ def controller_config_from_parameters(values: Mapping[str, Any]) -> ControllerCo
         torque_limits_nm=tuple(p["torque_limits_nm"]),
         torque_rate_limit_nm_per_s=p["torque_rate_limit_nm_per_s"],
         stiffness_ramp_s=p["stiffness_ramp_s"],
+        goal_filter_time_constant_s=p["goal_filter_time_constant_s"],
         velocity_limit_fraction=p["velocity_limits.fraction"],
         velocity_limit_gain_nms_per_rad=p["velocity_limits.gain_nms_per_rad"],
         joint_limits=JointLimitSettings(

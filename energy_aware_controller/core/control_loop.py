@@ -8,6 +8,9 @@
   first step whose time reaches it (a goal stream sent ahead of time is applied at the
   same ticks in every run, whenever its messages arrive); a time already passed takes
   effect at the next step. Pending goals are dropped with a deactivation.
+* **Goal filter.** The spring pulls to a filtered goal that follows the latest goal
+  with the time constant ``goal_filter_time_constant_s`` (:mod:`.goal_filter`); on
+  (re-)activation the filtered goal starts at the goal.
 * **Stiffness ramp.** On (re-)activation the spring stiffness ramps linearly from 0 to
   full over ``stiffness_ramp_s``.
 * **Torque shaping**, in this order: the task part of eq. (2) (motion, damping,
@@ -37,6 +40,7 @@ import numpy as np
 
 from .controller import ControllerTick, EnergyAwareController
 from .errors import InputError
+from .goal_filter import filtered_goal
 from .pose import Pose
 
 _NO_LAST_TASK = np.zeros(0)
@@ -65,6 +69,7 @@ class ControlLoop:
         self.restart_jump_s = restart_jump_s
         self._goal: Pose | None = None
         self._goal_from_user = False
+        self._filtered_goal: Pose | None = None  # what the spring pulls to (core/goal_filter.py)
         self._active = False
         self._activated_at_s = 0.0
         self._last_time_s: float | None = None
@@ -86,6 +91,11 @@ class ControlLoop:
     @property
     def goal(self) -> Pose | None:
         return self._goal
+
+    @property
+    def filtered_goal(self) -> Pose | None:
+        """The goal the last tick's spring pulled to (None before the first tick)."""
+        return self._filtered_goal
 
     @property
     def has_user_goal(self) -> bool:
@@ -172,12 +182,16 @@ class ControlLoop:
             self._activated_at_s = time_s
             self._last_task_nm = None
             self._last_scales = _NO_LAST_TASK
+            self._filtered_goal = self._goal
             activated = True
+        else:
+            self._filtered_goal = filtered_goal(self._filtered_goal, self._goal, time_s - self._last_time_s,
+                                                self.controller.config.goal_filter_time_constant_s)
         period_s = None if activated or self._last_time_s is None else time_s - self._last_time_s
         rate = self.controller.config.torque_rate_limit_nm_per_s
         last_task = _NO_LAST_TASK if self._last_task_nm is None else self._last_task_nm
         max_change = rate * (time_s - self._last_time_s) if rate > 0.0 and self._last_task_nm is not None else 0.0
-        tick = self.controller.compute_checked(q_rad, dq_rad_per_s, self._goal, self.stiffness_scale(time_s),
+        tick = self.controller.compute_checked(q_rad, dq_rad_per_s, self._filtered_goal, self.stiffness_scale(time_s),
                                                period_s, last_task, max_change, self._last_scales)
         self._last_task_nm = tick.task_nm
         self._last_scales = np.array((tick.lam, tick.motion_scale))
