@@ -9,8 +9,9 @@
   same ticks in every run, whenever its messages arrive); a time already passed takes
   effect at the next step. Pending goals are dropped with a deactivation.
 * **Goal filter.** The spring pulls to a filtered goal that follows the latest goal
-  with the time constant ``goal_filter_time_constant_s`` (:mod:`.goal_filter`); on
-  (re-)activation the filtered goal starts at the goal.
+  with the time constant ``goal_filter_time_constant_s`` (:mod:`.goal_filter`); a step
+  the energy bound caps anyway is taken at once; on (re-)activation the filtered goal
+  starts at the goal.
 * **Stiffness ramp.** On (re-)activation the spring stiffness ramps linearly from 0 to
   full over ``stiffness_ramp_s``.
 * **Torque shaping**, in this order: the task part of eq. (2) (motion, damping,
@@ -185,8 +186,10 @@ class ControlLoop:
             self._filtered_goal = self._goal
             activated = True
         else:
+            config = self.controller.config
             self._filtered_goal = filtered_goal(self._filtered_goal, self._goal, time_s - self._last_time_s,
-                                                self.controller.config.goal_filter_time_constant_s)
+                                                config.goal_filter_time_constant_s, config.energy_limit_j,
+                                                *self.controller.spring_stiffness_maxima)
         period_s = None if activated or self._last_time_s is None else time_s - self._last_time_s
         rate = self.controller.config.torque_rate_limit_nm_per_s
         last_task = _NO_LAST_TASK if self._last_task_nm is None else self._last_task_nm

@@ -346,6 +346,9 @@ class EnergyAwareController:
                               (k.SPRING_ROTATIONAL_MAX, stiffness.rotational_nm_per_rad)):
             settings[entry] = float(np.linalg.eigvalsh(0.5 * (matrix + matrix.T)).max())
         settings[k.SPRING_COUPLING_MAX] = float(np.linalg.norm(stiffness.coupling_n_per_rad, 2))
+        self.spring_stiffness_maxima = (float(settings[k.SPRING_TRANSLATIONAL_MAX]),
+                                        float(settings[k.SPRING_ROTATIONAL_MAX]))
+        """The largest eigenvalues of K_t (N/m) and K_r (N m/rad)."""
         settings[k.STIFFNESS_TABLE:k.STIFFNESS_TABLE + STIFFNESS_TABLE_POINTS] = \
             stiffness_bound_table(config.loop_delay_ticks)
         velocity_limits = np.zeros((2, n)) if self._soft_velocity_limit is None \

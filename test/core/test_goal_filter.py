@@ -68,7 +68,7 @@ def _loop(tau_s):
 def test_the_tick_pulls_to_the_filtered_goal():
     controller, loop = _loop(0.02)
     held = loop.goal
-    goal = Pose(held.position_m + np.array([0.0, 0.05, -0.05]), held.rotation)
+    goal = Pose(held.position_m + np.array([0.0, 0.02, -0.02]), held.rotation)  # ½ K |Δp|² = 0.8 J < E_max
     loop.set_goal(goal)
     step = loop.step(Q_CLEAR, np.zeros(7), 0.001)
     share = 1.0 - math.exp(-0.001 / 0.02)
@@ -80,6 +80,23 @@ def test_the_tick_pulls_to_the_filtered_goal():
     # the spring stretched by the share of the step, U by its square
     full = controller.compute_checked(Q_CLEAR, np.zeros(7), goal, 1.0)
     assert step.tick.u_spring_j == pytest.approx(share ** 2 * full.u_spring_j, rel=1e-6)
+
+
+@pytest.mark.parametrize("offset_m, angle_rad", [((0.0, 0.035, -0.035), 0.0), ((0.0, 0.0, 0.0), 0.25)])
+def test_a_step_the_energy_bound_caps_is_taken_at_once(offset_m, angle_rad):
+    """½ K_t |Δp|² = 2.45 J, ½ K_r θ² = 3.1 J: more than E_max = 2 J, so the step acts at
+    once (its λ-scaled pull is less than the peak a filtered approach would pass)."""
+    controller, loop = _loop(0.02)
+    held = loop.goal
+    goal = Pose(held.position_m + np.array(offset_m), held.rotation @ pin.exp3(angle_rad * AXIS))
+    loop.set_goal(goal)
+    loop.step(Q_CLEAR, np.zeros(7), 0.001)
+    assert loop.filtered_goal is goal
+    smaller = Pose(held.position_m + 0.5 * np.array(offset_m), held.rotation @ pin.exp3(0.5 * angle_rad * AXIS))
+    _, loop = _loop(0.02)
+    loop.set_goal(smaller)
+    loop.step(Q_CLEAR, np.zeros(7), 0.001)
+    assert loop.filtered_goal is not smaller
 
 
 def test_the_papers_goal_with_zero_time_constant():
