@@ -133,6 +133,13 @@ _STATIC = [
                   "second: switched back up at every tick they are a high-gain velocity feedback that a delayed "
                   "loop turns into a limit cycle (core/loop_stability.py); 0 = at once, the paper's", "1/s",
                   0.0, 1e4),
+    ParameterSpec("power_cap_rate_per_s", "double", 20.0,
+                  "β (eq. 15) and the motion torque's power-cap scale move towards the values that hold the "
+                  "power at P_max by at most this much per second, both ways: jumped at once they are a "
+                  "relaxation oscillator (the scale falls at once, the arm slows, the scale climbs back) that "
+                  "rings a joint at ~50 Hz with one tick of loop delay; the power may exceed P_max for a few "
+                  "ms (core/loop_stability.py); 0 = at once, the paper's (then scale_rise_per_s limits the "
+                  "scale's rise)", "1/s", 0.0, 1e4),
     ParameterSpec("stability_gain_margin", "double", 2.0,
                   "how far below the stability bounds the caps keep the gains (2 = half the bound)", "",
                   1.0, 100.0),
@@ -232,6 +239,7 @@ class ControllerConfig:
     stability_caps: bool
     stability_gain_margin: float
     scale_rise_per_s: float
+    power_cap_rate_per_s: float
     rotor_inertia_kgm2: tuple[float, ...]
     points: tuple[ConstrainedPoint, ...]
     walls: tuple[VirtualWall, ...]
@@ -410,6 +418,7 @@ def controller_config_from_parameters(values: Mapping[str, Any]) -> ControllerCo
         stability_caps=p["stability_caps"],
         stability_gain_margin=p["stability_gain_margin"],
         scale_rise_per_s=p["scale_rise_per_s"],
+        power_cap_rate_per_s=p["power_cap_rate_per_s"],
         rotor_inertia_kgm2=tuple(p["rotor_inertia_kgm2"]),
         points=tuple(points),
         walls=tuple(walls),

@@ -75,7 +75,7 @@ class ControlLoop:
         self._activated_at_s = 0.0
         self._last_time_s: float | None = None
         self._last_task_nm: np.ndarray | None = None  # the rate-limited task torque of the last step
-        self._last_scales = _NO_LAST_TASK  # λ and the motion scale of the last step (their rise is limited)
+        self._last_scales = _NO_LAST_TASK  # λ, the motion scale and β of the last step (their change is limited)
         self._resume_within_s: float | None = None  # set while suspended
         self._pending: list[tuple[float, int, Pose]] = []  # scheduled goals, by time then arrival
         self._scheduled = 0
@@ -197,6 +197,6 @@ class ControlLoop:
         tick = self.controller.compute_checked(q_rad, dq_rad_per_s, self._filtered_goal, self.stiffness_scale(time_s),
                                                period_s, last_task, max_change, self._last_scales)
         self._last_task_nm = tick.task_nm
-        self._last_scales = np.array((tick.lam, tick.motion_scale))
+        self._last_scales = np.array((tick.lam, tick.motion_scale, tick.beta))
         self._last_time_s = time_s
         return LoopStep(tick, activated)

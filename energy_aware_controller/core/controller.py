@@ -341,6 +341,7 @@ class EnergyAwareController:
         settings[k.ALPHA_BOUND] = velocity_feedback_bound(config.loop_delay_ticks)
         settings[k.GAIN_MARGIN] = config.stability_gain_margin
         settings[k.SCALE_RISE] = config.scale_rise_per_s * config.loop_period_s
+        settings[k.POWER_CAP_RATE] = config.power_cap_rate_per_s * config.loop_period_s
         stiffness = config.stiffness
         for entry, matrix in ((k.SPRING_TRANSLATIONAL_MAX, stiffness.translational_n_per_m),
                               (k.SPRING_ROTATIONAL_MAX, stiffness.rotational_nm_per_rad)):
@@ -427,8 +428,9 @@ class EnergyAwareController:
         scale in [0, 1]): the control loop's hot path. With ``control_period_s`` the
         damping scale β is capped for digital stability (:mod:`.damping_injection`).
         ``last_task_nm`` (the last tick's ``task_nm``) and ``max_change_nm`` (> 0) rate-limit
-        the task part of the tick's ``command_nm``; ``last_scales`` (λ and the motion scale of
-        the last tick) limits how fast they rise (``scale_rise_per_s``, :mod:`.loop_stability`)."""
+        the task part of the tick's ``command_nm``; ``last_scales`` (λ, the motion scale and β of
+        the last tick) limits how fast they change (``scale_rise_per_s``, ``power_cap_rate_per_s``,
+        :mod:`.loop_stability`)."""
         q, dq = _kernel_array(q), _kernel_array(dq)
         period_s = float(control_period_s) if control_period_s is not None and control_period_s > 0.0 else 0.0
         if self.dynamics_compiled:

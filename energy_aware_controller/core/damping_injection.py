@@ -11,7 +11,9 @@ is too strong for the inertia it acts on (:mod:`.loop_stability`). The tick kern
 gives β the part of each joint's damping budget that B_init and the field damping
 leave (``beta_cap`` ≥ 1); when eq. (15) asks for more, β is held at the cap and the
 motion torque is scaled down instead, by the factor that keeps the power at P_max
-(``s τ_Mᵀq̇ − β q̇ᵀBq̇ = P_max``); such ticks are reported.
+(``s τ_Mᵀq̇ − β q̇ᵀBq̇ = P_max``); such ticks are reported. The tick kernel then lets β
+and s move towards these values by at most ``power_cap_rate_per_s`` · Δt per tick
+(:mod:`.loop_stability`, cap 5).
 """
 from __future__ import annotations
 

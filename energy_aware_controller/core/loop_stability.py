@@ -55,6 +55,14 @@ The caps (applied per tick by the tick kernel, :mod:`.tick_kernel`), with a gain
    energy and power bounds hold at every tick) and rise at most ``scale_rise_per_s`` · Δt
    per tick.
 
+5. β of eq. (15) and the power-cap scale of the motion torque jumped at once make a
+   relaxation oscillator even so: the scale falls at once when the power passes P_max,
+   the arm slows, the scale climbs back at the rise limit and the power passes P_max
+   again; with one tick of delay a wrist joint in its limit field rang at ~55 Hz with
+   ±1 N m for seconds. Both move towards their eq. (15) values by at most
+   ``power_cap_rate_per_s`` · Δt per tick, both ways (β within its cap 1), so the power
+   may exceed P_max for a few ms; λ, which bounds the stored energy, still falls at once.
+
 The walls' stiffness is not capped; the stability oracle test includes it.
 """
 from __future__ import annotations

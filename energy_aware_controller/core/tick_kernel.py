@@ -48,8 +48,8 @@ VALUES = 12
 # entries of the settings input (constant for a configuration)
 (E_MAX, P_MAX, COMPENSATE_CORIOLIS, COMPENSATE_GRAVITY, JLA_ENABLED, JLA_GAIN, JLA_SATURATION,
  JLA_DAMPING_RATIO, VELOCITY_LIMITS, BASE_IS_WORLD, HAS_COUPLING, STABILITY_CAPS, LOOP_PERIOD, ALPHA_BOUND,
- GAIN_MARGIN, SPRING_TRANSLATIONAL_MAX, SPRING_ROTATIONAL_MAX, SPRING_COUPLING_MAX, SCALE_RISE) = range(19)
-SETTINGS = 19
+ GAIN_MARGIN, SPRING_TRANSLATIONAL_MAX, SPRING_ROTATIONAL_MAX, SPRING_COUPLING_MAX, SCALE_RISE, POWER_CAP_RATE) = range(20)
+SETTINGS = 20
 
 # frames input: 0 the end-effector, 1 the base, then the used constrained points' link frames
 EE_FRAME, BASE_FRAME, FIRST_POINT_FRAME = 0, 1, 2
@@ -171,7 +171,7 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
                                            position_ee_in_desired, stiffness_scale, wrench)
     spring = max(spring, 0.0)  # ≥ 0 analytically; clip round-off at the goal
     lam = energy_scaling_factor(kinetic, spring, settings[E_MAX])
-    limit_rise = last_scales.shape[0] == 2 and settings[SCALE_RISE] > 0.0
+    limit_rise = last_scales.shape[0] >= 2 and settings[SCALE_RISE] > 0.0
     if limit_rise:  # λ falls at once, rises at most SCALE_RISE per tick (loop_stability.py, cap 4)
         lam = min(lam, last_scales[0] + settings[SCALE_RISE])
     force_world = np.zeros(3)
@@ -292,7 +292,15 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
         spring_power += motion[i] * dq[i]
         damping_power += damping_dq[i] * dq[i]
     beta, capped, motion_scale = inject_damping(spring_power, damping_power, settings[P_MAX], beta_cap)
-    if limit_rise:
+    rate = settings[POWER_CAP_RATE]
+    if last_scales.shape[0] == 3 and rate > 0.0:
+        # β and the motion scale move towards eq. (15)'s values by at most the rate per tick,
+        # both ways (loop_stability.py, cap 5); β stays within its stability cap
+        beta = min(max(beta, last_scales[2] - rate), last_scales[2] + rate, max(1.0, beta_cap))
+        beta = max(beta, 1.0)
+        motion_scale = min(max(motion_scale, last_scales[1] - rate), last_scales[1] + rate, 1.0)
+        motion_scale = max(motion_scale, 0.0)
+    elif limit_rise:
         motion_scale = min(motion_scale, last_scales[1] + settings[SCALE_RISE])
     for i in range(n):
         motion[i] *= motion_scale
