@@ -39,6 +39,8 @@ READY_TOPICS = ["/joint_states", "/controller/energy", "/controller/current_pose
                 "/experiment"]
 PUSH_PERIOD_S = 0.01          # sim time between push samples
 LEAD_S = 0.5                  # pushes and goals go out this much sim time ahead of their stamps
+QUEUE_STALL_S = 30.0
+"""Lockstep: how long the sim's and the controller's queues of inputs sent ahead may stop growing."""
 LOCKSTEP_T0_S = 0.5           # lockstep: the experiment's time zero (the controller's first tick is at 0)
 TRAJECTORY_HOLD_S = 0.5       # the trajectory's first pose is held this long after time zero
 # The controller's watchdog runs on wall time; in lockstep on a loaded machine a 50 ms
@@ -321,18 +323,22 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
                 pushes = player.publish_all_pushes()
                 goals = int(round((LOCKSTEP_T0_S + experiment.duration_s + 1.0) / 0.01)) if trajectory else 0
 
-                def queued() -> bool:
-                    inputs = int(player.diagnostic_value("sim", "pending_inputs") or 0)
-                    waiting = int(player.diagnostic_value("controller", "pending_goals") or 0)
-                    return inputs >= pushes and waiting >= goals - 1
+                def held() -> tuple[int, int]:
+                    return (int(player.diagnostic_value("sim", "pending_inputs") or 0),
+                            int(player.diagnostic_value("controller", "pending_goals") or 0))
 
-                while not queued():
+                # a loaded machine takes the queue in slowly: wait while it grows, give up once it
+                # has not grown for QUEUE_STALL_S
+                last, grown_at = held(), time.monotonic()
+                while not (last[0] >= pushes and last[1] >= goals - 1):
                     player.spin(0.2)
-                    if time.monotonic() > deadline:
-                        raise RuntimeError(f"the sim holds {player.diagnostic_value('sim', 'pending_inputs')} of "
-                                           f"{pushes} pushes, the controller "
-                                           f"{player.diagnostic_value('controller', 'pending_goals')} of {goals} "
-                                           f"goals after 60 s; logs in {work / 'logs'}")
+                    now_held = held()
+                    if now_held != last:
+                        last, grown_at = now_held, time.monotonic()
+                    elif time.monotonic() - grown_at > QUEUE_STALL_S:
+                        raise RuntimeError(f"the sim holds {last[0]} of {pushes} pushes, the controller {last[1]} "
+                                           f"of {goals} goals, and neither took one in {QUEUE_STALL_S:.0f} s; "
+                                           f"logs in {work / 'logs'}")
                 progress.line(f"experiment {experiment.number}: {pushes} pushes and {goals} goals queued; "
                               "starting the sim")
                 player.set_parameter("sim", "paused", False)
