@@ -17,6 +17,13 @@ Pure functions of arrays, then :func:`evaluate` which applies the ones an
   joint-limit field, its velocity and its commanded torque (``effort_commands``) above
   5 Hz over the whole run, for every joint of the arm: a joint the paper did not plot
   that buzzes in a limit cycle fails the run;
+  With ``give_way_excluded_s`` (experiment 3) the high-frequency measures leave out the
+  spring's give-way, :func:`give_way_window`: once the pushes take the stored energy past
+  E_max the spring's pull falls as 2 E_max / Δx (less the farther it is stretched), the
+  arm snaps through into the joint-limit fields and they stop it — one stop, the
+  experiment's designed event, whose deceleration is all above 5 Hz. The reversals in
+  the fields are still counted over the whole run: a joint that rings after the stop
+  fails them;
 * **return to goal** — the flange-goal distance averaged over the last 0.5 s;
 * **joint limit distance** — the smallest distance of each judged joint to its limit;
   passes when > 0; and the rank correlation of |τ_JLA| with that distance inside the
@@ -178,6 +185,13 @@ def evaluate(run: RunData, experiment: Experiment, activation_distance_m: dict[s
                                  "returns to its goal once released", error, spec.return_error_m, "m",
                                  bool(error <= spec.return_error_m)))
     positions = run.joint_positions
+    give_way = give_way_window(run.energy, spec.give_way_excluded_s)
+    outside = ""
+    if give_way is not None:
+        outside = " outside the give-way"
+        results.append(Criterion("spring gives way (lambda < 0.1), left out of the 5 Hz measures from",
+                                 f"until {spec.give_way_excluded_s:g} s after", give_way[0], give_way[1], "s", True,
+                                 judged=False))
     for joint in spec.joints:
         q = positions.column(joint)
         distance = joint_limit_distance(q, joint_lower_rad[joint], joint_upper_rad[joint])
@@ -188,9 +202,15 @@ def evaluate(run: RunData, experiment: Experiment, activation_distance_m: dict[s
         results.append(Criterion(f"velocity reversals {joint} in the field", "no oscillation",
                                  wobble.reversals, spec.max_reversals, "count",
                                  wobble.reversals <= spec.max_reversals))
-        results.append(Criterion(f"velocity above 5 Hz (RMS) {joint}", "no oscillation",
-                                 wobble.high_frequency_rms, spec.max_joint_high_frequency_rms_rad_per_s, "rad/s",
-                                 wobble.high_frequency_rms <= spec.max_joint_high_frequency_rms_rad_per_s))
+        high_frequency = wobble.high_frequency_rms
+        if give_way is not None:
+            grid, d = uniform(positions.time_s, distance)
+            if grid.size >= 4:
+                inside = (d < joint_activation_rad) & ((grid < give_way[0]) | (grid >= give_way[1]))
+                high_frequency = high_frequency_rms(np.gradient(d, grid), 1.0 / (grid[1] - grid[0]), inside)
+        results.append(Criterion(f"velocity above 5 Hz (RMS) {joint}{outside}", "no oscillation",
+                                 high_frequency, spec.max_joint_high_frequency_rms_rad_per_s, "rad/s",
+                                 high_frequency <= spec.max_joint_high_frequency_rms_rad_per_s))
         label = f"tau_jla:{joint}"
         if constraints.has(label):
             torque = np.abs(constraints.column(label))
@@ -203,16 +223,19 @@ def evaluate(run: RunData, experiment: Experiment, activation_distance_m: dict[s
                                      bool(np.isfinite(rho) and rho <= -0.9)))
             results.append(Criterion(f"max |tau_JLA| {joint}", "repulsive torque in the field",
                                      float(torque.max()), 0.0, "N m", bool(torque.max() > 0.0), judged=False))
-    results += joint_oscillation_criteria(run, spec, joint_lower_rad, joint_upper_rad, joint_activation_rad)
+    results += joint_oscillation_criteria(run, spec, joint_lower_rad, joint_upper_rad, joint_activation_rad,
+                                          give_way)
     return results
 
 
 def joint_oscillation_criteria(run: RunData, spec, joint_lower_rad: dict[str, float],
-                               joint_upper_rad: dict[str, float], joint_activation_rad: float) -> list[Criterion]:
+                               joint_upper_rad: dict[str, float], joint_activation_rad: float,
+                               excluded_s: tuple[float, float] | None = None) -> list[Criterion]:
     """Every joint with known limits (:func:`.oscillation.joint_oscillations`): velocity
     reversals in its joint-limit field (for joints the paper's criteria do not already
     judge there), velocity and commanded torque (``effort_commands``) above 5 Hz over the
-    whole run. A run without recorded commands fails the torque criterion (nothing to judge)."""
+    whole run (outside ``excluded_s``). A run without recorded commands fails the torque
+    criterion (nothing to judge)."""
     positions, velocities = run.joint_positions, run.joint_velocities
     joints = [j for j in run.joint_names if j in joint_lower_rad and j in joint_upper_rad]
     if not joints or not len(positions):
@@ -227,7 +250,8 @@ def joint_oscillation_criteria(run: RunData, spec, joint_lower_rad: dict[str, fl
     measures = joint_oscillations(joints, positions.time_s, positions.values[:, columns], dq,
                                   [joint_lower_rad[j] for j in joints], [joint_upper_rad[j] for j in joints],
                                   joint_activation_rad, commands.time_s if command_values is not None else None,
-                                  command_values)
+                                  command_values, exclude_s=(excluded_s,) if excluded_s else ())
+    outside = " outside the give-way" if excluded_s else ""
     velocity_limit = spec.max_joint_velocity_high_frequency_rms_rad_per_s
     torque_limit = spec.max_command_high_frequency_rms_nm
     out = []
@@ -236,15 +260,35 @@ def joint_oscillation_criteria(run: RunData, spec, joint_lower_rad: dict[str, fl
             out.append(Criterion(f"velocity reversals {m.joint} in its joint-limit field", "no oscillation (every joint)",
                                  m.reversals_in_field, spec.max_reversals, "count",
                                  m.reversals_in_field <= spec.max_reversals))
-        out.append(Criterion(f"joint velocity above 5 Hz over the run (RMS) {m.joint}", "no oscillation (every joint)",
+        out.append(Criterion(f"joint velocity above 5 Hz over the run{outside} (RMS) {m.joint}",
+                             "no oscillation (every joint)",
                              m.velocity_high_frequency_rms_rad_per_s, velocity_limit, "rad/s",
                              bool(m.velocity_high_frequency_rms_rad_per_s <= velocity_limit)))
-        name = f"commanded torque above 5 Hz over the run (RMS) {m.joint}"
+        name = f"commanded torque above 5 Hz over the run{outside} (RMS) {m.joint}"
         if not np.isfinite(m.command_high_frequency_rms_nm):
             name += " (no effort_commands recorded)"
         out.append(Criterion(name, "no oscillation (every joint)", m.command_high_frequency_rms_nm, torque_limit,
                              "N m", bool(m.command_high_frequency_rms_nm <= torque_limit)))
     return out
+
+
+GIVE_WAY_FROM_LAMBDA = 1.0 - 1e-9   # the energy bound binds
+GIVE_WAY_LAMBDA = 0.1                # the spring has given way
+
+
+def give_way_window(energy: TimeSeries, after_s: float) -> tuple[float, float] | None:
+    """(from, until) of the spring's give-way: from the first sample where λ < 1 that
+    leads to λ < 0.1, until ``after_s`` after λ first falls below 0.1; None when λ never
+    falls below 0.1 (or ``after_s`` is 0)."""
+    if after_s <= 0.0 or not len(energy) or not energy.has("lambda"):
+        return None
+    lam = energy.column("lambda")
+    low = np.flatnonzero(lam < GIVE_WAY_LAMBDA)
+    if not low.size:
+        return None
+    bound = np.flatnonzero(lam[:low[0] + 1] >= GIVE_WAY_FROM_LAMBDA)
+    start = bound[-1] + 1 if bound.size else 0
+    return float(energy.time_s[start]), float(energy.time_s[low[0]] + after_s)
 
 
 def passed(criteria: list[Criterion]) -> bool:

@@ -135,6 +135,9 @@ class Criteria:
     return_after_s: float = 3.0                # ... measured this long after the last push ends
     joints: tuple[str, ...] = ()               # joints judged against their limits
     require_compliance: bool = False           # E_total must exceed E_max during the pushes
+    # > 0: the high-frequency criteria leave out the spring's give-way (from λ < 1 until this
+    # long after λ < 0.1): a single stop by design, judged by the reversals (criteria.py)
+    give_way_excluded_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -284,7 +287,7 @@ def _criteria_values(entry: Mapping, where: str) -> dict:
             values[key] = None
         else:
             values[key] = _non_negative(value, key, where)
-            if key != "return_after_s" and values[key] == 0.0:
+            if key not in ("return_after_s", "give_way_excluded_s") and values[key] == 0.0:
                 raise ConfigError(f"{name} must be > 0, got {value!r}")
     return values
 

@@ -418,3 +418,44 @@ def test_criteria_thresholds_in_an_experiment_file_are_checked(tmp_path):
     for experiment in packaged_experiments():
         assert experiment.criteria.max_command_high_frequency_rms_nm == 0.5
         assert experiment.criteria.max_joint_velocity_high_frequency_rms_rad_per_s == 0.02
+
+
+def _give_way_run(t, give_way_s=2.0, ring_from_s=None):
+    """λ falls from 1 to 0 over 0.1 s at ``give_way_s`` and stays low; A2 snaps through at
+    1.7 rad/s and is stopped by its field within 0.1 s (one stop, like experiment 3 with one
+    tick of delay); with ``ring_from_s`` A7 rings in a limit cycle from then on."""
+    dq = np.zeros((t.size, 7))
+    command = np.zeros((t.size, 7))
+    snap = (t >= give_way_s + 0.05) & (t < give_way_s + 0.15)
+    dq[:, 1] = np.where(snap, 1.7 * np.sin(np.pi * (t - give_way_s - 0.05) / 0.1), 0.0)
+    command[:, 1] = np.where(snap, -100.0 * np.sin(np.pi * (t - give_way_s - 0.05) / 0.1), 0.0)
+    if ring_from_s is not None:
+        ring_dq, ring_command = _limit_cycle(t, ring_from_s)
+        dq += ring_dq
+        command += ring_command
+    run = _all_joints_run(t, command, dq)
+    lam = np.clip(1.0 - (t - give_way_s) / 0.1, 0.05, 1.0)
+    run.energy.values[:, ENERGY_LABELS.index("lambda")] = lam
+    return run
+
+
+def test_the_give_way_window_runs_from_the_energy_bound_binding_to_after_lambda_is_low():
+    t = np.arange(0.0, 5.0, 1.0 / RATE_HZ)
+    window = criteria.give_way_window(_give_way_run(t).energy, 0.5)
+    assert window[0] == pytest.approx(2.001, abs=1e-9)        # the first sample with λ < 1
+    assert window[1] == pytest.approx(2.091 + 0.5, abs=1e-9)  # λ < 0.1 first at 2.091 s
+    assert criteria.give_way_window(_give_way_run(t).energy, 0.0) is None
+    assert criteria.give_way_window(_run(t, np.ones(t.size)).energy, 0.5) is None  # λ = 1 throughout
+
+
+def test_the_give_way_stop_is_left_out_of_the_5_hz_measures_but_ringing_after_it_fails():
+    t = np.arange(0.0, 5.0, 1.0 / RATE_HZ)
+    stop = _give_way_run(t)
+    assert _failed(_evaluate_all_joints(stop)) == ["joint velocity above 5 Hz over the run (RMS) A2",
+                                                   "commanded torque above 5 Hz over the run (RMS) A2"]
+    results = _evaluate_all_joints(stop, give_way_excluded_s=0.5)
+    assert not _failed(results), _failed(results)
+    assert _by_name(results, "spring gives way").measured == pytest.approx(2.001)
+    ringing = _failed(_evaluate_all_joints(_give_way_run(t, ring_from_s=3.0), give_way_excluded_s=0.5))
+    assert ringing == ["joint velocity above 5 Hz over the run outside the give-way (RMS) A7",
+                       "commanded torque above 5 Hz over the run outside the give-way (RMS) A7"], ringing
