@@ -7,6 +7,8 @@
   <arg name="params_file" default="$(find-pkg-share energy_aware_controller)/config/iiwa7.yaml"
        description="controller parameter file (keyed /**/controller)"/>
   <arg name="clock_mode" default="realtime" description="sim clock: realtime or lockstep"/>
+  <arg name="loop_delay_ticks" default="2"
+       description="the controller's loop_delay_ticks: 2 for the real-time sim (its answers land 1-2 steps late on a busy machine), 0 with clock_mode:=lockstep"/>
   <arg name="use_sim_time" default="false" description="nodes follow the sim's /clock (needed with clock_mode:=lockstep)"/>
   <arg name="recorder" default="false" description="record to an MCAP file"/>
   <arg name="output_path" default="recordings/" description="recorder: file, or directory for a timestamped file"/>
@@ -25,6 +27,7 @@
     </node>
     <node pkg="energy_aware_controller" exec="controller" name="controller" output="screen">
       <param from="$(var params_file)"/>
+      <param name="loop_delay_ticks" value="$(var loop_delay_ticks)"/>
       <param name="use_sim_time" value="$(var use_sim_time)"/>
     </node>
     <node pkg="energy_aware_controller" exec="recorder" name="recorder" output="screen" if="$(var recorder)">

@@ -35,7 +35,7 @@ criteria:
   # vibration at 10 Hz even on A1's 0.8 m lever; 0.5 N m RMS is 1.25 % of the wrist's 40 N m
   max_joint_velocity_high_frequency_rms_rad_per_s: 0.02
   max_command_high_frequency_rms_nm: 0.5
-  # the spring's give-way (lambda < 1 until 0.5 s after lambda < 0.1) is left out of the 5 Hz
+  # the spring's give-way (lambda < 1 until 0.5 s after lambda < 0.5) is left out of the 5 Hz
   # measures: past E_max the spring's pull falls as 2 E_max / dx, the arm snaps through into the
   # limit fields and they stop it, one deceleration of ~0.1 s that is all above 5 Hz (with one
   # tick of loop delay A2 comes in at ~1.7 rad/s). The reversals still count over the whole run.

@@ -189,7 +189,7 @@ def evaluate(run: RunData, experiment: Experiment, activation_distance_m: dict[s
     outside = ""
     if give_way is not None:
         outside = " outside the give-way"
-        results.append(Criterion("spring gives way (lambda < 0.1), left out of the 5 Hz measures from",
+        results.append(Criterion("spring gives way (lambda < 0.5), left out of the 5 Hz measures from",
                                  f"until {spec.give_way_excluded_s:g} s after", give_way[0], give_way[1], "s", True,
                                  judged=False))
     for joint in spec.joints:
@@ -273,12 +273,12 @@ def joint_oscillation_criteria(run: RunData, spec, joint_lower_rad: dict[str, fl
 
 
 GIVE_WAY_FROM_LAMBDA = 1.0 - 1e-9   # the energy bound binds
-GIVE_WAY_LAMBDA = 0.1                # the spring has given way
+GIVE_WAY_LAMBDA = 0.5                # the spring has given way (lost half its pull)
 
 
 def give_way_window(energy: TimeSeries, after_s: float) -> tuple[float, float] | None:
     """(from, until) of the spring's give-way: from the first sample where λ < 1 that
-    leads to λ < 0.1, until ``after_s`` after λ first falls below 0.1; None when λ never
+    leads to λ < 0.5, until ``after_s`` after λ first falls below 0.5; None when λ never
     falls below 0.1 (or ``after_s`` is 0)."""
     if after_s <= 0.0 or not len(energy) or not energy.has("lambda"):
         return None

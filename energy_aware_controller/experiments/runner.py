@@ -253,7 +253,7 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
     lockstep = clock_mode == "lockstep"
     # the loop's delay for the controller's stability caps: the sim's own, plus in real time
     # the tick an answer that lands after the next state costs
-    loop_delay = min(delay_steps + (0 if lockstep else 1), 3)
+    loop_delay = min(delay_steps + (0 if lockstep else 2), 3)
     wall_timeout_s = wall_timeout_s or 60.0 + 30.0 * experiment.duration_s
     rclpy.init()
     player = PushPlayer(experiment)

@@ -136,7 +136,7 @@ class Criteria:
     joints: tuple[str, ...] = ()               # joints judged against their limits
     require_compliance: bool = False           # E_total must exceed E_max during the pushes
     # > 0: the high-frequency criteria leave out the spring's give-way (from λ < 1 until this
-    # long after λ < 0.1): a single stop by design, judged by the reversals (criteria.py)
+    # long after λ < 0.5): a single stop by design, judged by the reversals (criteria.py)
     give_way_excluded_s: float = 0.0
 
 

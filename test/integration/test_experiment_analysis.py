@@ -443,7 +443,7 @@ def test_the_give_way_window_runs_from_the_energy_bound_binding_to_after_lambda_
     t = np.arange(0.0, 5.0, 1.0 / RATE_HZ)
     window = criteria.give_way_window(_give_way_run(t).energy, 0.5)
     assert window[0] == pytest.approx(2.001, abs=1e-9)        # the first sample with λ < 1
-    assert window[1] == pytest.approx(2.091 + 0.5, abs=1e-9)  # λ < 0.1 first at 2.091 s
+    assert window[1] == pytest.approx(2.051 + 0.5, abs=1e-9)  # λ < 0.5 first at 2.051 s
     assert criteria.give_way_window(_give_way_run(t).energy, 0.0) is None
     assert criteria.give_way_window(_run(t, np.ones(t.size)).energy, 0.5) is None  # λ = 1 throughout
 
