@@ -118,6 +118,11 @@ class PushPlayer:
         from diagnostic_msgs.msg import DiagnosticArray
         self.diagnostics: dict[str, dict[str, str]] = {}  # the latest values of each status, by name prefix
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+        from geometry_msgs.msg import PoseStamped
+        self.first_goal_stamp_s: float | None = None  # the trajectory's time zero (real time)
+        self.node.create_subscription(PoseStamped, "goal_pose", self._on_goal,
+                                      QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                                 reliability=ReliabilityPolicy.RELIABLE))
         self.sim_time_s: float | None = None
         self.t0: float | None = None
         self._next_push_index = 0
@@ -125,6 +130,10 @@ class PushPlayer:
         from rclpy.experimental import EventsExecutor
         self.executor = EventsExecutor()
         self.executor.add_node(self.node)
+
+    def _on_goal(self, msg) -> None:
+        if self.first_goal_stamp_s is None:
+            self.first_goal_stamp_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
     def spin(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
@@ -345,12 +354,22 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
             else:
                 while player.sim_time_s is None:
                     player.spin(0.05)
-                t0 = player.sim_time_s + SETTLE_S
-                player.t0 = t0
                 if experiment.trajectory:
+                    # the trajectory starts once the controller, the recorder and this runner have
+                    # matched its goal_pose (a goal sent before that reaches nobody); its first
+                    # goal's stamp is the experiment's time zero
                     children.start("trajectory", ["--ros-args", *sim_time, "-p", f"trajectory_file:={trajectory_file}",
-                                                  "-p", f"lead_s:={LEAD_S}", "-p", f"start_time_s:={t0}"],
+                                                  "-p", f"lead_s:={LEAD_S}", "-p", "wait_for_subscribers:=3"],
                                    f"{tag}-trajectory")
+                    goal_deadline = time.monotonic() + 60.0
+                    while player.first_goal_stamp_s is None:
+                        player.spin(0.05)
+                        if time.monotonic() > goal_deadline:
+                            raise RuntimeError(f"no goal from the trajectory node after 60 s; logs in {work / 'logs'}")
+                    t0 = player.first_goal_stamp_s
+                else:
+                    t0 = player.sim_time_s + SETTLE_S
+                player.t0 = t0
             while player.sim_time_s is None or player.sim_time_s < t0:
                 player.spin(0.05)
             player.publish_info({"key": experiment.key, "number": experiment.number,
