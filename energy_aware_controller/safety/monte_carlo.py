@@ -38,11 +38,16 @@ Measured per case, from the plant's link origins (MuJoCo, not the controller's m
   1 − :data:`RESISTIBILITY_MARGIN` of its torque limit at every one of them. A
   penetration in a resistible case is the controller's fault.
 
-    scripts/safety_monte_carlo [--cases N] [--seconds S] [--jobs J] [--compare-rate-limit]
+    scripts/safety_monte_carlo [--cases N] [--seconds S] [--compare-rate-limit]
                                [--delay D] [--encoder-resolution RAD]
+                               [--scheduler tcp://HOST:8786 | --workers W | --in-process] [--resume]
     scripts/safety_monte_carlo --replay SEED
 
-Reports ``results/safety/monte_carlo.json`` and ``monte_carlo.png``.
+The cases run on ``dask.distributed`` (:mod:`.campaign`): a local cluster of one worker
+process per core by default, an existing cluster with ``--scheduler`` (or
+``DASK_SCHEDULER_ADDRESS``); the metrics are the same wherever a case ran. Reports
+``results/safety/monte_carlo.json`` and ``monte_carlo.png``; the cases stream to
+``monte_carlo.cases.jsonl`` as they finish (``--resume`` runs only the missing ones).
 """
 from __future__ import annotations
 
@@ -51,8 +56,8 @@ import json
 import math
 import os
 import sys
+import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -620,35 +625,17 @@ def resistibility_metrics(runner: CaseRunner, shove: Shove, q_rad: np.ndarray, d
 
 
 # ---------------------------------------------------------------------------------- many runs
-_WORKER: CaseRunner | None = None
-
-
-def _init_worker(settings: RunSettings) -> None:
-    global _WORKER
-    _WORKER = CaseRunner(settings)
-
-
-def _run_seed(seed: int) -> dict:
-    runner = _WORKER
+def run_seed(runner: CaseRunner, seed: int) -> dict:
+    """Metrics of the case of ``seed`` on ``runner``."""
     case = make_case(seed, runner.settings.seconds, runner.controller.ee_pose(runner.q_start_rad).rotation)
     return runner.run(case)
 
 
-def run_cases(seeds, settings: RunSettings, jobs: int = 1) -> list[dict]:
-    """Metrics of every seed's case, in the order of ``seeds``.
-
-    Raises:
-        InputError: ``jobs`` < 1 or more than the machine's cores.
-    """
-    seeds = [int(s) for s in seeds]
-    cores = os.cpu_count() or 1
-    if not (isinstance(jobs, int) and 1 <= jobs <= cores):
-        raise InputError(f"jobs must be in [1, {cores}] (the cores of this machine), got {jobs!r}")
-    if jobs == 1 or len(seeds) < 2:
-        _init_worker(settings)
-        return [_run_seed(s) for s in seeds]
-    with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(settings,)) as pool:
-        return list(pool.map(_run_seed, seeds, chunksize=max(1, len(seeds) // (4 * jobs))))
+def run_cases(seeds, settings: RunSettings) -> list[dict]:
+    """Metrics of every seed's case, in the order of ``seeds``, one after the other in this
+    process (many cases on many processes or machines: :func:`.campaign.run_campaign`)."""
+    runner = CaseRunner(settings)
+    return [run_seed(runner, int(s)) for s in seeds]
 
 
 def aggregate(results: list[dict], e_max_j: float) -> dict:
@@ -865,22 +852,47 @@ VARIANTS = {
 """What ``--compare-rate-limit`` runs besides the configured shaping."""
 
 
-def run_report(seeds, settings: RunSettings, jobs: int, compare: bool = False) -> dict:
-    """Run the cases (and, with ``compare``, every variant of :data:`VARIANTS`) and aggregate."""
+def campaign_variants(settings: RunSettings, compare: bool = False) -> dict[str, RunSettings]:
+    """The settings a campaign runs, by name: ``as_configured`` and, with ``compare``,
+    every variant of :data:`VARIANTS`."""
+    variants = {"as_configured": settings}
+    if compare:
+        variants.update({name: replace(settings, **changes) for name, changes in VARIANTS.items()})
+    return variants
+
+
+def run_report(seeds, settings: RunSettings, compare: bool = False, stream_path: Path | None = None,
+               **campaign) -> dict:
+    """Run the cases (and, with ``compare``, every variant of :data:`VARIANTS`) as a
+    campaign (:func:`.campaign.run_campaign`, which takes ``campaign``'s keywords:
+    ``cluster``, ``in_process``, ``resume``, ``progress_every_s``, ...) streaming to
+    ``stream_path`` (default: a temporary file), and aggregate.
+
+    Raises:
+        campaign.CampaignError, campaign.CaseFailed: see :func:`.campaign.run_campaign`.
+    """
+    from . import campaign as campaigns
+
     started = time.perf_counter()
-    results = run_cases(seeds, settings, jobs)
+    seeds = [int(s) for s in seeds]
+    variants = campaign_variants(settings, compare)
+    with tempfile.TemporaryDirectory(prefix="eac-campaign-") as scratch:
+        path = Path(stream_path) if stream_path is not None else Path(scratch) / campaigns.STREAM_FILE
+        done = campaigns.run_campaign(seeds, variants, path, **campaign)
+    results = done.cases["as_configured"]
     e_max = EnergyAwareController.from_yaml(settings.resolved_config()).config.energy_limit_j
-    report = {"settings": {**asdict(settings), "config_file": str(settings.resolved_config()), "seeds": list(seeds),
+    report = {"settings": {**asdict(settings), "config_file": str(settings.resolved_config()), "seeds": seeds,
                            "shove_links": SHOVE_LINKS, "shove_max_force_n": SHOVE_MAX_FORCE_N,
                            "shove_duration_s": SHOVE_DURATION_S, "goal_boxes_m": GOAL_BOXES_M,
                            "rate_limit_nm_per_s": results[0]["rate_limit_nm_per_s"]},
               "aggregate": aggregate(results, e_max), "cases": results}
     if compare:
-        report["variants"] = {}
-        for name, changes in VARIANTS.items():
-            variant = run_cases(seeds, replace(settings, **changes), jobs)
-            report["variants"][name] = {"settings": changes, "aggregate": aggregate(variant, e_max),
-                                        "cases": variant}
+        report["variants"] = {name: {"settings": changes, "aggregate": aggregate(done.cases[name], e_max),
+                                     "cases": done.cases[name]}
+                              for name, changes in VARIANTS.items()}
+    report["campaign"] = {"where": done.where, "cases_run": done.ran, "cases_resumed": done.resumed,
+                          "stream": str(path) if stream_path is not None else None,
+                          "package_fingerprint": campaigns.package_fingerprint()}
     report["wall_time_s"] = time.perf_counter() - started
     return report
 
@@ -891,7 +903,19 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED,
                         help="seed of the first case (the cases use seed, seed+1, ...)")
     parser.add_argument("--seconds", type=float, default=6.0, help="simulated time per case (s)")
-    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on the Dask cluster of this scheduler, e.g. tcp://HOST:8786 (default: "
+                            "$DASK_SCHEDULER_ADDRESS, else a local cluster)")
+    where.add_argument("--workers", type=int, default=None, metavar="W",
+                       help="worker processes of the local cluster (default: one per core)")
+    where.add_argument("--in-process", action="store_true", help="no Dask: the cases one after the other here")
+    parser.add_argument("--resume", action="store_true",
+                        help="run only the cases missing from OUTPUT/monte_carlo.cases.jsonl (same settings)")
+    parser.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
+                        help="how long to wait for the scheduler and its first worker (s)")
+    parser.add_argument("--progress-every", type=float, default=10.0, metavar="S",
+                        help="seconds between progress lines on stderr")
     parser.add_argument("--config", default="", help="controller YAML (default: the packaged iiwa7.yaml)")
     parser.add_argument("--rate-limit", type=float, default=None,
                         help="torque_rate_limit_nm_per_s override (0 = off; default: the config's)")
@@ -912,33 +936,58 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.cases < 1:
         parser.error(f"--cases must be >= 1, got {args.cases}")
+    if args.workers is not None and args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
+    if not (math.isfinite(args.connect_timeout) and args.connect_timeout > 0.0):
+        parser.error(f"--connect-timeout must be > 0, got {args.connect_timeout}")
+    if not (math.isfinite(args.progress_every) and args.progress_every >= 0.0):
+        parser.error(f"--progress-every must be >= 0, got {args.progress_every}")
     if args.replay is not None:
         seeds = [args.replay]
     elif args.seeds:
         seeds = list(args.seeds)
     else:
         seeds = list(range(args.seed, args.seed + args.cases))
+    from .campaign import STREAM_FILE, CampaignError, CaseFailed, Cluster
+
+    output = Path(args.output)
     try:
         settings = RunSettings(seconds=args.seconds, config_file=args.config,
                                torque_rate_limit_nm_per_s=args.rate_limit, shaping=args.shaping,
                                command_delay_ticks=args.delay, encoder_resolution_rad=args.encoder_resolution)
         if args.replay is not None:
-            print(json.dumps(run_cases(seeds, settings, 1)[0], indent=2))
+            print(json.dumps(run_cases(seeds, settings)[0], indent=2))
             return 0
-        report = run_report(seeds, settings, args.jobs, args.compare_rate_limit)
-    except (ConfigError, InputError) as exc:
+        output.mkdir(parents=True, exist_ok=True)
+        campaign = {"in_process": args.in_process, "resume": args.resume, "progress_every_s": args.progress_every}
+        if not args.in_process:
+            campaign["cluster"] = Cluster(args.scheduler, args.workers, args.connect_timeout)
+            with campaign["cluster"]:
+                report = run_report(seeds, settings, args.compare_rate_limit, output / STREAM_FILE, **campaign)
+        else:
+            report = run_report(seeds, settings, args.compare_rate_limit, output / STREAM_FILE, **campaign)
+    except (ConfigError, InputError, CampaignError) as exc:
         print(f"safety_monte_carlo: {exc}", file=sys.stderr)
         return 2
-    output = Path(args.output)
-    output.mkdir(parents=True, exist_ok=True)
-    (output / "monte_carlo.json").write_text(json.dumps(report, indent=1))
+    except CaseFailed as exc:
+        print(f"safety_monte_carlo: {exc}; the finished cases are in {output / STREAM_FILE} (--resume)",
+              file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"safety_monte_carlo: interrupted; the finished cases are in {output / STREAM_FILE} (--resume)",
+              file=sys.stderr)
+        return 130
+    partial = output / "monte_carlo.json.partial"
+    partial.write_text(json.dumps(report, indent=1))
+    os.replace(partial, output / "monte_carlo.json")
     plot_report(report, output / "monte_carlo.png")
     _print_summary(f"rate limit {report['settings']['rate_limit_nm_per_s']:g} N m/s, shaping {args.shaping}",
                    report["aggregate"])
     for name, variant in report.get("variants", {}).items():
         _print_summary(name, variant["aggregate"])
     print(f"wrote {output / 'monte_carlo.json'} and {output / 'monte_carlo.png'} "
-          f"({report['wall_time_s']:.0f} s)")
+          f"({report['wall_time_s']:.0f} s; {report['campaign']['cases_run']} cases run on "
+          f"{report['campaign']['where']}, {report['campaign']['cases_resumed']} from the stream)")
     return 0
 
 

@@ -93,7 +93,7 @@ def test_plant_holding_torques_match_the_work_of_the_force_and_gravity(runner):
 # -- a few cases with d = 1 ------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def results():
-    return run_cases(SEEDS, SETTINGS, jobs=1)
+    return run_cases(SEEDS, SETTINGS)
 
 
 def test_cases_with_one_tick_of_delay_report_every_joint_and_the_resistibility(results):

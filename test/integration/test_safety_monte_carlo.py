@@ -24,7 +24,7 @@ RATE_LIMIT_OFF = replace(SETTINGS, torque_rate_limit_nm_per_s=0.0)
 
 @pytest.fixture(scope="module")
 def results():
-    return run_cases(SEEDS, SETTINGS, jobs=1)
+    return run_cases(SEEDS, SETTINGS)
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +80,7 @@ def test_no_constrained_point_gets_through_a_wall(summary):
 def test_rate_limit_off_is_as_safe(summary):
     """The rate limit must not cost safety: the same cases without it hold the walls too, and
     the closest approach with it is not worse by more than 1 mm."""
-    off_summary = aggregate(run_cases(SEEDS, RATE_LIMIT_OFF, jobs=1), e_max_j=2.0)
+    off_summary = aggregate(run_cases(SEEDS, RATE_LIMIT_OFF), e_max_j=2.0)
     assert_no_penetration(off_summary)
     assert off_summary["failed_cases"] == [] and off_summary["all_torques_finite"]
     for wall, off in off_summary["min_clearance_m"].items():
@@ -96,7 +96,7 @@ def test_stored_energy_stays_within_e_max_outside_the_shoves(summary):
 
 def test_replaying_a_seed_reproduces_its_numbers(results):
     seed = SEEDS[3]
-    replay = run_cases([seed], SETTINGS, jobs=1)[0]
+    replay = run_cases([seed], SETTINGS)[0]
     assert replay == results[SEEDS.index(seed)]
 
 
