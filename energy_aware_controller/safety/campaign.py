@@ -456,11 +456,13 @@ def campaign_header(jobs: Iterable[CaseJob]) -> dict:
 
 
 def run_campaign(seeds, variants: dict[str, RunSettings], stream_path: Path, *, cluster: Cluster | None = None,
-                 in_process: bool = False, resume: bool = False,
+                 client=None, in_process: bool = False, resume: bool = False,
                  progress_every_s: float = DEFAULT_PROGRESS_EVERY_S, progress_out: TextIO | None = None,
                  warm_up: bool = False) -> CampaignResult:
-    """Run every (variant, seed) not already in the stream (with ``resume``), on
-    ``cluster`` (entered here when not yet) or in this process, streaming each case.
+    """Run every (variant, seed) not already in the stream (with ``resume``) on a Dask
+    cluster — ``client``'s, ``cluster``'s (entered here when not yet), else a new
+    :class:`Cluster` — or with ``in_process`` here, streaming each case to ``stream_path``.
+    ``warm_up``: every worker builds its runners before the first case (the benchmark).
 
     Raises:
         CampaignError: bad input (see :class:`Cluster`, :class:`CaseStream`), or a
@@ -474,8 +476,10 @@ def run_campaign(seeds, variants: dict[str, RunSettings], stream_path: Path, *, 
         raise CampaignError(f"seeds repeat: {sorted({s for s in seeds if seeds.count(s) > 1})}")
     if any(s < 0 for s in seeds):
         raise CampaignError(f"seeds must be >= 0, got {min(seeds)}")
-    if in_process and cluster is not None:
+    if in_process and (cluster is not None or client is not None):
         raise CampaignError("a campaign runs either in this process or on a cluster, not both")
+    if cluster is not None and client is not None:
+        raise CampaignError("give a campaign a cluster or a client, not both")
     if not (math.isfinite(progress_every_s) and progress_every_s >= 0.0):
         raise CampaignError(f"the progress period must be >= 0 s, got {progress_every_s!r}")
     jobs = {name: make_job(name, settings) for name, settings in variants.items()}
@@ -504,9 +508,13 @@ def run_campaign(seeds, variants: dict[str, RunSettings], stream_path: Path, *, 
             where = "in this process"
             for name, seed in todo:
                 accept(run_case(jobs[name], seed))
+        elif client is not None:
+            where = f"the Dask cluster at {client.scheduler.address}"
+            print(f"[campaign] {len(todo)} cases on {where}", file=progress.out, flush=True)
+            _run_on(client, jobs, todo, accept, warm_up)
         else:
-            owned = cluster is None
             cluster = cluster or Cluster()
+            owned = cluster.client is None
             if owned:
                 cluster.__enter__()
             try:

@@ -22,6 +22,8 @@ ROSDEP_KEYS = {
     "mcap": "mcap-ros2-support", "mcap_ros2": "mcap-ros2-support",  # mcap-ros2-support requires mcap
     "pinocchio": "pinocchio",
 }
+# imports rosdistro has no key for: installed from requirements/base.txt (pip) only
+PIP_ONLY = {"dask", "distributed"}  # the safety Monte Carlo's campaigns
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "std_msgs", "std_srvs", "sensor_msgs",
                 "geometry_msgs", "diagnostic_msgs", "visualization_msgs", "rosgraph_msgs", "ament_index_python"}
 
@@ -40,8 +42,8 @@ def imported_top_level_modules() -> set[str]:
 def test_every_import_has_its_exec_depend():
     manifest = ElementTree.parse(REPO / "package.xml").getroot()
     exec_depends = {e.text for e in manifest.iter("exec_depend")}
-    unknown = sorted(imported_top_level_modules() - set(ROSDEP_KEYS) - ROS_PACKAGES)
+    unknown = sorted(imported_top_level_modules() - set(ROSDEP_KEYS) - ROS_PACKAGES - PIP_ONLY)
     assert not unknown, f"imports without a known rosdep key: {unknown} (add them here and to package.xml)"
-    needed = {ROSDEP_KEYS.get(name, name) for name in imported_top_level_modules()}
+    needed = {ROSDEP_KEYS.get(name, name) for name in imported_top_level_modules() - PIP_ONLY}
     assert needed <= exec_depends, f"package.xml lacks exec_depend {sorted(needed - exec_depends)}"
     assert "python3-rosbags-pip" in {e.text for e in manifest.iter("test_depend")}

@@ -1,0 +1,304 @@
+"""The safety Monte Carlo as a dask.distributed campaign: the same metrics in-process, on
+a local cluster of 1 or 2 worker processes and on a "remote" cluster (``dask scheduler``
+and ``dask worker`` processes on the loopback); a worker killed mid-run; ``--resume``;
+bad input."""
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from energy_aware_controller.safety import campaign
+from energy_aware_controller.safety.campaign import (
+    MAIN_VARIANT, STREAM_FILE, CampaignError, CaseStream, Progress, run_campaign)
+from energy_aware_controller.safety.monte_carlo import DEFAULT_SEED, RunSettings
+
+pytestmark = pytest.mark.integration
+
+SECONDS = 2.5   # the shortest case make_case draws
+SEEDS = [DEFAULT_SEED + 1, DEFAULT_SEED + 4, DEFAULT_SEED + 7]
+SETTINGS = RunSettings(seconds=SECONDS)
+VARIANTS = {MAIN_VARIANT: SETTINGS}
+CONDITION_TIMEOUT_S = 120.0   # waits for a condition; normal: a few seconds
+DASK = [str(Path(sys.executable).parent / "dask")]   # Dask's own command line, from the venv
+
+
+def exact(cases) -> str:
+    """The per-case metrics as text: equal text = equal bits (floats as repr)."""
+    return json.dumps(cases, sort_keys=True)
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+class Child:
+    """A command in its own process group, output to a log file, stopped by group."""
+
+    def __init__(self, args, log_path: Path):
+        self.log_path = log_path
+        with open(log_path, "wb") as log:
+            self.popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                                          env=dict(os.environ, PYTHONUNBUFFERED="1"))
+
+    def output(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+    def kill_group(self, sig=signal.SIGKILL) -> None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.popen.pid, sig)
+
+    def stop(self) -> None:
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            if self.popen.poll() is not None:
+                break
+            self.kill_group(sig)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.popen.wait(timeout=10.0)
+        self.kill_group(signal.SIGKILL)   # anything left in its group
+        self.popen.wait(timeout=10.0)
+
+
+def wait_for(condition, what: str, timeout_s: float = CONDITION_TIMEOUT_S, period_s: float = 0.02):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(period_s)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+class RemoteCluster:
+    """``dask scheduler`` and ``dask worker`` processes (no nanny: a killed worker stays
+    dead) on 127.0.0.1, each in its own process group, and a client to watch them."""
+
+    def __init__(self, log_dir: Path, workers: int):
+        from distributed import Client
+
+        self.port = free_port()
+        self.address = f"tcp://127.0.0.1:{self.port}"
+        self.children: list[Child] = []
+        try:
+            self.scheduler = self._start(log_dir / "scheduler.log", "scheduler", "--host", "127.0.0.1",
+                                         "--port", str(self.port), "--no-dashboard")
+            self.workers = [self._start(log_dir / f"worker-{i}.log", "worker", self.address, "--nthreads", "1",
+                                        "--no-nanny", "--no-dashboard", "--host", "127.0.0.1",
+                                        "--name", f"test-worker-{i}") for i in range(workers)]
+            self.client = Client(self.address, timeout=CONDITION_TIMEOUT_S, set_as_default=False)
+            self.client.wait_for_workers(workers, timeout=CONDITION_TIMEOUT_S)
+        except BaseException:
+            self.close()
+            raise
+
+    def _start(self, log_path: Path, *args) -> Child:
+        child = Child([*DASK, *args], log_path)
+        self.children.append(child)
+        return child
+
+    def worker_pids(self) -> dict[str, int]:
+        return self.client.run(os.getpid)
+
+    def close(self) -> None:
+        client = getattr(self, "client", None)
+        if client is not None:
+            client.close()
+        for child in reversed(self.children):
+            child.stop()
+
+
+@pytest.fixture
+def remote_cluster(tmp_path):
+    cluster = RemoteCluster(tmp_path, workers=2)
+    try:
+        yield cluster
+    finally:
+        cluster.close()
+
+
+def run_cli(args, timeout_s: float = CONDITION_TIMEOUT_S) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "energy_aware_controller.safety.monte_carlo", *args],
+                          capture_output=True, text=True, timeout=timeout_s)
+
+
+def seed_args(seeds) -> list[str]:
+    return ["--seeds", *map(str, seeds), "--seconds", str(SECONDS), "--progress-every", "0"]
+
+
+@pytest.fixture(scope="module")
+def in_process(tmp_path_factory):
+    """The reference: every seed in this process, one after the other."""
+    path = tmp_path_factory.mktemp("in-process") / STREAM_FILE
+    return run_campaign(SEEDS, VARIANTS, path, in_process=True, progress_out=io.StringIO())
+
+
+# ---------------------------------------------------------------------------------- same numbers everywhere
+def test_a_local_cluster_of_two_worker_processes_gives_the_in_process_metrics_bit_for_bit(in_process, tmp_path):
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
+                      dashboard_address=None) as cluster, Client(cluster, set_as_default=False) as client:
+        result = run_campaign(SEEDS, VARIANTS, tmp_path / STREAM_FILE, client=client, progress_out=io.StringIO())
+        built = client.run(lambda: campaign._POOL.built)
+    assert exact(result.cases) == exact(in_process.cases)
+    assert result.ran == len(SEEDS) and result.resumed == 0
+    workers = {r["worker"] for r in result.records.values()}
+    assert workers <= set(built) and len(workers) == 2, (workers, built)   # both took cases
+    # each worker process built its runner once, not once per case
+    assert all(count <= 1 for count in built.values()), built
+
+
+def test_the_command_line_on_a_local_cluster_of_one_worker_gives_the_in_process_metrics(in_process, tmp_path):
+    done = run_cli([*seed_args(SEEDS), "--workers", "1", "--output", str(tmp_path)])
+    assert done.returncode == 0, done.stderr
+    report = json.loads((tmp_path / "monte_carlo.json").read_text())
+    assert exact(report["cases"]) == exact(in_process.cases[MAIN_VARIANT])
+    assert report["campaign"]["where"] == "a local Dask cluster of 1 worker processes"
+    assert (tmp_path / "monte_carlo.png").stat().st_size > 0
+    assert f"{len(SEEDS)}/{len(SEEDS)} cases" in done.stderr   # progress on stderr
+    assert "worst penetration" in done.stderr and "min clearance" in done.stderr
+
+
+def test_a_remote_cluster_gives_the_in_process_metrics(in_process, remote_cluster, tmp_path):
+    done = run_cli([*seed_args(SEEDS), "--scheduler", remote_cluster.address, "--output", str(tmp_path)])
+    assert done.returncode == 0, done.stderr
+    report = json.loads((tmp_path / "monte_carlo.json").read_text())
+    assert exact(report["cases"]) == exact(in_process.cases[MAIN_VARIANT])
+    assert report["campaign"]["where"] == f"the Dask cluster at {remote_cluster.address}"
+    lines = (tmp_path / STREAM_FILE).read_text().splitlines()
+    assert {json.loads(line)["worker"] for line in lines[1:]} <= set(remote_cluster.worker_pids())
+
+
+# ---------------------------------------------------------------------------------- a worker dies
+def test_a_worker_killed_mid_run_loses_no_case_and_counts_none_twice(remote_cluster, tmp_path):
+    seeds = list(range(DEFAULT_SEED, DEFAULT_SEED + 6))
+    reference = run_campaign(seeds, VARIANTS, tmp_path / "reference.jsonl", in_process=True,
+                             progress_out=io.StringIO()).cases
+    stream = tmp_path / STREAM_FILE
+    run = Child([sys.executable, "-m", "energy_aware_controller.safety.monte_carlo", *seed_args(seeds),
+                 "--scheduler", remote_cluster.address, "--output", str(tmp_path)], tmp_path / "campaign.log")
+    try:
+        # cases stream to the report while the campaign runs
+        wait_for(lambda: stream.exists() and len(stream.read_text().splitlines()) >= 2, "the first streamed case")
+        pids = remote_cluster.worker_pids()
+        victim_address, victim_pid = sorted(pids.items())[0]
+        victim = next(w for w in remote_cluster.workers if w.popen.pid == victim_pid)
+        in_flight = wait_for(lambda: [k for k in remote_cluster.client.processing().get(victim_address, ())
+                                      if str(k).startswith("eac-case-")], "a case on the victim worker")
+        killed_unix = time.time()
+        victim.kill_group()
+        victim.popen.wait(timeout=10.0)
+        assert run.popen.wait(timeout=CONDITION_TIMEOUT_S) == 0, run.output()
+    finally:
+        run.stop()
+    lines = stream.read_text().splitlines()
+    records = [json.loads(line) for line in lines[1:]]
+    assert sorted(r["seed"] for r in records) == seeds   # each seed once
+    report = json.loads((tmp_path / "monte_carlo.json").read_text())
+    assert exact(report["cases"]) == exact(reference[MAIN_VARIANT])
+    # the case the victim held was finished by it before it died, or run again elsewhere
+    for key in in_flight:
+        seed = int(str(key).split("-")[3])
+        record = next(r for r in records if r["seed"] == seed)
+        assert (record["worker"] != victim_address
+                or record["started_unix"] + record["compute_s"] <= killed_unix), (key, record)
+    assert any(r["worker"] != victim_address and r["started_unix"] > killed_unix for r in records)
+
+
+# ---------------------------------------------------------------------------------- resume
+def test_resume_runs_only_the_missing_cases_and_ends_with_the_full_metrics(in_process, tmp_path):
+    path = tmp_path / STREAM_FILE
+    first = run_campaign(SEEDS[:2], VARIANTS, path, in_process=True, progress_out=io.StringIO())
+    assert first.ran == 2
+    with open(path, "a") as handle:   # a run stopped while writing its third case
+        handle.write('{"variant": "as_configured", "seed": 20207, "case": {"simulated')
+    out = io.StringIO()
+    resumed = run_campaign(SEEDS, VARIANTS, path, in_process=True, resume=True, progress_out=out)
+    assert (resumed.ran, resumed.resumed) == (1, 2)
+    assert exact(resumed.cases) == exact(in_process.cases)
+    assert "2 of 3 cases are in" in out.getvalue()
+    lines = path.read_text().splitlines()
+    assert [json.loads(line)["seed"] for line in lines[1:]] == SEEDS   # the cut-off line is gone
+    again = run_campaign(SEEDS, VARIANTS, path, in_process=True, resume=True, progress_out=io.StringIO())
+    assert (again.ran, again.resumed) == (0, 3)
+
+
+def test_resume_refuses_a_report_of_other_settings_naming_the_setting(tmp_path):
+    run_campaign(SEEDS[:1], VARIANTS, tmp_path / STREAM_FILE, in_process=True, progress_out=io.StringIO())
+    done = run_cli(["--seeds", str(SEEDS[0]), "--seconds", "3.0", "--in-process", "--resume",
+                    "--output", str(tmp_path)])
+    assert done.returncode == 2, done.stderr
+    assert "setting seconds = 2.5 there, 3.0 now" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
+    with pytest.raises(CampaignError, match="--compare-rate-limit differs"):
+        run_campaign(SEEDS[:1], {MAIN_VARIANT: SETTINGS, "rate_limit_off": SETTINGS}, tmp_path / STREAM_FILE,
+                     in_process=True, resume=True, progress_out=io.StringIO())
+    with pytest.raises(CampaignError, match="no report"):
+        run_campaign(SEEDS[:1], VARIANTS, tmp_path / "absent.jsonl", in_process=True, resume=True)
+
+
+# ---------------------------------------------------------------------------------- bad input
+def test_an_unreachable_scheduler_is_a_clear_error_within_the_timeout(tmp_path):
+    address = f"tcp://127.0.0.1:{free_port()}"
+    started = time.monotonic()
+    done = run_cli([*seed_args(SEEDS[:1]), "--scheduler", address, "--connect-timeout", "2",
+                    "--output", str(tmp_path)], timeout_s=60.0)
+    assert done.returncode == 2, done.stderr
+    assert f"cannot reach the Dask scheduler at '{address}' within 2 s" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
+    assert time.monotonic() - started < 60.0
+
+
+def test_a_worker_of_another_package_version_stops_the_campaign(tmp_path, monkeypatch):
+    real = campaign.run_case
+
+    def foreign(job, seed):
+        return {**real(job, seed), "fingerprint": "0123456789abcdef", "worker": "tcp://10.0.0.9:4242"}
+
+    monkeypatch.setattr(campaign, "run_case", foreign)
+    with pytest.raises(CampaignError, match="worker tcp://10.0.0.9:4242 runs another version"):
+        run_campaign(SEEDS[:1], VARIANTS, tmp_path / STREAM_FILE, in_process=True, progress_out=io.StringIO())
+    assert len((tmp_path / STREAM_FILE).read_text().splitlines()) == 1   # nothing but the header
+
+
+def test_progress_reports_cases_rate_and_the_worst_so_far():
+    now = [0.0]
+    out = io.StringIO()
+    progress = Progress(total=4, every_s=5.0, out=out, clock=lambda: now[0])
+
+    def record(seed, penetration_m, clearance_m):
+        return {"variant": MAIN_VARIANT, "seed": seed,
+                "case": {"penetration_m": {"C1": 0.0, "C3": penetration_m},
+                         "clearance_m": {"C1": 0.2, "C3": clearance_m}}}
+
+    progress.add_resumed(record(1, 0.0, 0.05))
+    now[0] = 2.0
+    progress.add(record(2, 0.0012, -0.0012))
+    assert out.getvalue() == ""   # less than every_s since the start
+    now[0] = 6.0
+    progress.add(record(3, 0.0, None))
+    line = out.getvalue().strip()
+    assert line.startswith("[campaign] 3/4 cases (1 from the report), 0.33 cases/s, 3 s left;"), line
+    assert "worst penetration 1.20 mm (C3, seed 2)" in line and "min clearance -1.20 mm (C3, seed 2)" in line
+    now[0] = 7.0
+    progress.add(record(4, 0.0, 0.1))   # the last case always prints
+    assert out.getvalue().strip().splitlines()[-1].startswith("[campaign] 4/4 cases")
+
+
+def test_a_stream_keeps_each_case_once(tmp_path):
+    stream = CaseStream(tmp_path / STREAM_FILE, {"format": "x"}, resume=False)
+    record = {"variant": MAIN_VARIANT, "seed": 5, "case": {}}
+    assert stream.add(record) and not stream.add(dict(record))
+    stream.close()
+    assert len((tmp_path / STREAM_FILE).read_text().splitlines()) == 2
