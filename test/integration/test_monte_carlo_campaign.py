@@ -217,7 +217,10 @@ def test_a_worker_killed_mid_run_loses_no_case_and_counts_none_twice(remote_clus
 
 
 # ---------------------------------------------------------------------------------- resume
-def test_resume_runs_only_the_missing_cases_and_ends_with_the_full_metrics(in_process, tmp_path):
+def test_resume_runs_only_the_missing_cases_and_ends_with_the_full_metrics(in_process, tmp_path, monkeypatch):
+    ran = []
+    real = campaign.run_case
+    monkeypatch.setattr(campaign, "run_case", lambda job, seed: ran.append(seed) or real(job, seed))
     path = tmp_path / STREAM_FILE
     first = run_campaign(SEEDS[:2], VARIANTS, path, in_process=True, progress_out=io.StringIO())
     assert first.ran == 2
@@ -226,12 +229,13 @@ def test_resume_runs_only_the_missing_cases_and_ends_with_the_full_metrics(in_pr
     out = io.StringIO()
     resumed = run_campaign(SEEDS, VARIANTS, path, in_process=True, resume=True, progress_out=out)
     assert (resumed.ran, resumed.resumed) == (1, 2)
+    assert ran == [*SEEDS[:2], SEEDS[2]]   # the third seed only, once
     assert exact(resumed.cases) == exact(in_process.cases)
     assert "2 of 3 cases are in" in out.getvalue()
     lines = path.read_text().splitlines()
     assert [json.loads(line)["seed"] for line in lines[1:]] == SEEDS   # the cut-off line is gone
     again = run_campaign(SEEDS, VARIANTS, path, in_process=True, resume=True, progress_out=io.StringIO())
-    assert (again.ran, again.resumed) == (0, 3)
+    assert (again.ran, again.resumed) == (0, 3) and len(ran) == 3
 
 
 def test_resume_refuses_a_report_of_other_settings_naming_the_setting(tmp_path):
