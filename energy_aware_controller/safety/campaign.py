@@ -380,6 +380,21 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
+def _check_address(address: str) -> None:
+    """Raises CampaignError unless ``address`` reads as a Dask scheduler address
+    (``tcp://HOST:PORT``, ``tls://HOST:PORT``; ``HOST:PORT`` means tcp)."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        if scheme in ("tcp", "tls"):
+            host, _ = parse_host_port(location)
+            if not host:
+                raise ValueError("no host")
+    except (ValueError, TypeError) as exc:
+        raise CampaignError(f"{address!r} is not a Dask scheduler address (tcp://HOST:PORT): {exc}") from None
+
+
 class Cluster:
     """A ``distributed.Client`` on an existing scheduler (``address``) or on a
     :class:`distributed.LocalCluster` of ``workers`` single-threaded processes on the
@@ -414,6 +429,7 @@ class Cluster:
         from distributed import Client, LocalCluster
 
         if self.address:
+            _check_address(self.address)
             try:
                 self.client = Client(self.address, timeout=self.connect_timeout_s, set_as_default=False)
             except (OSError, TimeoutError, ValueError, TypeError) as exc:

@@ -127,9 +127,9 @@ def remote_cluster(tmp_path):
         cluster.close()
 
 
-def run_cli(args, timeout_s: float = CONDITION_TIMEOUT_S) -> subprocess.CompletedProcess:
+def run_cli(args, timeout_s: float = CONDITION_TIMEOUT_S, env: dict | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "energy_aware_controller.safety.monte_carlo", *args],
-                          capture_output=True, text=True, timeout=timeout_s)
+                          capture_output=True, text=True, timeout=timeout_s, env={**os.environ, **(env or {})})
 
 
 def seed_args(seeds) -> list[str]:
@@ -253,15 +253,37 @@ def test_resume_refuses_a_report_of_other_settings_naming_the_setting(tmp_path):
 
 
 # ---------------------------------------------------------------------------------- bad input
-def test_an_unreachable_scheduler_is_a_clear_error_within_the_timeout(tmp_path):
+@pytest.mark.parametrize("given_by", ["--scheduler", "DASK_SCHEDULER_ADDRESS"])
+def test_an_unreachable_scheduler_is_a_clear_error_within_the_timeout(tmp_path, given_by):
     address = f"tcp://127.0.0.1:{free_port()}"
-    started = time.monotonic()
-    done = run_cli([*seed_args(SEEDS[:1]), "--scheduler", address, "--connect-timeout", "2",
-                    "--output", str(tmp_path)], timeout_s=60.0)
+    args, env = ([given_by, address], None) if given_by == "--scheduler" else ([], {given_by: address})
+    done = run_cli([*seed_args(SEEDS[:1]), *args, "--connect-timeout", "2", "--output", str(tmp_path)],
+                   timeout_s=60.0, env=env)
     assert done.returncode == 2, done.stderr
     assert f"cannot reach the Dask scheduler at '{address}' within 2 s" in done.stderr, done.stderr
     assert "Traceback" not in done.stderr
-    assert time.monotonic() - started < 60.0
+
+
+def test_a_malformed_scheduler_address_is_named(tmp_path):
+    done = run_cli([*seed_args(SEEDS[:1]), "--scheduler", "tcp://:8786", "--output", str(tmp_path)], timeout_s=60.0)
+    assert done.returncode == 2, done.stderr
+    assert "'tcp://:8786' is not a Dask scheduler address" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_a_scheduler_without_workers_is_a_clear_error_within_the_timeout(tmp_path):
+    port = free_port()
+    scheduler = Child([*DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                      tmp_path / "scheduler.log")
+    try:
+        wait_for(lambda: "Scheduler at:" in scheduler.output(), "the scheduler to listen")
+        done = run_cli([*seed_args(SEEDS[:1]), "--scheduler", f"tcp://127.0.0.1:{port}", "--connect-timeout", "2",
+                        "--output", str(tmp_path)], timeout_s=60.0)
+    finally:
+        scheduler.stop()
+    assert done.returncode == 2, done.stderr
+    assert f"the Dask scheduler at tcp://127.0.0.1:{port} has no worker after 2 s" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
 
 
 def test_a_worker_of_another_package_version_stops_the_campaign(tmp_path, monkeypatch):
