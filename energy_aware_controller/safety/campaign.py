@@ -58,6 +58,8 @@ STREAM_FILE = "monte_carlo.cases.jsonl"
 MAIN_VARIANT = "as_configured"
 DEFAULT_CONNECT_TIMEOUT_S = 30.0
 DEFAULT_PROGRESS_EVERY_S = 10.0
+IN_FLIGHT_PER_THREAD = 4      # cases submitted ahead per worker thread
+MIN_IN_FLIGHT = 16
 RUNNERS_KEPT_PER_PROCESS = 4   # distinct settings whose runners a worker keeps (variants of a campaign)
 _PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 # libraries whose arithmetic is in a case's numbers
@@ -548,7 +550,15 @@ def run_campaign(seeds, variants: dict[str, RunSettings], stream_path: Path, *, 
         stream.close()
 
 
+def _in_flight_limit(client) -> int:
+    return max(MIN_IN_FLIGHT, IN_FLIGHT_PER_THREAD * sum(client.nthreads().values()))
+
+
 def _run_on(client, jobs: dict[str, CaseJob], todo, accept, warm_up: bool) -> None:
+    """Submit the cases in the order of ``todo``, keeping a few per worker thread in
+    flight (the scheduler holds a bounded number of tasks however long the campaign;
+    the bound follows workers joining or leaving), and hand each result to ``accept``
+    as it comes."""
     from distributed import as_completed
     from distributed.client import FutureCancelledError
     from distributed.scheduler import KilledWorker
@@ -557,13 +567,25 @@ def _run_on(client, jobs: dict[str, CaseJob], todo, accept, warm_up: bool) -> No
         for job in jobs.values():
             client.run(warm_up_worker, job)
     token = uuid.uuid4().hex[:8]
+    pending = iter(todo)
     futures = {}
-    for name, seed in todo:
-        future = client.submit(run_case, jobs[name], seed, key=f"eac-case-{name}-{seed}-{token}", pure=False)
-        futures[future] = (name, seed)
+    queue = as_completed(loop=client.loop)
+    limit = _in_flight_limit(client)
+
+    def submit_more() -> None:
+        while len(futures) < limit:
+            item = next(pending, None)
+            if item is None:
+                return
+            name, seed = item
+            future = client.submit(run_case, jobs[name], seed, key=f"eac-case-{name}-{seed}-{token}", pure=False)
+            futures[future] = item
+            queue.add(future)
+
+    submit_more()
     try:
-        for future in as_completed(futures, loop=client.loop):
-            name, seed = futures[future]
+        for finished, future in enumerate(queue, start=1):
+            name, seed = futures.pop(future)
             try:
                 record = future.result()
             except KilledWorker as exc:
@@ -574,5 +596,8 @@ def _run_on(client, jobs: dict[str, CaseJob], todo, accept, warm_up: bool) -> No
                 raise CaseFailed(f"case {seed} ({name}) raised on its worker: {type(exc).__name__}: {exc}") from exc
             future.release()
             accept(record)
+            if finished % MIN_IN_FLIGHT == 0:
+                limit = _in_flight_limit(client)
+            submit_more()
     finally:
         client.cancel(list(futures))

@@ -144,8 +144,13 @@ def in_process(tmp_path_factory):
 
 
 # ---------------------------------------------------------------------------------- same numbers everywhere
-def test_a_local_cluster_of_two_worker_processes_gives_the_in_process_metrics_bit_for_bit(in_process, tmp_path):
+def test_a_local_cluster_of_two_worker_processes_gives_the_in_process_metrics_bit_for_bit(in_process, tmp_path,
+                                                                                         monkeypatch):
     from distributed import Client, LocalCluster
+
+    # one case per worker thread in flight: the later seeds are submitted as earlier ones finish
+    monkeypatch.setattr(campaign, "MIN_IN_FLIGHT", 1)
+    monkeypatch.setattr(campaign, "IN_FLIGHT_PER_THREAD", 1)
 
     with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
                       dashboard_address=None) as cluster, Client(cluster, set_as_default=False) as client:
