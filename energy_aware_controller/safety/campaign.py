@@ -107,7 +107,6 @@ class CaseJob:
     variant: str
     settings: RunSettings
     config_text: str | None
-    fingerprint: str
 
     @property
     def key(self) -> str:
@@ -127,7 +126,7 @@ def make_job(variant: str, settings: RunSettings) -> CaseJob:
             text = Path(settings.config_file).read_text()
         except OSError as exc:
             raise CampaignError(f"cannot read the controller config {settings.config_file!r}: {exc}") from exc
-    return CaseJob(variant, settings, text, package_fingerprint())
+    return CaseJob(variant, settings, text)
 
 
 def describe_settings(job: CaseJob) -> dict:
