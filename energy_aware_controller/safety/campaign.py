@@ -411,6 +411,9 @@ class Cluster:
         import dask
 
         self.address = address or dask.config.get("scheduler-address", None)
+        if address is None and self.address and workers is not None:
+            raise CampaignError(f"--workers sizes a local cluster, but DASK_SCHEDULER_ADDRESS (Dask's "
+                                f"scheduler-address) names the cluster at {self.address}: give one of them")
         self.workers = workers
         self.connect_timeout_s = connect_timeout_s
         self.client = None
@@ -522,7 +525,7 @@ def run_campaign(seeds, variants: dict[str, RunSettings], stream_path: Path, *, 
                 progress.add(record)
 
         if in_process:
-            where = "in this process"
+            where = "this process"
             for name, seed in todo:
                 accept(run_case(jobs[name], seed))
         elif client is not None:

@@ -986,8 +986,8 @@ def main(argv=None) -> int:
     for name, variant in report.get("variants", {}).items():
         _print_summary(name, variant["aggregate"])
     print(f"wrote {output / 'monte_carlo.json'} and {output / 'monte_carlo.png'} "
-          f"({report['wall_time_s']:.0f} s; {report['campaign']['cases_run']} cases run on "
-          f"{report['campaign']['where']}, {report['campaign']['cases_resumed']} from the stream)")
+          f"({report['wall_time_s']:.0f} s; cases run: {report['campaign']['cases_run']} on "
+          f"{report['campaign']['where']}, {report['campaign']['cases_resumed']} taken from {output / STREAM_FILE})")
     return 0
 
 
