@@ -13,6 +13,7 @@ import socket
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -243,6 +244,41 @@ def test_resume_runs_only_the_missing_cases_and_ends_with_the_full_metrics(in_pr
     assert (again.ran, again.resumed) == (0, 3) and len(ran) == 3
 
 
+def test_an_interrupted_campaign_keeps_its_finished_cases_and_resumes_to_the_full_report(in_process, tmp_path):
+    stream = tmp_path / STREAM_FILE
+    args = [*seed_args(SEEDS), "--in-process", "--output", str(tmp_path)]
+    run = Child([sys.executable, "-m", "energy_aware_controller.safety.monte_carlo", *args], tmp_path / "first.log")
+    try:
+        wait_for(lambda: stream.exists() and len(stream.read_text().splitlines()) >= 2, "the first streamed case")
+        run.popen.send_signal(signal.SIGINT)   # Ctrl-C
+        assert run.popen.wait(timeout=CONDITION_TIMEOUT_S) == 130, run.output()
+    finally:
+        run.stop()
+    assert "interrupted; the finished cases are in" in run.output() and "Traceback" not in run.output()
+    kept = len(stream.read_text().splitlines()) - 1
+    assert 1 <= kept <= len(SEEDS)
+    assert not (tmp_path / "monte_carlo.json").exists()
+    done = run_cli([*args, "--resume"])
+    assert done.returncode == 0, done.stderr
+    assert f"{kept} of {len(SEEDS)} cases are in" in done.stderr, done.stderr
+    report = json.loads((tmp_path / "monte_carlo.json").read_text())
+    assert exact(report["cases"]) == exact(in_process.cases[MAIN_VARIANT])
+    assert (report["campaign"]["cases_resumed"], report["campaign"]["cases_run"]) == (kept, len(SEEDS) - kept)
+
+
+def test_compared_variants_run_as_one_campaign_each_case_under_its_settings(tmp_path):
+    from energy_aware_controller.safety.monte_carlo import VARIANTS, run_cases, run_report
+
+    report = run_report(SEEDS[:1], SETTINGS, compare=True, stream_path=tmp_path / STREAM_FILE, in_process=True,
+                        progress_out=io.StringIO())
+    assert set(report["variants"]) == set(VARIANTS)
+    for name, changes in VARIANTS.items():
+        alone = json.loads(json.dumps(run_cases(SEEDS[:1], replace(SETTINGS, **changes))))
+        assert exact(report["variants"][name]["cases"]) == exact(alone), name
+    records = [json.loads(line) for line in (tmp_path / STREAM_FILE).read_text().splitlines()[1:]]
+    assert sorted(r["variant"] for r in records) == sorted([MAIN_VARIANT, *VARIANTS])
+
+
 def test_resume_refuses_a_report_of_other_settings_naming_the_setting(tmp_path):
     run_campaign(SEEDS[:1], VARIANTS, tmp_path / STREAM_FILE, in_process=True, progress_out=io.StringIO())
     done = run_cli(["--seeds", str(SEEDS[0]), "--seconds", "3.0", "--in-process", "--resume",
@@ -267,6 +303,13 @@ def test_an_unreachable_scheduler_is_a_clear_error_within_the_timeout(tmp_path, 
     assert done.returncode == 2, done.stderr
     assert f"cannot reach the Dask scheduler at '{address}' within 2 s" in done.stderr, done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_workers_and_a_scheduler_address_from_the_environment_are_refused_together(tmp_path):
+    done = run_cli([*seed_args(SEEDS[:1]), "--workers", "2", "--output", str(tmp_path)], timeout_s=60.0,
+                   env={"DASK_SCHEDULER_ADDRESS": "tcp://127.0.0.1:8786"})
+    assert done.returncode == 2, done.stderr
+    assert "--workers sizes a local cluster, but DASK_SCHEDULER_ADDRESS" in done.stderr, done.stderr
 
 
 def test_a_malformed_scheduler_address_is_named(tmp_path):
