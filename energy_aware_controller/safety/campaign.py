@@ -51,7 +51,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Iterable, TextIO
 
-from .monte_carlo import CaseRunner, RunSettings, make_case
+from .monte_carlo import CaseRunner, RunSettings, run_seed
 
 STREAM_FORMAT = "eac-safety-monte-carlo-cases/1"
 STREAM_FILE = "monte_carlo.cases.jsonl"
@@ -203,11 +203,8 @@ def run_case(job: CaseJob, seed: int) -> dict:
     start = time.perf_counter()
     runner = _POOL.take(job)
     built_s = time.perf_counter() - start
-    try:
-        case = make_case(seed, runner.settings.seconds, runner.controller.ee_pose(runner.q_start_rad).rotation)
-        metrics = runner.run(case)
-    finally:
-        _POOL.give_back(job, runner)
+    metrics = run_seed(runner, seed)
+    _POOL.give_back(job, runner)   # not after an exception: a runner that raised is dropped
     return {"variant": job.variant, "seed": int(seed), "case": _json_normal(metrics), "worker": _where(),
             "fingerprint": package_fingerprint(), "started_unix": started_unix,
             "runner_build_s": built_s, "compute_s": time.perf_counter() - start - built_s}
@@ -527,7 +524,11 @@ def run_campaign(seeds, variants: dict[str, RunSettings], stream_path: Path, *, 
         if in_process:
             where = "this process"
             for name, seed in todo:
-                accept(run_case(jobs[name], seed))
+                try:
+                    record = run_case(jobs[name], seed)
+                except Exception as exc:
+                    raise CaseFailed(f"case {seed} ({name}) raised: {type(exc).__name__}: {exc}") from exc
+                accept(record)
         elif client is not None:
             where = f"the Dask cluster at {client.scheduler.address}"
             print(f"[campaign] {len(todo)} cases on {where}", file=progress.out, flush=True)

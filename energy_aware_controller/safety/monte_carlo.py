@@ -958,6 +958,8 @@ def main(argv=None) -> int:
         if args.replay is not None:
             print(json.dumps(run_cases(seeds, settings)[0], indent=2))
             return 0
+        for variant in campaign_variants(settings, args.compare_rate_limit).values():
+            CaseRunner(variant)   # bad settings fail here, with their ConfigError, before any worker starts
         output.mkdir(parents=True, exist_ok=True)
         campaign = {"in_process": args.in_process, "resume": args.resume, "progress_every_s": args.progress_every}
         if not args.in_process:

@@ -20,7 +20,7 @@ import pytest
 
 from energy_aware_controller.safety import campaign
 from energy_aware_controller.safety.campaign import (
-    MAIN_VARIANT, STREAM_FILE, CampaignError, CaseStream, Progress, run_campaign)
+    MAIN_VARIANT, STREAM_FILE, CampaignError, CaseFailed, CaseStream, Progress, run_campaign)
 from energy_aware_controller.safety.monte_carlo import DEFAULT_SEED, RunSettings
 
 pytestmark = pytest.mark.integration
@@ -157,6 +157,12 @@ def test_a_local_cluster_of_two_worker_processes_gives_the_in_process_metrics_bi
                       dashboard_address=None) as cluster, Client(cluster, set_as_default=False) as client:
         result = run_campaign(SEEDS, VARIANTS, tmp_path / STREAM_FILE, client=client, progress_out=io.StringIO())
         built = client.run(lambda: campaign._POOL.built)
+        # a case that raises on its worker stops the campaign, naming the case and the error
+        bad = tmp_path / "bad.yaml"
+        bad.write_text("/**/controller:\n  ros__parameters:\n    energy_limit_j: -1.0\n")
+        with pytest.raises(CaseFailed, match=rf"case {SEEDS[0]} \(as_configured\) raised on its worker: ConfigError"):
+            run_campaign(SEEDS[:1], {MAIN_VARIANT: replace(SETTINGS, config_file=str(bad))},
+                         tmp_path / "bad.jsonl", client=client, progress_out=io.StringIO())
     assert exact(result.cases) == exact(in_process.cases)
     assert result.ran == len(SEEDS) and result.resumed == 0
     workers = {r["worker"] for r in result.records.values()}
@@ -310,6 +316,16 @@ def test_workers_and_a_scheduler_address_from_the_environment_are_refused_togeth
                    env={"DASK_SCHEDULER_ADDRESS": "tcp://127.0.0.1:8786"})
     assert done.returncode == 2, done.stderr
     assert "--workers sizes a local cluster, but DASK_SCHEDULER_ADDRESS" in done.stderr, done.stderr
+
+
+def test_a_bad_controller_config_is_refused_before_any_worker_starts(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**/controller:\n  ros__parameters:\n    energy_limit_j: -1.0\n")
+    done = run_cli([*seed_args(SEEDS[:1]), "--config", str(bad), "--scheduler", f"tcp://127.0.0.1:{free_port()}",
+                    "--output", str(tmp_path)], timeout_s=60.0)
+    assert done.returncode == 2, done.stderr
+    assert "energy_limit_j" in done.stderr and "Dask" not in done.stderr, done.stderr
+    assert not (tmp_path / STREAM_FILE).exists()
 
 
 def test_a_malformed_scheduler_address_is_named(tmp_path):
