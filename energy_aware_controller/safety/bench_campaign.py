@@ -85,7 +85,7 @@ def measure(seeds, settings: RunSettings, workers: int, rounds: int, runner: Cas
     bare, slot, compute, walls, identical, per_worker = {}, {}, {}, [], True, {}
     steal_start = cpu_time_ticks()
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+                      dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, \
             Client(cluster, set_as_default=False) as client, tempfile.TemporaryDirectory() as scratch:
         client.wait_for_workers(workers)
         start = time.perf_counter()

@@ -13,7 +13,8 @@ Where the tasks run:
 
 * ``scheduler=None`` and no ``DASK_SCHEDULER_ADDRESS`` (Dask's ``scheduler-address``
   setting): a :class:`distributed.LocalCluster` on 127.0.0.1 with one single-threaded
-  worker process per core (or ``workers``), dashboard off;
+  worker process per core (or ``workers``), its dashboard on a free loopback port
+  (``dashboard_address=None`` does not switch Dask's HTTP server off: it takes 8787);
 * ``scheduler="tcp://HOST:8786"``: an existing cluster started with Dask's own tools
   (``dask scheduler``, ``dask worker``); the workers need only this package installed,
   at the same version (checked: every result carries its worker's
@@ -445,7 +446,8 @@ class Cluster:
                                     f"{exc}") from None
         else:
             self._cluster = LocalCluster(n_workers=self.workers or _cores(), threads_per_worker=1, processes=True,
-                                         host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+                                         host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                         silence_logs=logging.ERROR)
             self.client = Client(self._cluster, set_as_default=False)
         return self
 

@@ -154,7 +154,7 @@ def test_a_local_cluster_of_two_worker_processes_gives_the_in_process_metrics_bi
     monkeypatch.setattr(campaign, "IN_FLIGHT_PER_THREAD", 1)
 
     with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
-                      dashboard_address=None) as cluster, Client(cluster, set_as_default=False) as client:
+                      dashboard_address="127.0.0.1:0") as cluster, Client(cluster, set_as_default=False) as client:
         result = run_campaign(SEEDS, VARIANTS, tmp_path / STREAM_FILE, client=client, progress_out=io.StringIO())
         built = client.run(lambda: campaign._POOL.built)
         # a case that raises on its worker stops the campaign, naming the case and the error
