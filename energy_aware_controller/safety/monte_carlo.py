@@ -1,4 +1,4 @@
-"""Safety Monte Carlo: random goals and random shoves against the virtual walls (issue 6).
+"""Safety Monte Carlo: random goals and random shoves against the virtual walls.
 
 Each case is drawn from its own integer seed, so any case can be replayed alone
 (``--replay SEED``) and gives the same numbers. A case:

@@ -1,4 +1,4 @@
-"""FRI faults (issue 6): heavy loss, a silence, reordered messages, the robot leaving
+"""FRI faults: heavy loss, a silence, reordered messages, the robot leaving
 COMMANDING_ACTIVE mid-motion — client core ⇄ UDP ⇄ MuJoCo emulator, no ROS.
 
 Every case: nothing crashes, every torque the robot applies stays finite and within

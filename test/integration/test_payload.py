@@ -1,4 +1,4 @@
-"""A tool payload in the model (issue 6): with the payload on the simulated arm and in the
+"""A tool payload in the model: with the payload on the simulated arm and in the
 controller's model the arm holds its pose in closed loop; left out of the model, it sags."""
 import numpy as np
 import pytest

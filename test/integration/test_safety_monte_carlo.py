@@ -1,4 +1,4 @@
-"""A shortened safety Monte Carlo (issue 6): random goals and shoves against walls C1–C3
+"""A shortened safety Monte Carlo: random goals and shoves against walls C1–C3
 in MuJoCo with the core ControlLoop in-process. The full run is scripts/safety_monte_carlo
 (docs/safety.md)."""
 import numpy as np
