@@ -82,10 +82,16 @@ class NodeProcess:
         return self.popen.poll()
 
 
+NODE_LOG_DIR_VARIABLE = "EAC_NODE_LOG_DIR"
+
+
 def start_node(name: str, args: Sequence[str] = (), env: dict | None = None,
                log_dir: Path | None = None) -> NodeProcess:
-    """Start ``ros2 run energy_aware_controller <name> <args>`` in its own process group."""
-    log_dir = Path(log_dir or tempfile.mkdtemp(prefix=f"eac-{name}-"))
+    """Start ``ros2 run energy_aware_controller <name> <args>`` in its own process group;
+    its log goes to ``log_dir``, else to ``$EAC_NODE_LOG_DIR`` (the test session sets it to
+    a pytest temporary directory, which pytest prunes), else to a new temporary directory."""
+    log_dir = Path(log_dir or os.environ.get(NODE_LOG_DIR_VARIABLE) or tempfile.mkdtemp(prefix=f"eac-{name}-"))
+    log_dir.mkdir(parents=True, exist_ok=True)
     return NodeProcess(name, args, log_dir / f"{name}-{time.monotonic_ns()}.log", env)
 
 

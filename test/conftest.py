@@ -10,6 +10,8 @@ import os
 import random
 import tempfile
 
+import pytest
+
 DOMAIN_IDS = range(1, 102)  # valid on every platform
 _DOMAIN_LOCK = None  # the open, locked file: held until the session's process exits
 
@@ -42,3 +44,13 @@ os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
 # MuJoCo picks its OpenGL backend when first imported: offscreen rendering (the experiment
 # videos) needs EGL, chosen before any test module imports mujoco
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def node_log_dir(tmp_path_factory):
+    """Node logs of the session in a pytest temporary directory (pytest keeps the last three
+    sessions' and removes older ones), not one new directory under /tmp per node started."""
+    from energy_aware_controller.processes import NODE_LOG_DIR_VARIABLE
+    path = tmp_path_factory.mktemp("node-logs")
+    os.environ[NODE_LOG_DIR_VARIABLE] = str(path)
+    return path
