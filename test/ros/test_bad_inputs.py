@@ -9,8 +9,6 @@ and full disk in test_recorder.py / test_mcap_recording.py.
 from __future__ import annotations
 
 import math
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,9 +27,9 @@ NAN, INF = float("nan"), float("inf")
 
 
 @pytest.fixture(scope="module")
-def system():
+def system(tmp_path_factory):
     ros_init()
-    work = Path(tempfile.mkdtemp(prefix="eac-bad-"))
+    work = tmp_path_factory.mktemp("bad-inputs")
     sim = start_node("sim", ["--ros-args", "-p", "clock_mode:=lockstep", "-p", f"initial_positions_rad:={START}"])
     controller = start_node("controller", ["--ros-args", "--params-file", "config/iiwa7.yaml",
                                            "-p", "use_sim_time:=true", "-p", "watchdog_timeout_s:=2.0"])
