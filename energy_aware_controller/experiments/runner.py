@@ -41,6 +41,8 @@ PUSH_PERIOD_S = 0.01          # sim time between push samples
 LEAD_S = 0.5                  # pushes and goals go out this much sim time ahead of their stamps
 QUEUE_STALL_S = 30.0
 """Lockstep: how long the sim's and the controller's queues of inputs sent ahead may stop growing."""
+GOAL_READERS = 3
+"""goal_pose's readers the trajectory waits for: the controller, the recorder and this runner."""
 LOCKSTEP_T0_S = 0.5           # lockstep: the experiment's time zero (the controller's first tick is at 0)
 TRAJECTORY_HOLD_S = 0.5       # the trajectory's first pose is held this long after time zero
 # The controller's watchdog runs on wall time; in lockstep on a loaded machine a 50 ms
@@ -304,7 +306,7 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
                                                                "-p", f"trajectory_file:={trajectory_file}",
                                                                "-p", f"lead_s:={goals_lead_s}",
                                                                "-p", f"start_time_s:={start_s}",
-                                                               "-p", "wait_for_subscribers:=2"],
+                                                               "-p", f"wait_for_subscribers:={GOAL_READERS}"],
                                                 f"{tag}-trajectory")
             controller = children.start("controller", ["--ros-args", "--params-file", str(config_path("iiwa7.yaml")),
                                                        "--params-file", str(overrides), *sim_time,
@@ -359,7 +361,8 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
                     # matched its goal_pose (a goal sent before that reaches nobody); its first
                     # goal's stamp is the experiment's time zero
                     children.start("trajectory", ["--ros-args", *sim_time, "-p", f"trajectory_file:={trajectory_file}",
-                                                  "-p", f"lead_s:={LEAD_S}", "-p", "wait_for_subscribers:=3"],
+                                                  "-p", f"lead_s:={LEAD_S}",
+                                                  "-p", f"wait_for_subscribers:={GOAL_READERS}"],
                                    f"{tag}-trajectory")
                     goal_deadline = time.monotonic() + 60.0
                     while player.first_goal_stamp_s is None:
