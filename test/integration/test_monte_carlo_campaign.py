@@ -194,7 +194,7 @@ def test_a_remote_cluster_gives_the_in_process_metrics(in_process, remote_cluste
 
 # ---------------------------------------------------------------------------------- a worker dies
 def test_a_worker_killed_mid_run_loses_no_case_and_counts_none_twice(remote_cluster, tmp_path):
-    seeds = list(range(DEFAULT_SEED, DEFAULT_SEED + 6))
+    seeds = list(range(DEFAULT_SEED, DEFAULT_SEED + 12))  # enough that the victim still has work after the first
     reference = run_campaign(seeds, VARIANTS, tmp_path / "reference.jsonl", in_process=True,
                              progress_out=io.StringIO()).cases
     stream = tmp_path / STREAM_FILE
@@ -252,7 +252,10 @@ def test_resume_runs_only_the_missing_cases_and_ends_with_the_full_metrics(in_pr
 
 def test_an_interrupted_campaign_keeps_its_finished_cases_and_resumes_to_the_full_report(in_process, tmp_path):
     stream = tmp_path / STREAM_FILE
-    args = [*seed_args(SEEDS), "--in-process", "--output", str(tmp_path)]
+    # enough cases that the Ctrl-C after the first one lands while the campaign still runs
+    # (~0.7 s of CPU each: several seconds left), the reference seeds among them
+    seeds = [*SEEDS, *range(DEFAULT_SEED + 10, DEFAULT_SEED + 17)]
+    args = [*seed_args(seeds), "--in-process", "--output", str(tmp_path)]
     run = Child([sys.executable, "-m", "energy_aware_controller.safety.monte_carlo", *args], tmp_path / "first.log")
     try:
         wait_for(lambda: stream.exists() and len(stream.read_text().splitlines()) >= 2, "the first streamed case")
@@ -262,14 +265,15 @@ def test_an_interrupted_campaign_keeps_its_finished_cases_and_resumes_to_the_ful
         run.stop()
     assert "interrupted; the finished cases are in" in run.output() and "Traceback" not in run.output()
     kept = len(stream.read_text().splitlines()) - 1
-    assert 1 <= kept <= len(SEEDS)
+    assert 1 <= kept < len(seeds)
     assert not (tmp_path / "monte_carlo.json").exists()
     done = run_cli([*args, "--resume"])
     assert done.returncode == 0, done.stderr
-    assert f"{kept} of {len(SEEDS)} cases are in" in done.stderr, done.stderr
+    assert f"{kept} of {len(seeds)} cases are in" in done.stderr, done.stderr
     report = json.loads((tmp_path / "monte_carlo.json").read_text())
-    assert exact(report["cases"]) == exact(in_process.cases[MAIN_VARIANT])
-    assert (report["campaign"]["cases_resumed"], report["campaign"]["cases_run"]) == (kept, len(SEEDS) - kept)
+    assert [case["seed"] for case in report["cases"]] == seeds
+    assert exact([case for case in report["cases"] if case["seed"] in SEEDS]) == exact(in_process.cases[MAIN_VARIANT])
+    assert (report["campaign"]["cases_resumed"], report["campaign"]["cases_run"]) == (kept, len(seeds) - kept)
 
 
 def test_compared_variants_run_as_one_campaign_each_case_under_its_settings(tmp_path):
