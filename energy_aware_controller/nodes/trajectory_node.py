@@ -15,17 +15,14 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from geometry_msgs.msg import PoseStamped
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
 from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.nodes.node_support import spin
+from energy_aware_controller.nodes.node_support import run_node
 from energy_aware_controller.nodes.parameters import declare_parameters
 from energy_aware_controller.trajectory import (PoseTrajectory, load_trajectory,
                                                 named_trajectory_path)
@@ -112,21 +109,9 @@ class TrajectoryNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)  # default handlers: SIGINT and SIGTERM shut the context down
-    node = None
-    try:
-        node = TrajectoryNode()
-        spin(node)
-    except (ConfigError, ParameterException) as exc:
-        rclpy.logging.get_logger("trajectory").error(str(exc))
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """SIGINT/SIGTERM end the spin between callbacks (node_support.run_node): raised inside
+    the /clock callback that publishes goals, they were logged as a FATAL callback failure."""
+    return run_node(TrajectoryNode, "trajectory", args)
 
 
 if __name__ == "__main__":

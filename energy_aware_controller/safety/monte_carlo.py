@@ -55,6 +55,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
 import tempfile
 import time
@@ -897,6 +898,10 @@ def run_report(seeds, settings: RunSettings, compare: bool = False, stream_path:
     return report
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=200, help="number of random cases N")
@@ -951,6 +956,11 @@ def main(argv=None) -> int:
     from .campaign import STREAM_FILE, CampaignError, CaseFailed, Cluster
 
     output = Path(args.output)
+    # Ctrl-C and SIGTERM stop the campaign and keep the finished cases, also where the
+    # shell started this process with SIGINT ignored (a background job, a CI runner):
+    # Python keeps an inherited SIG_IGN instead of raising KeyboardInterrupt
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         settings = RunSettings(seconds=args.seconds, config_file=args.config,
                                torque_rate_limit_nm_per_s=args.rate_limit, shaping=args.shaping,

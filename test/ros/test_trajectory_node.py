@@ -181,4 +181,4 @@ def test_stops_cleanly_on_signal(ramp_file, sig):
         node.signal_group(getattr(signal, sig))
         code = node.popen.wait(timeout=10)
         log = node.output()
-    assert code == 0 and "Traceback" not in log, log
+    assert code == 0 and "Traceback" not in log and "[FATAL]" not in log and "[ERROR]" not in log, log
