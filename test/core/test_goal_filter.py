@@ -16,6 +16,7 @@ from helpers import IIWA_CONFIG
 pytestmark = pytest.mark.core
 
 Q_CLEAR = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])
+START_S = 5.0  # the loop's first state: the filter's Δt is the time since the last one, not since 0
 AXIS = np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])
 
 
@@ -61,7 +62,7 @@ def _loop(tau_s):
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         "goal_filter_time_constant_s": tau_s, "stiffness_ramp_s": 0.0})
     loop = ControlLoop(controller)
-    loop.step(Q_CLEAR, np.zeros(7), 0.0)
+    loop.step(Q_CLEAR, np.zeros(7), START_S)
     return controller, loop
 
 
@@ -70,7 +71,7 @@ def test_the_tick_pulls_to_the_filtered_goal():
     held = loop.goal
     goal = Pose(held.position_m + np.array([0.0, 0.02, -0.02]), held.rotation)  # ½ K |Δp|² = 0.8 J < E_max
     loop.set_goal(goal)
-    step = loop.step(Q_CLEAR, np.zeros(7), 0.001)
+    step = loop.step(Q_CLEAR, np.zeros(7), START_S + 0.001)
     share = 1.0 - math.exp(-0.001 / 0.02)
     np.testing.assert_allclose(loop.filtered_goal.position_m, held.position_m + share * (goal.position_m
                                                                                          - held.position_m))
@@ -90,12 +91,12 @@ def test_a_step_the_energy_bound_caps_is_taken_at_once(offset_m, angle_rad):
     held = loop.goal
     goal = Pose(held.position_m + np.array(offset_m), held.rotation @ pin.exp3(angle_rad * AXIS))
     loop.set_goal(goal)
-    loop.step(Q_CLEAR, np.zeros(7), 0.001)
+    loop.step(Q_CLEAR, np.zeros(7), START_S + 0.001)
     assert loop.filtered_goal is goal
     smaller = Pose(held.position_m + 0.5 * np.array(offset_m), held.rotation @ pin.exp3(0.5 * angle_rad * AXIS))
     _, loop = _loop(0.02)
     loop.set_goal(smaller)
-    loop.step(Q_CLEAR, np.zeros(7), 0.001)
+    loop.step(Q_CLEAR, np.zeros(7), START_S + 0.001)
     assert loop.filtered_goal is not smaller
 
 
@@ -103,7 +104,7 @@ def test_the_papers_goal_with_zero_time_constant():
     controller, loop = _loop(0.0)
     goal = Pose(loop.goal.position_m + np.array([0.0, 0.05, -0.05]), loop.goal.rotation)
     loop.set_goal(goal)
-    step = loop.step(Q_CLEAR, np.zeros(7), 0.001)
+    step = loop.step(Q_CLEAR, np.zeros(7), START_S + 0.001)
     assert loop.filtered_goal is goal
     assert step.tick.u_spring_j == pytest.approx(controller.compute_checked(Q_CLEAR, np.zeros(7), goal,
                                                                             1.0).u_spring_j, rel=1e-12)
@@ -112,9 +113,9 @@ def test_the_papers_goal_with_zero_time_constant():
 def test_reactivation_starts_the_filter_at_the_held_pose():
     _, loop = _loop(0.02)
     loop.set_goal(Pose(loop.goal.position_m + 0.05, loop.goal.rotation))
-    loop.step(Q_CLEAR, np.zeros(7), 0.001)
+    loop.step(Q_CLEAR, np.zeros(7), START_S + 0.001)
     loop.deactivate()
     q_other = Q_CLEAR + 0.1
-    loop.step(q_other, np.zeros(7), 0.002)
+    loop.step(q_other, np.zeros(7), START_S + 0.002)
     assert loop.filtered_goal is loop.goal
     np.testing.assert_allclose(loop.goal.position_m, loop.controller.ee_pose(q_other).position_m)
