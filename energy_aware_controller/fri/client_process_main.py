@@ -42,6 +42,7 @@ import time
 import traceback
 
 from . import client_channel as channel_messages
+from .realtime_priority import use_realtime_priority
 from .client import FriClient, FriClientConfig
 from .client_channel import ProcessCounters
 from .command_slot import SharedCommandSlot
@@ -116,19 +117,6 @@ def die_with_parent(parent_pid: int) -> None:
         os._exit(0)
 
 
-def use_realtime_priority(priority: int) -> tuple[str, str]:
-    """SCHED_FIFO at ``priority`` for this (single-threaded) process: ``(level, text)`` to log."""
-    if priority <= 0:
-        return "info", "normal scheduling (realtime_priority 0)"
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError) as exc:
-        return "warn", (f"cannot use real-time priority SCHED_FIFO {priority} ({exc}); running with normal "
-                        "scheduling, so replies may be late on a loaded machine (allow it with CAP_SYS_NICE or "
-                        f"an rtprio limit of at least {priority}, e.g. in /etc/security/limits.conf)")
-    return "info", f"real-time priority SCHED_FIFO {priority}"
-
-
 def parse_arguments(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description="FRI client process of the fri_bridge node (internal)")
     parser.add_argument("--config-json", required=True, help="FriClientConfig as a JSON object")
@@ -163,7 +151,7 @@ def main(argv=None) -> int:
     except Exception as exc:  # noqa: BLE001 - reported to the node, which refuses to start
         writer.send(channel_messages.pack(channel_messages.FATAL, f"{exc}"))
         return 1
-    scheduling = use_realtime_priority(args.realtime_priority)
+    scheduling = use_realtime_priority(args.realtime_priority, "", "replies may be late")
     gc.collect()
     gc.freeze()
     gc.disable()

@@ -57,6 +57,7 @@ from typing import Callable
 import numpy as np
 
 from ..core.errors import ConfigError, InputError
+from .realtime_priority import use_realtime_priority
 from .wire import NUMBER_OF_JOINTS
 
 _PACKAGE_PARENT = str(Path(__file__).absolute().parents[2])
@@ -280,19 +281,6 @@ def _prctl(option: int, value: int) -> None:
         pass
 
 
-def use_realtime_priority(priority: int) -> tuple[str, str]:
-    """SCHED_FIFO at ``priority`` for this process: ``(level, text)`` to log."""
-    if priority <= 0:
-        return "info", "emulator send loop: normal scheduling (realtime_priority 0)"
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError) as exc:
-        return "warn", (f"emulator send loop: cannot use real-time priority SCHED_FIFO {priority} ({exc}); "
-                        "running with normal scheduling, so its send period may slip on a loaded machine "
-                        f"(allow it with CAP_SYS_NICE or an rtprio limit of at least {priority})")
-    return "info", f"emulator send loop: real-time priority SCHED_FIFO {priority}"
-
-
 class _Child:
     def __init__(self, channel: socket.socket, parent_pid: int, report_period_s: float):
         self.channel = channel
@@ -392,7 +380,7 @@ def main(argv=None) -> int:
     child.emulator = emulator
     signal.signal(signal.SIGTERM, lambda signum, frame: emulator.stop_requested())
     sys.setswitchinterval(1e-4)
-    scheduling = use_realtime_priority(args.realtime_priority)
+    scheduling = use_realtime_priority(args.realtime_priority, "emulator send loop: ", "its send period may slip")
     gc.collect()
     gc.freeze()
     gc.disable()

@@ -639,6 +639,19 @@ def run_cases(seeds, settings: RunSettings) -> list[dict]:
     return [run_seed(runner, int(s)) for s in seeds]
 
 
+def _worst_and_centre(results: list[dict], key: str, centre=np.median, centre_name: str = "median") -> dict:
+    """The largest value of a per-case metric, its case's seed, and the median (or mean) over the cases."""
+    worst = max(results, key=lambda r: r[key])
+    return {"max": worst[key], "seed": worst["seed"], centre_name: float(centre([r[key] for r in results]))}
+
+
+def _per_joint_summary(results: list[dict], key: str) -> dict:
+    """Per joint: the median and the largest of a per-joint metric over the cases, and the largest's seed."""
+    values = np.array([r[key] for r in results])
+    return {"median": [float(v) for v in np.median(values, axis=0)], "max": [float(v) for v in values.max(axis=0)],
+            "seed": [int(results[i]["seed"]) for i in values.argmax(axis=0)]}
+
+
 def aggregate(results: list[dict], e_max_j: float) -> dict:
     """The run's worst numbers, and every case that penetrated or failed, with its seed."""
     walls = list(results[0]["penetration_m"]) if results else []
@@ -680,37 +693,17 @@ def aggregate(results: list[dict], e_max_j: float) -> dict:
     ratios = np.array([r["max_torque_over_limit"] for r in results])
     summary["max_torque_over_limit_per_joint"] = [float(v) for v in np.nanmax(ratios, axis=0)]
     summary["cases_at_a_torque_limit"] = int(sum(max(r["max_torque_over_limit"]) >= 1.0 - 1e-9 for r in results))
-    summary["oscillation_index_per_s"] = {
-        "max": max(r["oscillation_index_per_s"] for r in results),
-        "seed": max(results, key=lambda r: r["oscillation_index_per_s"])["seed"],
-        "mean": float(np.mean([r["oscillation_index_per_s"] for r in results])),
-    }
-    summary["high_frequency_torque_rms_nm"] = {
-        "max": max(r["high_frequency_torque_rms_nm"] for r in results),
-        "seed": max(results, key=lambda r: r["high_frequency_torque_rms_nm"])["seed"],
-        "median": float(np.median([r["high_frequency_torque_rms_nm"] for r in results])),
-    }
-    per_joint = np.array([r["joint_command_high_frequency_rms_nm"] for r in results])
-    summary["joint_command_high_frequency_rms_nm"] = {
-        "median": [float(v) for v in np.median(per_joint, axis=0)],
-        "max": [float(v) for v in per_joint.max(axis=0)],
-        "seed": [int(results[i]["seed"]) for i in per_joint.argmax(axis=0)]}
-    velocity = np.array([r["joint_velocity_high_frequency_rms_rad_per_s"] for r in results])
-    summary["joint_velocity_high_frequency_rms_rad_per_s"] = {
-        "median": [float(v) for v in np.median(velocity, axis=0)],
-        "max": [float(v) for v in velocity.max(axis=0)],
-        "seed": [int(results[i]["seed"]) for i in velocity.argmax(axis=0)]}
+    summary["oscillation_index_per_s"] = _worst_and_centre(results, "oscillation_index_per_s", np.mean, "mean")
+    summary["high_frequency_torque_rms_nm"] = _worst_and_centre(results, "high_frequency_torque_rms_nm")
+    summary["joint_command_high_frequency_rms_nm"] = _per_joint_summary(results, "joint_command_high_frequency_rms_nm")
+    summary["joint_velocity_high_frequency_rms_rad_per_s"] = _per_joint_summary(
+        results, "joint_velocity_high_frequency_rms_rad_per_s")
     summary["max_joint_reversals_in_field"] = [int(v) for v in
                                                np.array([r["joint_reversals_in_field"] for r in results]).max(axis=0)]
-    summary["high_frequency_torque_rms_outside_shove_nm"] = {
-        "max": max(r["high_frequency_torque_rms_outside_shove_nm"] for r in results),
-        "seed": max(results, key=lambda r: r["high_frequency_torque_rms_outside_shove_nm"])["seed"],
-        "median": float(np.median([r["high_frequency_torque_rms_outside_shove_nm"] for r in results])),
-    }
-    summary["high_frequency_torque_rms_fft_nm"] = {
-        "max": max(r["high_frequency_torque_rms_fft_nm"] for r in results),
-        "median": float(np.median([r["high_frequency_torque_rms_fft_nm"] for r in results])),
-    }
+    summary["high_frequency_torque_rms_outside_shove_nm"] = _worst_and_centre(
+        results, "high_frequency_torque_rms_outside_shove_nm")
+    fft = _worst_and_centre(results, "high_frequency_torque_rms_fft_nm")
+    summary["high_frequency_torque_rms_fft_nm"] = {"max": fft["max"], "median": fft["median"]}
     summary["oscillation_limits"] = asdict(OSCILLATION_LIMITS)
     summary["oscillating_cases"] = [{"seed": r["seed"], "failures": r["oscillation_failures"]}
                                     for r in results if r["oscillation_failures"]]
