@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import re
+import time
 from pathlib import Path
 
 import numpy as np
@@ -56,3 +57,13 @@ def assert_trip_within_bounds(age_s: float, timeout_s: float) -> None:
 
     latest_s = timeout_s + watchdog_period_s(timeout_s) + WATCHDOG_LATENESS_S
     assert timeout_s <= age_s <= latest_s, f"watchdog {timeout_s} s tripped {age_s} s after the last state"
+
+
+def wait_until(condition, timeout_s: float, period_s: float = 0.005) -> bool:
+    """Poll ``condition`` until it holds or ``timeout_s`` (monotonic) has passed; its last value."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(period_s)
+    return bool(condition())

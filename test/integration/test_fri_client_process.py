@@ -24,6 +24,7 @@ from energy_aware_controller.fri.client_process import FriClientProcess
 from energy_aware_controller.fri.command_slot import SharedCommandSlot
 from energy_aware_controller.fri.gravity import gravity_function
 from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
+from helpers import wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -52,13 +53,6 @@ def _gone(pid: int, timeout_s: float = 5.0) -> bool:
     return False
 
 
-def _wait(condition, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.01)
-    return condition()
 
 
 # --- shared command slot ---
@@ -182,7 +176,7 @@ def test_the_process_answers_with_the_latest_command(bench):
         rig.emulator.commanded_torque_nm()
     assert len(rig.samples) > 100 and rig.samples[-1].session_state == "COMMANDING_ACTIVE"
     np.testing.assert_allclose(rig.samples[-1].position_rad, rig.emulator.joint_position_rad(), atol=0.05)
-    assert _wait(lambda: rig.process.report().turnaround.count > 0, 3.0)
+    assert wait_until(lambda: rig.process.report().turnaround.count > 0, 3.0)
     report = rig.process.report()
     assert report.status.counters.commands_received > 100 and report.status.counters.replies_sent > 100
     assert report.status.torque_enabled and report.status.command_fresh
@@ -196,8 +190,8 @@ def test_zero_overlay_without_fresh_commands(bench):
     rig = bench()
     rig.extra_nm = np.full(7, 0.3)
     assert rig.control(15.0, until=lambda: rig.active() and rig.emulator.commanded_torque_nm()[6] > 0.2)
-    assert _wait(lambda: not np.any(rig.emulator.commanded_torque_nm()), 3.0)  # no commands any more
-    assert _wait(lambda: rig.process.report().status.counters.command_timeouts >= 1, 3.0)
+    assert wait_until(lambda: not np.any(rig.emulator.commanded_torque_nm()), 3.0)  # no commands any more
+    assert wait_until(lambda: rig.process.report().status.counters.command_timeouts >= 1, 3.0)
     assert any("zero overlay torque" in text for _, text in rig.events)
 
 
@@ -226,7 +220,7 @@ def test_a_child_that_dies_is_reported_not_lost(bench):
     rig = bench()
     pid = rig.process.pid
     os.kill(pid, signal.SIGKILL)
-    assert _wait(lambda: rig.exits, 5.0)
+    assert wait_until(lambda: rig.exits, 5.0)
     assert "ended unexpectedly" in rig.exits[0] and "SIGKILL" in rig.exits[0] and str(pid) in rig.exits[0]
 
 

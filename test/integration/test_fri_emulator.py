@@ -18,6 +18,7 @@ from energy_aware_controller.fri.client import FriClient, FriClientConfig
 from energy_aware_controller.fri.gravity import gravity_function
 from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
 from energy_aware_controller.fri.wire import COMMAND_MESSAGE_ID, encode_command
+from helpers import wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -86,13 +87,6 @@ def pair_factory():
         pair.close()
 
 
-def _wait(condition, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.005)
-    return bool(condition())
 
 
 def _active(pair):
@@ -125,10 +119,10 @@ def test_overlay_torque_moves_the_arm_and_timeout_zeroes_it(pair_factory):
     assert np.max(np.abs(pair.emulator.joint_position_rad()[:6] - q0[:6])) < 0.05
     sent = pair.emulator.status.counters.commands_received
     # no commands: zero overlay, the robot holds against gravity by itself
-    assert _wait(lambda: pair.client.status.counters.command_timeouts >= 1, 5.0)
+    assert wait_until(lambda: pair.client.status.counters.command_timeouts >= 1, 5.0)
     assert not pair.client.status.command_fresh
-    assert _wait(lambda: not np.any(pair.emulator.commanded_torque_nm()), 5.0)  # after the rate-limited ramp
-    assert _wait(lambda: pair.emulator.status.counters.commands_received > sent + 20, 5.0)  # it keeps answering
+    assert wait_until(lambda: not np.any(pair.emulator.commanded_torque_nm()), 5.0)  # after the rate-limited ramp
+    assert wait_until(lambda: pair.emulator.status.counters.commands_received > sent + 20, 5.0)  # it keeps answering
     status = pair.client.status  # tripped at the first check after the timeout, on the client's clock
     assert status.timeout_last_fresh_age_s <= 0.2 < status.timeout_trip_age_s
 
@@ -204,7 +198,7 @@ def test_a_jump_of_the_commanded_position_triggers_a_safety_stop(pair_factory):
     assert pair.client.status.safety_state == "SAFETY_STOP_LEVEL_1"
     replies = pair.client.status.counters.replies_sent
     received = pair.client.status.counters.received
-    assert _wait(lambda: pair.client.status.counters.received > received + 20, 5.0)
+    assert wait_until(lambda: pair.client.status.counters.received > received + 20, 5.0)
     assert pair.client.status.counters.replies_sent == replies  # nothing is sent in IDLE
 
 
