@@ -140,6 +140,21 @@ _STATIC = [
                   "rings a joint at ~50 Hz with one tick of loop delay; the power may exceed P_max for a few "
                   "ms (core/loop_stability.py); 0 = at once, the paper's (then scale_rise_per_s limits the "
                   "scale's rise)", "1/s", 0.0, 1e4),
+    ParameterSpec("wall_approach.deceleration_m_per_s2", "double", 0.5,
+                  "a point approaching a wall faster than this deceleration could still stop it before the "
+                  "wall's saturation distance is braked along the push, also in front of the zone "
+                  "(core/field_damping.py); 0 = off, the paper's", "m/s²", 0.0, 1e3),
+    ParameterSpec("wall_approach.time_constant_s", "double", 0.02,
+                  "the approach braking removes the excess speed with this time constant (within each "
+                  "joint's stability budget)", "s", 1e-4, 10.0),
+    ParameterSpec("motion_torque_rise_nm_per_s", "double", 20.0,
+                  "the motion torque (the λ-scaled spring) rises at most this much per second on its largest "
+                  "joint entry, falls at once: a goal step then starts the arm without a torque pulse "
+                  "(core/tick_kernel.py); 0 = at once, the paper's", "N m/s", 0.0, 1e6),
+    ParameterSpec("motion_torque_rise_free_nm", "double", 1.0,
+                  "up to this size (largest joint entry) the motion torque is not rise-limited: a rate "
+                  "limit on the small torques around an equilibrium would lag the spring's loop", "N m",
+                  0.0, 1e4),
     ParameterSpec("stability_gain_margin", "double", 2.0,
                   "how far below the stability bounds the caps keep the gains (2 = half the bound)", "",
                   1.0, 100.0),
@@ -240,6 +255,10 @@ class ControllerConfig:
     stability_gain_margin: float
     scale_rise_per_s: float
     power_cap_rate_per_s: float
+    motion_torque_rise_nm_per_s: float
+    motion_torque_rise_free_nm: float
+    wall_approach_deceleration_m_per_s2: float
+    wall_approach_time_constant_s: float
     rotor_inertia_kgm2: tuple[float, ...]
     points: tuple[ConstrainedPoint, ...]
     walls: tuple[VirtualWall, ...]
@@ -419,6 +438,10 @@ def controller_config_from_parameters(values: Mapping[str, Any]) -> ControllerCo
         stability_gain_margin=p["stability_gain_margin"],
         scale_rise_per_s=p["scale_rise_per_s"],
         power_cap_rate_per_s=p["power_cap_rate_per_s"],
+        motion_torque_rise_nm_per_s=p["motion_torque_rise_nm_per_s"],
+        motion_torque_rise_free_nm=p["motion_torque_rise_free_nm"],
+        wall_approach_deceleration_m_per_s2=p["wall_approach.deceleration_m_per_s2"],
+        wall_approach_time_constant_s=p["wall_approach.time_constant_s"],
         rotor_inertia_kgm2=tuple(p["rotor_inertia_kgm2"]),
         points=tuple(points),
         walls=tuple(walls),

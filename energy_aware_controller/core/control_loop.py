@@ -76,6 +76,8 @@ class ControlLoop:
         self._last_time_s: float | None = None
         self._last_task_nm: np.ndarray | None = None  # the rate-limited task torque of the last step
         self._last_scales = _NO_LAST_TASK  # λ, the motion scale and β of the last step (their change is limited)
+        self._last_motion_peak_nm = 0.0  # the largest joint entry of the last step's motion torque
+        self._ramping_motion = False  # a new goal's motion torque still rising at its limit
         self._resume_within_s: float | None = None  # set while suspended
         self._pending: list[tuple[float, int, Pose]] = []  # scheduled goals, by time then arrival
         self._scheduled = 0
@@ -99,12 +101,20 @@ class ControlLoop:
         return self._filtered_goal
 
     @property
+    def ramping_motion(self) -> bool:
+        """True while a new goal's motion torque still rises at its limit."""
+        return self._ramping_motion
+
+    @property
     def has_user_goal(self) -> bool:
         return self._goal_from_user
 
     def set_goal(self, goal: Pose) -> None:
         self._goal = goal
         self._goal_from_user = True
+        # the motion torque this goal asks for rises at ``motion_torque_rise_nm_per_s`` until
+        # it is reached (a push, a release or the arm's own motion are answered at once)
+        self._ramping_motion = True
 
     def schedule_goal(self, goal: Pose, time_s: float) -> None:
         """``goal`` from the first step at or after ``time_s`` (see the module docstring)."""
@@ -194,9 +204,15 @@ class ControlLoop:
         rate = self.controller.config.torque_rate_limit_nm_per_s
         last_task = _NO_LAST_TASK if self._last_task_nm is None else self._last_task_nm
         max_change = rate * (time_s - self._last_time_s) if rate > 0.0 and self._last_task_nm is not None else 0.0
+        last_scales = self._last_scales
+        if self._ramping_motion and last_scales.size:
+            last_scales = np.append(last_scales, self._last_motion_peak_nm)
         tick = self.controller.compute_checked(q_rad, dq_rad_per_s, self._filtered_goal, self.stiffness_scale(time_s),
-                                               period_s, last_task, max_change, self._last_scales)
+                                               period_s, last_task, max_change, last_scales)
         self._last_task_nm = tick.task_nm
         self._last_scales = np.array((tick.lam, tick.motion_scale, tick.beta))
+        self._last_motion_peak_nm = tick.motion_peak_nm
+        if tick.motion_rise_scale >= 1.0:
+            self._ramping_motion = False
         self._last_time_s = time_s
         return LoopStep(tick, activated)

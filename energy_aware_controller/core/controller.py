@@ -163,6 +163,12 @@ class ControllerTick:
     max_jla_torque_nm = property(lambda self: float(self._values[k.MAX_JLA_TORQUE]))
     motion_scale = property(lambda self: float(self._values[k.MOTION_SCALE]),
                             doc="the factor on the motion torque that keeps the power at P_max (1: none)")
+    motion_peak_nm = property(lambda self: float(self._values[k.MOTION_PEAK]),
+                              doc="the largest joint entry of the motion torque as applied")
+    motion_rise_scale = property(lambda self: float(self._values[k.MOTION_RISE_SCALE]),
+                                 doc="the factor on the motion torque from its rise limit (1: none)")
+    braking_pairs = property(lambda self: int(self._values[k.BRAKING_PAIRS]),
+                             doc="(point, wall) pairs whose approach braking acts (field_damping.py)")
     spring_stability_scale = property(lambda self: float(self._values[k.SPRING_CAP_SCALE]),
                                       doc="the spring's stiffness scale from the loop's stability cap (1: none)")
 
@@ -342,6 +348,10 @@ class EnergyAwareController:
         settings[k.GAIN_MARGIN] = config.stability_gain_margin
         settings[k.SCALE_RISE] = config.scale_rise_per_s * config.loop_period_s
         settings[k.POWER_CAP_RATE] = config.power_cap_rate_per_s * config.loop_period_s
+        settings[k.MOTION_RISE] = config.motion_torque_rise_nm_per_s
+        settings[k.MOTION_RISE_FREE] = config.motion_torque_rise_free_nm
+        settings[k.APPROACH_DECELERATION] = config.wall_approach_deceleration_m_per_s2
+        settings[k.APPROACH_TIME_CONSTANT] = config.wall_approach_time_constant_s
         stiffness = config.stiffness
         for entry, matrix in ((k.SPRING_TRANSLATIONAL_MAX, stiffness.translational_n_per_m),
                               (k.SPRING_ROTATIONAL_MAX, stiffness.rotational_nm_per_rad)):

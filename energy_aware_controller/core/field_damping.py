@@ -16,6 +16,15 @@ Here each active field gets the damping of a mass–spring system with ratio ζ:
   alone lets a light joint (A3, the wrist) spin past what the robot's own safety
   accepts.
 
+* a point approaching a wall faster than it could still stop before the wall's
+  saturation distance d_s at a deceleration a (``wall_approach.deceleration_m_per_s2``),
+  anywhere in front of the wall, not only in its zone: with the approach speed
+  ``v = −n·J_v q̇`` and the allowed ``v_a(d) = √(2 a max(d − d_s, 0))``, the excess is
+  braked along n by ``F = (m / τ) (v − v_a)`` (m as above, τ =
+  ``wall_approach.time_constant_s``): a shove that lets a compliant arm pick up speed
+  far from a wall meets a field that has room to stop it, where the zone of eq. (19)
+  alone (a few cm) cannot within the torque limits.
+
 In the tick these gains share each joint's stability budget with B_init and β
 (:mod:`.loop_stability`): the joint-limit damping first, then the walls' and the
 velocity limits' together, scaled down when they would exceed it.
@@ -46,6 +55,22 @@ def wall_damping_coefficient(mobility, stiffness_n_per_m, damping_ratio):
     if mobility <= _MIN_MOBILITY:
         return 0.0
     return 2.0 * damping_ratio * np.sqrt(stiffness_n_per_m / mobility)
+
+
+@kernel
+def allowed_approach_speed_m_per_s(distance_m, stop_distance_m, deceleration_m_per_s2):
+    """``√(2 a max(d − d_s, 0))``: the speed towards a wall from which a deceleration a
+    stops the point at d_s."""
+    return np.sqrt(2.0 * deceleration_m_per_s2 * max(distance_m - stop_distance_m, 0.0))
+
+
+@kernel
+def approach_braking_gain(mobility, time_constant_s):
+    """``m / τ`` (N s/m) of the approach braking, ``mobility`` = 1/m (0 where the point
+    cannot move along the push)."""
+    if mobility <= _MIN_MOBILITY:
+        return 0.0
+    return 1.0 / (mobility * time_constant_s)
 
 
 @kernel

@@ -33,7 +33,8 @@ The caps (applied per tick by the tick kernel, :mod:`.tick_kernel`), with a gain
    ``α_cap = velocity_feedback_bound(d) / g``. The budget is spent in this order: B_init
    (capped to ``B_INIT_SHARE`` = half the budget, so the fields always have some), the
    joint-limit field's damping, the wall fields'
-   damping and the soft velocity limits (scaled down together), then β above 1 (eq.
+   damping, their approach braking and the soft velocity limits (scaled down together),
+   then β above 1 (eq.
    (15)'s β is held lower and the motion torque scaled so the power still equals P_max,
    :mod:`.damping_injection`);
 2. the joint-limit field's stiffness |dτ_JLA/dq| stays ≤ ``κ_cap m / Δt²`` with

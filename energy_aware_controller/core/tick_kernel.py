@@ -20,7 +20,8 @@ import numpy as np
 from .chain_dynamics import chain_dynamics
 from .damping_injection import inject_damping
 from .energy_scaling import energy_scaling_factor
-from .field_damping import add_velocity_limit_damping, wall_damping_coefficient
+from .field_damping import (add_velocity_limit_damping, allowed_approach_speed_m_per_s, approach_braking_gain,
+                            wall_damping_coefficient)
 from .forward_kinematics import frames_from_joints
 from .jit import kernel
 from .loop_stability import (B_INIT_SHARE, SPRING_SHARE, STIFFNESS_TABLE_POINTS, capped_joint_limit_stiffness,
@@ -30,8 +31,8 @@ from .robot_state import add_wrench_torque, directional_jacobian_row
 from .saturation import saturate_torque, shape_torque_into
 from .small_linalg import cholesky_lower, inverse_quadratic_form
 from .spatial_spring import spring_energy_and_body_wrench
-from .virtual_walls import (PAIR_ACTIVE, PAIR_COLUMNS, PAIR_DAMPING, PAIR_NORMAL, PAIR_STIFFNESS, PAIR_WRENCH,
-                            evaluate_wall_field)
+from .virtual_walls import (PAIR_ACTIVE, PAIR_COLUMNS, PAIR_DAMPING, PAIR_NORMAL, PAIR_SATURATION, PAIR_SIGNED,
+                            PAIR_STIFFNESS, PAIR_WRENCH, evaluate_wall_field)
 
 # rows of the torque output (N m; SATURATED is 1.0 where the joint was clipped). The
 # shaped rows: COMMAND (what the loop sends), TASK (its rate-limited task part),
@@ -42,14 +43,15 @@ TORQUE_ROWS = 14
 
 # entries of the scalar output
 (E_TOTAL, T_KINETIC, U_SPRING, LAMBDA, P_MOTION, BETA, BETA_CAPPED, MIN_WALL_DISTANCE, MAX_JLA_TORQUE,
- ACTIVE_PAIRS, SPRING_CAP_SCALE, MOTION_SCALE) = range(12)
-VALUES = 12
+ ACTIVE_PAIRS, SPRING_CAP_SCALE, MOTION_SCALE, MOTION_PEAK, MOTION_RISE_SCALE, BRAKING_PAIRS) = range(15)
+VALUES = 15
 
 # entries of the settings input (constant for a configuration)
 (E_MAX, P_MAX, COMPENSATE_CORIOLIS, COMPENSATE_GRAVITY, JLA_ENABLED, JLA_GAIN, JLA_SATURATION,
  JLA_DAMPING_RATIO, VELOCITY_LIMITS, BASE_IS_WORLD, HAS_COUPLING, STABILITY_CAPS, LOOP_PERIOD, ALPHA_BOUND,
- GAIN_MARGIN, SPRING_TRANSLATIONAL_MAX, SPRING_ROTATIONAL_MAX, SPRING_COUPLING_MAX, SCALE_RISE, POWER_CAP_RATE) = range(20)
-SETTINGS = 20
+ GAIN_MARGIN, SPRING_TRANSLATIONAL_MAX, SPRING_ROTATIONAL_MAX, SPRING_COUPLING_MAX, SCALE_RISE, POWER_CAP_RATE,
+ MOTION_RISE, MOTION_RISE_FREE, APPROACH_DECELERATION, APPROACH_TIME_CONSTANT) = range(24)
+SETTINGS = 24
 
 # frames input: 0 the end-effector, 1 the base, then the used constrained points' link frames
 EE_FRAME, BASE_FRAME, FIRST_POINT_FRAME = 0, 1, 2
@@ -182,6 +184,22 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
             moment_world[i] += ee_rotation_world[i, k] * lam * wrench[3 + k]
     motion = torques[MOTION]
     add_wrench_torque(jacobian_world, supports[0], ee_position_world, force_world, moment_world, motion)
+    # the motion torque's largest joint entry rises at most MOTION_RISE (N m/s) over the
+    # step's period (the configured one when unknown) beyond MOTION_RISE_FREE (N m), and
+    # falls at once: one scale on the whole vector, ≤ 1 like λ, so the energy bound still
+    # holds. Below the free size it is not limited: a rate limit on small torques around an
+    # equilibrium is a lag in the spring's loop (a limit cycle where the spring is stiff)
+    motion_rise_scale = 1.0
+    if last_scales.shape[0] >= 4 and settings[MOTION_RISE] > 0.0:
+        peak = 0.0
+        for i in range(n):
+            peak = max(peak, abs(motion[i]))
+        allowed = max(last_scales[3] + settings[MOTION_RISE] * (period_s if period_s > 0.0 else settings[LOOP_PERIOD]),
+                      settings[MOTION_RISE_FREE])
+        if peak > allowed:
+            motion_rise_scale = allowed / peak
+            for i in range(n):
+                motion[i] *= motion_rise_scale
 
     # joint limit avoidance, eqs. (23)-(24) (stiffness capped), and the damping in its zones
     max_jla = 0.0
@@ -233,12 +251,32 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
     shared_damping = np.zeros(n)   # walls' and velocity limits' damping torque, before the budget
     shared_gain = np.zeros(n)      # their gain on each joint's own velocity (N m s/rad)
     active_pairs = 0
+    braking_pairs = 0
+    braking = settings[APPROACH_DECELERATION] > 0.0 and have_cholesky
     row = np.empty(n)
     for u in range(n_used):
         smallest = np.inf
         for w in range(distances.shape[1]):
             smallest = min(smallest, distances[u, w])
             record = pairs[u, w]
+            if braking and distances[u, w] < np.inf:
+                # the approach braking (field_damping.py): the speed towards the wall beyond
+                # what the deceleration can still stop before the saturation distance
+                directional_jacobian_row(jacobian_world, supports[1 + u], positions[u],
+                                         record[PAIR_NORMAL:PAIR_NORMAL + 3], row)
+                approach = 0.0
+                for i in range(n):
+                    approach -= row[i] * dq[i]
+                excess = approach - allowed_approach_speed_m_per_s(record[PAIR_SIGNED], record[PAIR_SATURATION],
+                                                                   settings[APPROACH_DECELERATION])
+                if excess > 0.0:
+                    gain = approach_braking_gain(inverse_quadratic_form(mass_factor, row),
+                                                 settings[APPROACH_TIME_CONSTANT])
+                    if gain > 0.0:
+                        braking_pairs += 1
+                        for i in range(n):
+                            shared_damping[i] += gain * excess * row[i]
+                            shared_gain[i] += gain * row[i] * row[i]
             if record[PAIR_ACTIVE] == 0.0:
                 continue
             active_pairs += 1
@@ -293,7 +331,7 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
         damping_power += damping_dq[i] * dq[i]
     beta, capped, motion_scale = inject_damping(spring_power, damping_power, settings[P_MAX], beta_cap)
     rate = settings[POWER_CAP_RATE]
-    if last_scales.shape[0] == 3 and rate > 0.0:
+    if last_scales.shape[0] >= 3 and rate > 0.0:
         # β and the motion scale move towards eq. (15)'s values by at most the rate per tick,
         # both ways (loop_stability.py, cap 5); β stays within its stability cap
         beta = min(max(beta, last_scales[2] - rate), last_scales[2] + rate, max(1.0, beta_cap))
@@ -302,8 +340,10 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
         motion_scale = max(motion_scale, 0.0)
     elif limit_rise:
         motion_scale = min(motion_scale, last_scales[1] + settings[SCALE_RISE])
+    motion_peak = 0.0
     for i in range(n):
         motion[i] *= motion_scale
+        motion_peak = max(motion_peak, abs(motion[i]))
         torques[DAMPING, i] = beta * damping_dq[i]
 
     for i in range(n):
@@ -330,6 +370,9 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
     values[ACTIVE_PAIRS] = active_pairs
     values[SPRING_CAP_SCALE] = spring_cap_scale
     values[MOTION_SCALE] = motion_scale
+    values[MOTION_PEAK] = motion_peak
+    values[MOTION_RISE_SCALE] = motion_rise_scale
+    values[BRAKING_PAIRS] = braking_pairs
     return torques, values, ee, point_distances, pairs
 
 

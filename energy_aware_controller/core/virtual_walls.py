@@ -224,7 +224,10 @@ PAIR_DAMPING = 4       # the wall's ζ
 PAIR_NORMAL = 5        # 5-7: unit push direction, world frame
 PAIR_WRENCH = 8        # 8-13: eqs. (17)-(18), body wrench on the point frame (attracting)
 PAIR_FORCE_WORLD = 14  # 14-16: the net repulsive force on the point (minus the spring's), world frame
-PAIR_COLUMNS = 17
+PAIR_SATURATION = 17   # the wall's saturation distance (m)
+PAIR_COLUMNS = 18
+# PAIR_SIGNED, PAIR_NORMAL and PAIR_SATURATION are filled for every pair the wall acts on,
+# the other columns only for active ones
 
 
 @kernel
@@ -251,21 +254,25 @@ def evaluate_wall_field(positions_m, rotations, radii_m, acts, table):
             distance, direction[0], direction[1], direction[2] = rectangle_distance(wall, positions_m[u])
             signed = distance - radii_m[u]
             distances[u, w] = signed
+            record = pairs[u, w]
+            # every acting pair: its distance, push direction and saturation distance (the
+            # approach braking of field_damping.py acts in front of the zone too)
+            record[PAIR_SIGNED] = signed
+            record[PAIR_SATURATION] = wall[_FIELD, 1]
+            for i in range(3):
+                record[PAIR_NORMAL + i] = (wall[0, i] * direction[0] + wall[1, i] * direction[1]
+                                           + wall[2, i] * direction[2])
             activation = wall[_EXTENT, 2]
             if signed > activation:
                 continue
             gamma, saturation = wall[_FIELD, 0], wall[_FIELD, 1]
             field_distance = max(signed, saturation)
             sigma = repulsive_potential(field_distance, activation, gamma)
-            record = pairs[u, w]
             record[PAIR_ACTIVE] = 1.0
-            record[PAIR_SIGNED] = signed
             record[PAIR_SIGMA] = sigma
             record[PAIR_DAMPING] = wall[_FIELD, 2]
             normal_stiffness = 0.0
             for i in range(3):
-                record[PAIR_NORMAL + i] = (wall[0, i] * direction[0] + wall[1, i] * direction[1]
-                                           + wall[2, i] * direction[2])
                 for j in range(3):
                     normal_stiffness += direction[i] * wall[_L + i, j] * direction[j]
             record[PAIR_STIFFNESS] = push_stiffness_n_per_m(field_distance, activation, gamma, normal_stiffness)

@@ -35,7 +35,7 @@ def controllers():
     # field damping alone is to differ
     damped = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"stability_caps": False})
     paper = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
-        "stability_caps": False,
+        "stability_caps": False, "wall_approach.deceleration_m_per_s2": 0.0,
         "joint_limits.damping_ratio": 0.0, **{f"walls.{w}.damping_ratio": 0.0 for w in ("C1", "C2", "C3")}})
     return damped, paper
 

@@ -235,6 +235,38 @@ def test_a_point_close_to_a_wall_is_stable(d):
     assert min(tested, default=1.0) <= 0.015, f"only {tested} m tested"
 
 
+@pytest.mark.parametrize("d", DELAYS)
+@pytest.mark.parametrize("time_constant_s", [0.02, 1e-4])
+def test_the_approach_braking_is_stable(d, time_constant_s):
+    """The flange 15 cm above C3 (outside its zone) falling slightly faster than the
+    approach braking allows: the braking's gain (m/τ along the push) shares each joint's
+    budget with the other field damping. With τ = 0.1 ms its raw gain is far beyond every
+    bound (see the next case), and the budget scales it into the stable range."""
+    controller = controller_for(d, **{"wall_approach.time_constant_s": time_constant_s})
+    q = flange_at(controller, 0.4, 0.25)
+    model = controller.robot.model
+    row = pin.computeFrameJacobian(model, model.createData(), q, controller.robot.frame_id("link_ee"),
+                                   pin.LOCAL_WORLD_ALIGNED)[2]
+    allowed = np.sqrt(2.0 * controller.config.wall_approach_deceleration_m_per_s2 * (0.15 - 0.005))
+    dq = -row / (row @ row) * (allowed + 0.02)  # 2 cm/s too fast: braked, far from saturating
+    tick = controller.compute_checked(q, dq, controller.ee_pose(q), 1.0, PERIOD_S)
+    assert tick.braking_pairs >= 1 and not tick.wall_contacts
+    assert_stable(controller, q, dq, controller.ee_pose(q), d, "approach braking", whole_arm=False)
+
+
+def test_without_the_caps_a_stiff_approach_braking_is_unstable():
+    """The check can fail: the same fall with τ = 0.1 ms and the caps off."""
+    controller = controller_for(1, stability_caps=False, **{"wall_approach.time_constant_s": 1e-4})
+    q = flange_at(controller, 0.4, 0.25)
+    model = controller.robot.model
+    row = pin.computeFrameJacobian(model, model.createData(), q, controller.robot.frame_id("link_ee"),
+                                   pin.LOCAL_WORLD_ALIGNED)[2]
+    dq = -row / (row @ row) * 1.2
+    assert controller.compute_checked(q, dq, controller.ee_pose(q), 1.0, PERIOD_S).braking_pairs >= 1
+    stiffness, damping = linearised_gains(controller, q, dq, controller.ee_pose(q))
+    assert joint_spectral_radii(controller, q, stiffness, damping, 1).max() > 1.0
+
+
 def test_without_the_caps_the_paper_law_is_unstable_with_a_delay():
     """The check can fail: the paper's gains (B_init = 5 on a wrist of ~1.3e-3 kg m² with the
     rotor inertia) are beyond the bound once the loop is delayed."""

@@ -39,7 +39,8 @@ ACTIVATION_M, WALL_STIFFNESS_N_PER_M, GAMMA, SATURATION_M = 0.05, 10.0, 2.0, 0.0
 # the paper's law: no stability caps (core/loop_stability.py, tested in test_loop_stability.py)
 # and no rotor inertia (pinocchio's URDF model here has none)
 PAPER = {"stability_caps": False, "rotor_inertia_kgm2": [0.0], "scale_rise_per_s": 0.0,
-         "goal_filter_time_constant_s": 0.0, "power_cap_rate_per_s": 0.0}
+         "goal_filter_time_constant_s": 0.0, "power_cap_rate_per_s": 0.0, "motion_torque_rise_nm_per_s": 0.0,
+         "wall_approach.deceleration_m_per_s2": 0.0}
 NO_FIELDS = {**PAPER, "joint_limits.enabled": False, "walls.C1.enabled": False, "walls.C2.enabled": False,
              "walls.C3.enabled": False, "torque_limits_nm": [1e6] * 7, "torque_rate_limit_nm_per_s": 0.0,
              "stiffness_ramp_s": 0.0}

@@ -14,7 +14,9 @@ Q_IN_C1 = np.array([0.2, 0.6, -0.1, -1.5, 0.2, 0.9, 0.1])   # links 6, 7, flange
 
 
 def loop(**overrides):
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"stiffness_ramp_s": 0.0, **overrides})
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"stiffness_ramp_s": 0.0,
+                                                                             "motion_torque_rise_nm_per_s": 0.0,
+                                                                             **overrides})
     return ControlLoop(controller), controller
 
 
@@ -65,7 +67,7 @@ def test_field_damping_reaches_the_command_in_full():
     overrides = {"torque_limits_nm": [1e4] * 7, "stability_caps": False}
     damped, _ = loop(**overrides)
     paper, _ = loop(**overrides, **{f"walls.{w}.damping_ratio": 0.0 for w in ("C1", "C2", "C3")},
-                    **{"joint_limits.damping_ratio": 0.0})
+                    **{"joint_limits.damping_ratio": 0.0, "wall_approach.deceleration_m_per_s2": 0.0})
     dq = np.array([0.3, -0.2, 0.1, 0.2, -0.3, 0.4, 0.1])
     steps = []
     for control in (damped, paper):
