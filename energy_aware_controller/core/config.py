@@ -140,14 +140,14 @@ _STATIC = [
                   "rings a joint at ~50 Hz with one tick of loop delay; the power may exceed P_max for a few "
                   "ms (core/loop_stability.py); 0 = at once, the paper's (then scale_rise_per_s limits the "
                   "scale's rise)", "1/s", 0.0, 1e4),
-    ParameterSpec("wall_approach.deceleration_m_per_s2", "double", 0.5,
+    ParameterSpec("wall_approach.deceleration_m_per_s2", "double", 0.25,
                   "a point approaching a wall faster than this deceleration could still stop it before the "
                   "wall's saturation distance is braked along the push, also in front of the zone "
                   "(core/field_damping.py); 0 = off, the paper's", "m/s²", 0.0, 1e3),
     ParameterSpec("wall_approach.time_constant_s", "double", 0.02,
                   "the approach braking removes the excess speed with this time constant (within each "
                   "joint's stability budget)", "s", 1e-4, 10.0),
-    ParameterSpec("motion_torque_rise_nm_per_s", "double", 20.0,
+    ParameterSpec("motion_torque_rise_nm_per_s", "double", 10.0,
                   "the motion torque (the λ-scaled spring) rises at most this much per second on its largest "
                   "joint entry, falls at once: a goal step then starts the arm without a torque pulse "
                   "(core/tick_kernel.py); 0 = at once, the paper's", "N m/s", 0.0, 1e6),
