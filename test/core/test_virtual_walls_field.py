@@ -1,0 +1,109 @@
+"""WallField.evaluate's records against closed forms (several walls and points, points no
+wall acts on, per-point rotations), the push stiffness |dF/dd| for γ other than 2, and
+signed_distance_m with a radius."""
+import numpy as np
+import pytest
+import pinocchio as pin
+
+from energy_aware_controller.core.virtual_walls import (VirtualWall, WallField, push_stiffness_n_per_m,
+                                                        repulsive_potential)
+
+pytestmark = pytest.mark.core
+
+C1_CORNERS = np.array([[0.5, 1, 0], [0.5, 1, 0.9], [0.5, -1, 0], [0.5, -1, 0.9]], float)  # x = 0.5, keep x < 0.5
+FLOOR_CORNERS = np.array([[-1, -1, 0.1], [1, -1, 0.1], [1, 1, 0.1], [-1, 1, 0.1]], float)  # z = 0.1, keep z > 0.1
+
+
+@pytest.mark.parametrize("gamma", [1.0, 1.5, 3.0])
+def test_push_stiffness_is_the_derivative_of_the_push_for_any_gamma(gamma):
+    """|dF/dd| of F(d) = l σ(d) d, σ of eq. (19), by central differences."""
+    stiffness, activation = 40.0, 0.05
+
+    def force(d):
+        return stiffness * repulsive_potential(d, activation, gamma) * d
+
+    for d in (0.004, 0.011, 0.027, 0.049):
+        derivative = (force(d + 1e-8) - force(d - 1e-8)) / 2e-8
+        assert push_stiffness_n_per_m(d, activation, gamma, stiffness) == pytest.approx(abs(derivative), rel=1e-5)
+    assert push_stiffness_n_per_m(0.0501, activation, gamma, stiffness) == 0.0
+
+
+def test_at_the_activation_distance_the_field_is_on():
+    """Eq. (19)'s σ holds for d ≤ x: at d = x exactly σ = 0, and for γ = 1 the push
+    F = l (1 − d/x) has the slope l/x there (the side d ≤ x), not 0."""
+    assert repulsive_potential(0.05, 0.05, 1.0) == 0.0
+    assert push_stiffness_n_per_m(0.05, 0.05, 1.0, 40.0) == pytest.approx(40.0 / 0.05)
+    assert push_stiffness_n_per_m(0.05, 0.05, 2.0, 40.0) == 0.0
+
+
+def test_signed_distance_subtracts_the_radius():
+    wall = VirtualWall("C1", C1_CORNERS, np.array([-1.0, 0.0, 0.0]), ("p",))
+    assert wall.signed_distance_m([0.47, 0.2, 0.4]) == pytest.approx(0.03)
+    assert wall.signed_distance_m([0.47, 0.2, 0.4], 0.01) == pytest.approx(0.02)
+    assert wall.signed_distance_m([0.52, 0.2, 0.4], 0.01) == pytest.approx(-0.03)
+    assert wall.signed_distance_m(np.array([0.47, 0.0, -0.04]), 0.01) == pytest.approx(0.05 - 0.01)  # edge
+
+
+def _walls():
+    c1 = VirtualWall("C1", C1_CORNERS, np.array([-1.0, 0.0, 0.0]), ("a", "c"), activation_distance_m=0.05,
+                     gamma=2.0, repulsive_stiffness_n_per_m=10.0 * np.eye(3), damping_ratio=0.3)
+    floor = VirtualWall("floor", FLOOR_CORNERS, np.array([0.0, 0.0, 1.0]), ("a",), activation_distance_m=0.08,
+                        gamma=3.0, repulsive_stiffness_n_per_m=25.0 * np.eye(3), saturation_distance_m=0.01,
+                        damping_ratio=0.7)
+    off = VirtualWall("off", C1_CORNERS, np.array([1.0, 0.0, 0.0]), ("b",), enabled=False)
+    return c1, floor, off
+
+
+ROTATIONS = {0: pin.exp3(np.array([0.3, -0.5, 0.2])),
+             2: pin.exp3(np.array([-1.1, 0.4, 0.9]))}
+
+
+def test_wall_field_records_every_active_pair():
+    """Points a (both walls act on it), b (only a disabled wall: not used), c (C1 only),
+    each with its own rotation; radii 0.01, 0, 0.005."""
+    c1, floor, off = _walls()
+    field = WallField([c1, floor, off], ["a", "b", "c"], [0.01, 0.0, 0.005])
+    np.testing.assert_array_equal(field.used_points, [0, 2])
+    a = np.array([0.47, 0.1, 0.15])  # 0.03 − 0.01 = 0.02 m from C1, 0.05 − 0.01 = 0.04 m above the floor
+    c = np.array([0.497, -0.3, 0.6])  # 0.003 − 0.005 = −0.002 m: behind C1's surface, saturated
+    distances, pushes = field.evaluate(np.array([a, c]), lambda i: ROTATIONS[i])
+    assert distances.shape == (2,)
+    np.testing.assert_allclose(distances, [0.02, -0.002], atol=1e-12)  # each point's nearest wall
+    expected = {  # (wall, point): (point index, d, field distance, x, γ, l, ζ, normal)
+        ("C1", "a"): (0, 0.02, 0.02, 0.05, 2.0, 10.0, 0.3, [-1.0, 0.0, 0.0]),
+        ("floor", "a"): (0, 0.04, 0.04, 0.08, 3.0, 25.0, 0.7, [0.0, 0.0, 1.0]),
+        ("C1", "c"): (2, -0.002, 0.005, 0.05, 2.0, 10.0, 0.3, [-1.0, 0.0, 0.0]),
+    }
+    assert sorted((p.wall, p.point) for p in pushes) == sorted(expected)
+    for push in pushes:
+        index, d, field_d, x, gamma, l, zeta, normal = expected[(push.wall, push.point)]
+        sigma = repulsive_potential(field_d, x, gamma)
+        assert push.point_index == index
+        assert push.signed_distance_m == pytest.approx(d, abs=1e-12)
+        assert push.sigma == pytest.approx(sigma, rel=1e-12)
+        assert push.stiffness_n_per_m == pytest.approx(push_stiffness_n_per_m(field_d, x, gamma, l), rel=1e-12)
+        assert push.damping_ratio == zeta
+        assert push.normal_world.shape == (3,)
+        np.testing.assert_allclose(push.normal_world, normal, atol=1e-12)
+        assert push.wrench_in_point.shape == (6,)
+        # eq. (2) subtracts the attracting spring: the net force is σ l d along the normal (isotropic L),
+        # given in the point's own frame
+        force_world = -ROTATIONS[index] @ push.wrench_in_point[:3]
+        np.testing.assert_allclose(force_world, sigma * l * field_d * np.array(normal), rtol=1e-9, atol=1e-9)
+
+
+def test_points_out_of_reach_give_no_pushes_and_their_distances():
+    c1, floor, _ = _walls()
+    field = WallField([c1, floor], ["a", "c"], [0.0, 0.0])
+    far = np.array([[0.2, 0.0, 0.5], [0.3, 0.0, 0.5]])  # 0.3 m and 0.2 m from C1, a 0.4 m above the floor
+    distances, pushes = field.evaluate(far, lambda i: np.eye(3))
+    assert pushes == []
+    np.testing.assert_allclose(distances, [0.3, 0.2], atol=1e-12)
+
+
+def test_a_field_without_used_points_evaluates_to_nothing():
+    _, _, off = _walls()
+    field = WallField([off], ["a", "b"], [0.0, 0.0])
+    assert field.used_points.shape == (0,)
+    distances, pushes = field.evaluate(np.zeros((0, 3)), lambda i: np.eye(3))
+    assert distances.shape == (0,) and pushes == []
