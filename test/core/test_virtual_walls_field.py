@@ -107,3 +107,51 @@ def test_a_field_without_used_points_evaluates_to_nothing():
     assert field.used_points.shape == (0,)
     distances, pushes = field.evaluate(np.zeros((0, 3)), lambda i: np.eye(3))
     assert distances.shape == (0,) and pushes == []
+
+
+def _tilted_wall(seed):
+    """A rectangle with its centre off every axis and its sides along no world axis."""
+    rng = np.random.default_rng(seed)
+    rotation = pin.exp3(rng.normal(0.0, 1.0, 3))
+    center = rng.uniform(-1.0, 1.0, 3)
+    half = rng.uniform(0.1, 0.6, 2)
+    e1, e2, n = rotation.T
+    corners = np.array([center + su * half[0] * e1 + sv * half[1] * e2 for su in (1, -1) for sv in (1, -1)])
+    w = VirtualWall("tilted", corners[rng.permutation(4)], n, ("p",), activation_distance_m=0.3)
+    return w, center, half, e1, e2, n, rng
+
+
+def _nearest_on_rectangle(point, center, half, e1, e2):
+    s, t = (point - center) @ e1, (point - center) @ e2
+    clamped = (float(np.clip(s, -half[0], half[0])), float(np.clip(t, -half[1], half[1])))
+    return center + clamped[0] * e1 + clamped[1] * e2, clamped == (s, t)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_distance_and_push_direction_of_a_tilted_wall(seed):
+    """Against the nearest point of the rectangle (its in-plane coordinates clamped to the
+    sides): over the rectangle the signed normal coordinate and the normal; beyond a side
+    the distance to that point and the direction from it."""
+    w, center, half, e1, e2, n, rng = _tilted_wall(seed)
+    field = WallField([w], ["p"], [0.0])
+    inside = beyond = 0
+    for _ in range(60):
+        point = center + rng.uniform(-1.5, 1.5) * half[0] * e1 + rng.uniform(-1.5, 1.5) * half[1] * e2 \
+            + rng.uniform(-0.2, 0.25) * n
+        nearest, over = _nearest_on_rectangle(point, center, half, e1, e2)
+        if over:
+            expected, direction = float((point - center) @ n), n
+        else:
+            expected = float(np.linalg.norm(point - nearest))
+            direction = (point - nearest) / expected
+        inside += over
+        beyond += not over
+        assert w.signed_distance_m(point) == pytest.approx(expected, abs=1e-12)
+        distances, pushes = field.evaluate(point[None, :], lambda i: np.eye(3))
+        assert distances[0] == pytest.approx(expected, abs=1e-12)
+        if expected > 0.3:  # beyond the activation distance
+            assert pushes == []
+        elif expected > 0.005:  # not saturated: the push is along the direction from the rectangle
+            assert len(pushes) == 1
+            np.testing.assert_allclose(pushes[0].normal_world, direction, atol=1e-9)
+    assert inside >= 10 and beyond >= 10
