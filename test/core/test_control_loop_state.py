@@ -109,6 +109,22 @@ def test_each_step_is_the_tick_with_the_last_steps_scales(controller):
     assert restarted.tick.beta > 1.5
 
 
+# -- the loop's state before, during and after activation ------------------------------------------
+def test_a_new_loop_has_no_goal_and_is_inactive(controller):
+    loop = ControlLoop(controller)
+    assert loop.goal is None and loop.filtered_goal is None
+    assert loop.active is False and loop.has_user_goal is False and loop.suspended is False
+    assert loop.pending_goals == 0
+    first = loop.step(Q_CLEAR, REST, 0.5)
+    assert first.activated is True and loop.active is True
+    later = loop.step(Q_CLEAR, REST, 0.501)
+    assert later.activated is False
+    loop.set_goal(offset_goal(controller, Q_CLEAR, [0.0, 0.01, 0.0]))
+    assert loop.has_user_goal is True
+    loop.deactivate()
+    assert loop.active is False and loop.has_user_goal is False
+
+
 # -- the resume rule after suspend ----------------------------------------------------------------
 def _running(controller, t0=4.0):
     """A loop holding a user goal, several steps into its activation."""
@@ -186,9 +202,9 @@ def test_restart_jump_s_is_the_loops_setting(controller):
 # -- bad states name what is wrong -----------------------------------------------------------------
 def test_bad_joint_vectors_are_named(controller):
     loop = ControlLoop(controller)
-    with pytest.raises(InputError, match="joint positions q"):
+    with pytest.raises(InputError, match=r"^joint positions q must have 7 values, got shape \(6,\)$"):
         loop.step(np.zeros(6), REST, 0.0)
-    with pytest.raises(InputError, match="joint velocities dq"):
+    with pytest.raises(InputError, match=r"^joint velocities dq must be finite, got "):
         loop.step(Q_CLEAR, [0.0] * 6 + [np.nan], 0.0)
     with pytest.raises(InputError, match=r"^state time must be finite, got nan$"):
         loop.step(Q_CLEAR, REST, float("nan"))
