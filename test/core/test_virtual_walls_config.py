@@ -39,6 +39,8 @@ def test_a_wall_derives_its_right_handed_frame_centre_and_extents():
     np.testing.assert_allclose(np.cross(w.axes[0], w.axes[1]), w.axes[2], atol=1e-15)  # right-handed
     np.testing.assert_allclose(w.center_m, [0.5, 0.0, 0.45], atol=1e-15)
     np.testing.assert_allclose(w.half_extents_m, [0.45, 1.0], atol=1e-15)
+    integral = wall(corners_m=[[0, 0, 0], [1, 0, 0], [0, 2, 0], [1, 2, 0]], allowed_direction=[0, 0, 1])
+    assert integral.corners_m.dtype == float and integral.allowed_direction.dtype == float  # stored as floats
 
 
 @pytest.mark.parametrize("allowed", [[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [-0.2, 3.0, 5.0], [0.7, -1.0, 0.4]])
