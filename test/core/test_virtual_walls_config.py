@@ -230,3 +230,19 @@ def test_constrained_point_validation():
             ConstrainedPoint("tip", "link_ee", [0.0, 0.0, 0.0], radius)
         assert str(info.value) == f"point 'tip': radius must be finite and >= 0 m, got {radius!r}"
     assert ConstrainedPoint("tip", "link_ee", [0.0, 0.0, 0.0], 0.5).radius_m == 0.5
+
+
+def test_parallelogram_tolerance_is_a_micron_for_walls_up_to_a_metre():
+    """One corner of a unit square moved 3 µm along the other diagonal: opposite corners
+    then miss each other's mirror image by 1.5 µm, more than the 1 µm allowed."""
+    moved = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    moved[3, :2] += 3e-6 * np.array([1.0, -1.0]) / np.sqrt(2.0)
+    refused_prefix(f"wall 'C1': corners {moved.tolist()} do not form a parallelogram",
+                   corners_m=moved, allowed_direction=np.array([0, 0, 1.0]))
+
+
+def test_rectangle_tolerance_grows_with_a_large_wall():
+    """A 10 m square sheared by 4 µm: half diagonals ≈ 2.8 µm apart, within 1e-6 × 5 m."""
+    sheared = np.array([[0, 0, 0], [10, 0, 0], [4e-6, 10, 0], [10 + 4e-6, 10, 0]])
+    assert wall(corners_m=sheared, allowed_direction=np.array([0, 0, 1.0])).half_extents_m \
+        == pytest.approx([5.0, 5.0])
