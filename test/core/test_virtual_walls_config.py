@@ -246,3 +246,14 @@ def test_rectangle_tolerance_grows_with_a_large_wall():
     sheared = np.array([[0, 0, 0], [10, 0, 0], [4e-6, 10, 0], [10 + 4e-6, 10, 0]])
     assert wall(corners_m=sheared, allowed_direction=np.array([0, 0, 1.0])).half_extents_m \
         == pytest.approx([5.0, 5.0])
+
+
+def test_a_thin_sheared_wall_is_refused_by_its_corner_angle():
+    """1 m × 1 cm, the short sides sheared by 0.5 µm: the diagonals agree within the
+    tolerance, but the sides meet at cos = 0.5 µm / 1 cm = 5e-5."""
+    sheared = np.array([[0, 0, 0], [1, 0, 0], [5e-7, 0.01, 0], [1 + 5e-7, 0.01, 0]])
+    error = refused_prefix(f"wall 'C1': corners {sheared.tolist()} are not planar rectangle corners (sides at cos = ",
+                           corners_m=sheared, allowed_direction=np.array([0, 0, 1.0]))
+    assert float(re.search(r"cos = (\S+)\)$", error).group(1)) == pytest.approx(5e-5, rel=1e-2)
+    square = np.array([[0, 0, 0], [1, 0, 0], [5e-7, 1, 0], [1 + 5e-7, 1, 0]])  # the same shear on a square: cos 5e-7
+    wall(corners_m=square, allowed_direction=np.array([0, 0, 1.0]))
