@@ -155,3 +155,26 @@ def test_distance_and_push_direction_of_a_tilted_wall(seed):
             assert len(pushes) == 1
             np.testing.assert_allclose(pushes[0].normal_world, direction, atol=1e-9)
     assert inside >= 10 and beyond >= 10
+
+
+def test_a_point_only_a_later_wall_acts_on_gets_its_push():
+    """The pairs are skipped per wall: a point C1 does not act on still meets the floor."""
+    c1 = VirtualWall("C1", C1_CORNERS, np.array([-1.0, 0.0, 0.0]), ("a",))
+    only_floor = VirtualWall("floor", FLOOR_CORNERS, np.array([0.0, 0.0, 1.0]), ("d",), activation_distance_m=0.08)
+    field = WallField([c1, only_floor], ["a", "d"], [0.0, 0.0])
+    np.testing.assert_array_equal(field.acts, [[1.0, 0.0], [0.0, 1.0]])
+    distances, pushes = field.evaluate(np.array([[0.47, 0.0, 0.5], [0.0, 0.0, 0.14]]), lambda i: np.eye(3))
+    assert sorted((p.wall, p.point) for p in pushes) == [("C1", "a"), ("floor", "d")]
+    np.testing.assert_allclose(distances, [0.03, 0.04], atol=1e-12)
+
+
+def test_a_point_exactly_at_the_activation_distance_is_in_the_field():
+    """Eq. (19) holds for d ≤ x: at d = x the pair is active with σ = 0 (and, for γ = 1, the
+    push's slope l/x, which the field damping uses)."""
+    w = VirtualWall("C1", C1_CORNERS, np.array([-1.0, 0.0, 0.0]), ("p",), activation_distance_m=0.25, gamma=1.0,
+                    repulsive_stiffness_n_per_m=40.0 * np.eye(3))
+    _, pushes = WallField([w], ["p"], [0.0]).evaluate(np.array([[0.25, 0.0, 0.5]]), lambda i: np.eye(3))
+    assert len(pushes) == 1 and pushes[0].signed_distance_m == 0.25 and pushes[0].sigma == 0.0
+    assert pushes[0].stiffness_n_per_m == pytest.approx(40.0 / 0.25)
+    _, beyond = WallField([w], ["p"], [0.0]).evaluate(np.array([[0.2499, 0.0, 0.5]]), lambda i: np.eye(3))
+    assert beyond == []
