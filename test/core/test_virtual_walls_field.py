@@ -154,6 +154,9 @@ def test_distance_and_push_direction_of_a_tilted_wall(seed):
         elif expected > 0.005:  # not saturated: the push is along the direction from the rectangle
             assert len(pushes) == 1
             np.testing.assert_allclose(pushes[0].normal_world, direction, atol=1e-9)
+            # isotropic L = 10 I: the stiffness along any push direction is nᵀ L n = 10
+            assert pushes[0].stiffness_n_per_m == pytest.approx(push_stiffness_n_per_m(expected, 0.3, 2.0, 10.0),
+                                                                rel=1e-9)
     assert inside >= 10 and beyond >= 10
 
 
@@ -178,3 +181,22 @@ def test_a_point_exactly_at_the_activation_distance_is_in_the_field():
     assert pushes[0].stiffness_n_per_m == pytest.approx(40.0 / 0.25)
     _, beyond = WallField([w], ["p"], [0.0]).evaluate(np.array([[0.2499, 0.0, 0.5]]), lambda i: np.eye(3))
     assert beyond == []
+
+
+def test_the_ticks_wall_contacts_carry_the_world_force_of_a_rotated_link():
+    """Through the controller: a point on a link in a general orientation near C1 (L = 10 I):
+    the contact's world force is σ l max(d, d_sat) along C1's normal (−x)."""
+    from energy_aware_controller.core.controller import EnergyAwareController
+
+    controller = EnergyAwareController.from_parameters({
+        "points.names": ["tip"], "points.tip.link": "link_ee", "points.tip.offset_m": [0.02, -0.03, 0.05],
+        "walls.names": ["C1"], "walls.C1.corners_m": C1_CORNERS.ravel().tolist(),
+        "walls.C1.allowed_direction": [-1.0, 0, 0], "walls.C1.points": ["tip"]})
+    q = np.array([0.3, -0.2, -0.4, -1.6, 0.6, 0.5, 0.8])  # the tip ≈ 26 mm in front of C1, within its sides
+    tick = controller.compute(q, np.zeros(7), controller.ee_pose(q))
+    assert len(tick.wall_contacts) == 1
+    contact = tick.wall_contacts[0]
+    field_distance = max(contact.signed_distance_m, 0.005)
+    assert 0.005 < contact.signed_distance_m < 0.05
+    np.testing.assert_allclose(contact.force_world_n, [-contact.sigma * 10.0 * field_distance, 0.0, 0.0],
+                               rtol=1e-9, atol=1e-9)
