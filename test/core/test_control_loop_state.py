@@ -22,11 +22,12 @@ DT_S = 0.001  # the configured loop_period_s: the per-tick rates below are per t
 
 @pytest.fixture(scope="module")
 def controller():
-    """No gravity, Coriolis, ramp or goal filter: the spring alone, its goal taken at once.
-    The stability caps on (the default): they hold β and scale the motion torque."""
+    """No gravity, Coriolis, ramp, goal filter or goal torque ramp: the spring alone, its
+    goal taken at once. The stability caps on (the default): they hold β and scale the
+    motion torque."""
     return EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         "compensate_gravity": False, "compensate_coriolis": False, "stiffness_ramp_s": 0.0,
-        "goal_filter_time_constant_s": 0.0})
+        "goal_filter_time_constant_s": 0.0, "motion_torque_rise_nm_per_s": 0.0})
 
 
 def offset_goal(controller, q, offset_m):
