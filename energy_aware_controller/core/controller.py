@@ -164,7 +164,7 @@ class ControllerTick:
     motion_scale = property(lambda self: float(self._values[k.MOTION_SCALE]),
                             doc="the factor on the motion torque that keeps the power at P_max (1: none)")
     motion_peak_nm = property(lambda self: float(self._values[k.MOTION_PEAK]),
-                              doc="the largest joint entry of the motion torque as applied")
+                              doc="the largest joint entry of the motion torque before the power cap's scale")
     motion_rise_scale = property(lambda self: float(self._values[k.MOTION_RISE_SCALE]),
                                  doc="the factor on the motion torque from its rise limit (1: none)")
     braking_pairs = property(lambda self: int(self._values[k.BRAKING_PAIRS]),

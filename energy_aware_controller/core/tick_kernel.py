@@ -200,6 +200,11 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
             motion_rise_scale = allowed / peak
             for i in range(n):
                 motion[i] *= motion_rise_scale
+    # the next tick's rise starts from this torque before the power cap's scale (that
+    # scale has its own rate; compounding the two would hold the torque down)
+    motion_peak = 0.0
+    for i in range(n):
+        motion_peak = max(motion_peak, abs(motion[i]))
 
     # joint limit avoidance, eqs. (23)-(24) (stiffness capped), and the damping in its zones
     max_jla = 0.0
@@ -340,10 +345,8 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
         motion_scale = max(motion_scale, 0.0)
     elif limit_rise:
         motion_scale = min(motion_scale, last_scales[1] + settings[SCALE_RISE])
-    motion_peak = 0.0
     for i in range(n):
         motion[i] *= motion_scale
-        motion_peak = max(motion_peak, abs(motion[i]))
         torques[DAMPING, i] = beta * damping_dq[i]
 
     for i in range(n):

@@ -10,6 +10,7 @@ from energy_aware_controller.core.control_loop import ControlLoop
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.pose import Pose
 from helpers import IIWA_CONFIG
+from test_energy_and_power import _power_capped_state
 
 pytestmark = pytest.mark.core
 
@@ -158,3 +159,21 @@ def test_only_the_spring_is_held_back():
     np.testing.assert_allclose(held.torque_unsaturated_nm - held.motion_torque_nm + held.damping_torque_nm,
                                at_once.torque_unsaturated_nm - at_once.motion_torque_nm + at_once.damping_torque_nm,
                                rtol=1e-12, atol=1e-9)
+
+
+def test_the_ramp_starts_from_the_torque_before_the_power_caps_scale():
+    """Beyond P_max with β at its stability cap the power cap scales the applied motion
+    torque down (s < 1); the next tick's rise starts from the torque before that scale, so
+    the ramp goes on at its rate (compounded with s, the two would hold the torque near
+    zero while the power is capped)."""
+    controller = EnergyAwareController.from_parameters({
+        "walls.names": [], "points.names": [], "joint_limits.enabled": False, "power_cap_rate_per_s": 0.0,
+        "motion_torque_rise_nm_per_s": RATE_NM_PER_S})
+    q, dq, goal = _power_capped_state(controller)
+    free = controller.compute_checked(q, dq, goal, 1.0)
+    assert free.motion_scale < 0.9
+    last_peak = 0.5 * np.abs(free.motion_torque_nm).max() / free.motion_scale  # the ramp binds
+    tick = controller.compute_checked(q, dq, goal, 1.0, 0.001, last_scales=np.array([1.0, 1.0, 1.0, last_peak]))
+    assert tick.motion_rise_scale < 1.0 and tick.motion_scale < 0.9
+    assert tick.motion_peak_nm == pytest.approx(last_peak + RATE_NM_PER_S * 0.001, rel=1e-12)
+    assert np.abs(tick.motion_torque_nm).max() == pytest.approx(tick.motion_scale * tick.motion_peak_nm, rel=1e-12)
