@@ -12,6 +12,7 @@ import pytest
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.field_damping import allowed_approach_speed_m_per_s
 from helpers import IIWA_CONFIG
+from test_loop_stability import flange_at, mass_matrix
 
 pytestmark = pytest.mark.core
 
@@ -39,24 +40,7 @@ def test_the_allowed_speed_stops_a_point_at_the_saturation_distance():
 
 def flange_above_c3(controller, height_m):
     """A configuration with the flange ``height_m`` above C3, at x = 0.35, y = 0."""
-    model = controller.robot.model
-    flange = controller.robot.frame_id("link_ee")
-    q = np.array([0.0, 0.6, 0.0, -1.6, 0.0, 1.0, 0.0])
-    for _ in range(60):
-        data = model.createData()
-        pin.framesForwardKinematics(model, data, q)
-        error = data.oMf[flange].translation[[0, 2]] - (0.35, C3_HEIGHT_M + height_m)
-        if np.abs(error).max() < 1e-9:
-            return q
-        jacobian = pin.computeFrameJacobian(model, data, q, flange, pin.LOCAL_WORLD_ALIGNED)[[0, 2]][:, [1, 3]]
-        q[[1, 3]] -= np.linalg.lstsq(jacobian, error, rcond=None)[0]
-    raise AssertionError("no configuration puts the flange there")
-
-
-def mass_matrix(controller, q):
-    model = controller.robot.model
-    mass = pin.crba(model, model.createData(), q)
-    return np.triu(mass) + np.triu(mass, 1).T
+    return flange_at(controller, 0.35, C3_HEIGHT_M + height_m)
 
 
 def flange_row_and_mass(controller, q):

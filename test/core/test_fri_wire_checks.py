@@ -18,21 +18,12 @@ from energy_aware_controller.fri.wire import (COMMAND_MESSAGE_ID, MAX_DATAGRAM_B
                                                FramingError, check_joint_values, decode_command,
                                                decode_monitoring, encode_command, encode_monitoring,
                                                encode_payload, frame, parse_monitoring, unframe)
+from test_fri_wire import _crc32  # the independent bit-by-bit CRC-32
 
 pytestmark = pytest.mark.core
 
 BOTH = pytest.mark.parametrize("schema", [FRI_1_15, FRI_2_7], ids=["1.15", "2.7"])
 Q = [0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7]
-
-
-def _crc32(data: bytes) -> int:
-    """CRC-32 bit by bit: reflected polynomial 0xEDB88320, init and final XOR 0xFFFFFFFF."""
-    crc = 0xFFFFFFFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = (crc >> 1) ^ (0xEDB88320 if crc & 1 else 0)
-    return crc ^ 0xFFFFFFFF
 
 
 def _framed(message_bytes: bytes) -> bytes:

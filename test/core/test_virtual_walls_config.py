@@ -8,16 +8,9 @@ import pytest
 
 from energy_aware_controller.core.errors import ConfigError
 from energy_aware_controller.core.virtual_walls import ConstrainedPoint, VirtualWall, WallField, wall_table
+from test_virtual_walls import C1_CORNERS, wall
 
 pytestmark = pytest.mark.core
-
-C1_CORNERS = np.array([[0.5, 1, 0], [0.5, 1, 0.9], [0.5, -1, 0], [0.5, -1, 0.9]], float)
-
-
-def wall(**kw):
-    args = dict(name="C1", corners_m=C1_CORNERS, allowed_direction=np.array([-1.0, 0, 0]), point_names=("p",))
-    args.update(kw)
-    return VirtualWall(**args)
 
 
 def refused(message, **kw):
