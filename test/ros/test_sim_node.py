@@ -263,7 +263,12 @@ def test_command_timeout_brakes_and_commands_release(driver):
 
         released_before = sim.output().count("brakes released")
         resumed = len(answered)
-        driver.respond = gravity_answer
+
+        def nudging_answer(q):
+            # gravity plus a small torque on A7: once released the arm moves for certain (the
+            # gravity answer alone can hold it so exactly that its velocity stays zero)
+            return gravity_answer(q) + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.05])
+        driver.respond = nudging_answer
         assert driver.spin_until(lambda: sim.output().count("brakes released") > released_before, 10.0)
         assert driver.spin_until(lambda: len(answered) > resumed + 5, 10.0)
         # released on the step the first new command acts on: the next state moves again
