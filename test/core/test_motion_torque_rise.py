@@ -35,6 +35,16 @@ def far_goal(controller):
     return Pose(ee.position_m + np.array([0.15, 0.1, -0.1]), ee.rotation)
 
 
+def loop_after_a_far_goal():
+    """A loop active at Q_CLEAR since t = 1 s with :func:`far_goal` just set."""
+    controller = controller_with(RATE_NM_PER_S)
+    goal = far_goal(controller)
+    loop = ControlLoop(controller)
+    loop.step(Q_CLEAR, REST, 1.0)
+    loop.set_goal(goal)
+    return controller, goal, loop
+
+
 def test_a_goal_step_raises_the_motion_torque_at_the_rate_keeping_its_direction():
     controller = controller_with(RATE_NM_PER_S)
     goal = far_goal(controller)
@@ -63,11 +73,7 @@ def test_a_goal_step_raises_the_motion_torque_at_the_rate_keeping_its_direction(
 
 
 def test_the_rise_is_the_rate_times_the_steps_own_period():
-    controller = controller_with(RATE_NM_PER_S)
-    goal = far_goal(controller)
-    loop = ControlLoop(controller)
-    loop.step(Q_CLEAR, REST, 1.0)
-    loop.set_goal(goal)
+    controller, goal, loop = loop_after_a_far_goal()
     first = loop.step(Q_CLEAR, REST, 1.001)
     later = loop.step(Q_CLEAR, REST, 1.005)  # a 4 ms step
     assert np.abs(later.tick.motion_torque_nm).max() - np.abs(first.tick.motion_torque_nm).max() == \
@@ -109,11 +115,7 @@ def test_a_push_after_the_goal_is_reached_is_answered_at_once():
 
 
 def test_the_motion_torque_falls_at_once():
-    controller = controller_with(RATE_NM_PER_S)
-    goal = far_goal(controller)
-    loop = ControlLoop(controller)
-    loop.step(Q_CLEAR, REST, 1.0)
-    loop.set_goal(goal)
+    controller, goal, loop = loop_after_a_far_goal()
     for tick in range(1, 500):
         loop.step(Q_CLEAR, REST, 1.0 + 0.001 * tick)
     ee = controller.ee_pose(Q_CLEAR)
