@@ -12,6 +12,8 @@
   <arg name="fri_version" default="1.15" description="FRI version of the robot's Sunrise installation"/>
   <arg name="remote_host" default="" description="robot controller (KONI) address; '' = accept any sender"/>
   <arg name="port" default="30200" description="local UDP port of the bridge (the Sunrise side sends to it)"/>
+  <arg name="loop_period_s" default="0.001"
+       description="the controller's loop_period_s: the robot's FRI send period in s (0.002 for 2 ms)"/>
   <arg name="emulator" default="false" description="start fri_robot, the MuJoCo FRI robot emulator, on localhost"/>
   <arg name="recorder" default="false" description="record to an MCAP file"/>
   <arg name="output_path" default="recordings/" description="recorder: file, or directory for a timestamped file"/>
@@ -22,6 +24,7 @@
     <node pkg="energy_aware_controller" exec="controller" name="controller" output="screen">
       <param from="$(var params_file)"/>
       <param name="compensate_gravity" value="true"/>
+      <param name="loop_period_s" value="$(var loop_period_s)"/>
     </node>
     <node pkg="energy_aware_controller" exec="fri_bridge" name="fri_bridge" output="screen">
       <param name="fri_version" value="$(var fri_version)" type="str"/>

@@ -32,8 +32,8 @@ messages → plain arrays → :class:`~energy_aware_controller.core.control_loop
   per joint), these two every tick while anyone subscribes (nothing is computed for
   them otherwise); the per-tick messages are written into preallocated CDR buffers.
 * publishes ``/diagnostics`` (~10 Hz: OK; WARN while λ < 1, β > 1, a wall or joint-limit
-  field is active, torques are rate-limited/saturated, or states came late (a gap over
-  half the watchdog time); ERROR while ``joint_states`` are stale) and ``~/walls``
+  field is active, torques are rate-limited/saturated, states came late (a gap over
+  half the watchdog time) or the median state period is off ``loop_period_s``; ERROR while ``joint_states`` are stale) and ``~/walls``
   (visualization_msgs/MarkerArray, transient local, republished when wall parameters
   change).
 
@@ -53,6 +53,7 @@ controller: a bad value is refused with its reason and the old one kept.
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -93,6 +94,9 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+PERIOD_WINDOW = 200  # the state period is the median over this many ticks
+MIN_PERIOD_SAMPLES = 20  # state periods needed to judge loop_period_s
+PERIOD_TOLERANCE = 0.25  # median state period off loop_period_s by more than this share: WARN
 MAX_PENDING_GOALS = 10000  # goals stamped ahead of the state clock, waiting for their time
 
 
@@ -127,6 +131,10 @@ class ControllerNode(Node):
         self._counts = {"ticks": 0, "refused_states": 0, "refused_goals": 0, "goals": 0, "watchdog_stops": 0,
                         "repeated_states": 0, "goals_kept_after_stall": 0}
         self._tick_times_s: list[float] = []
+        # state-stamp steps between the last ticks: the stability caps assume loop_period_s,
+        # so a source that sends at another period is reported
+        self._state_periods_s: deque[float] = deque(maxlen=PERIOD_WINDOW)
+        self._period_mismatch = False
         self._max_state_gap_s = 0.0  # largest wall-time gap between states this diagnostics period
 
         # per tick: serialized into preallocated buffers (serialized_messages.py); the optional
@@ -272,6 +280,8 @@ class ControllerNode(Node):
         tick = step.tick
         self._energy_pub.publish(self._energy_writer.serialize(tick.energy, *answered))
         stalled, self._stalled = self._stalled, None
+        if self._last_state is not None and not step.activated:
+            self._state_periods_s.append(stamp_s - self._last_state[0])
         self._last_state = (stamp_s, q)
         if self._last_state_arrival is not None and not was_stale:
             self._max_state_gap_s = max(self._max_state_gap_s, arrival - self._last_state_arrival)
@@ -407,6 +417,11 @@ class ControllerNode(Node):
             values["tick_time_median_us"] = f"{1e6 * np.median(times):.0f}"
             values["tick_time_max_us"] = f"{1e6 * times.max():.0f}"
         warnings = []
+        median_period_s, period_warning = self._period_check()
+        if median_period_s is not None:
+            values["state_period_median_ms"] = f"{1000 * median_period_s:.4g}"
+        if period_warning:
+            warnings.append(period_warning)
         if gap_s > 0.5 * self._local["watchdog_timeout_s"]:
             warnings.append(f"joint_states late: {1000 * gap_s:.0f} ms gap (watchdog "
                             f"{1000 * self._local['watchdog_timeout_s']:.0f} ms)")
@@ -441,6 +456,34 @@ class ControllerNode(Node):
         sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
         self._diagnostics_pub.publish(serialize_diagnostic_array(
             sec, nanosec, [(level, "controller: energy-aware impedance", message, self._hardware_id, values)]))
+
+    def _period_check(self) -> tuple[float | None, str]:
+        """The median state period of the last ``PERIOD_WINDOW`` ticks against ``loop_period_s``.
+
+        The stability caps (core/loop_stability.py) scale every feedback gain with the
+        period they assume: states that come at twice loop_period_s double every
+        normalised gain, which with one tick of delay is the edge of stability. Reported
+        (diagnostics WARN, one log line when it starts and when it ends), not adapted: the
+        period is a setting of the deployment, and a measured one would make the law depend
+        on the scheduler's jitter.
+        """
+        periods = np.asarray(self._state_periods_s)
+        if periods.size < MIN_PERIOD_SAMPLES:
+            return None, ""
+        median_s = float(np.median(periods))
+        configured_s = self.controller.config.loop_period_s
+        mismatch = abs(median_s / configured_s - 1.0) > PERIOD_TOLERANCE
+        message = ""
+        if mismatch:
+            message = (f"joint_states arrive every {1000 * median_s:.3g} ms (median) but loop_period_s is "
+                       f"{1000 * configured_s:.3g} ms: the stability caps assume loop_period_s, set it to the "
+                       "state period (FRI: the send period)")
+            if not self._period_mismatch:
+                self._log.warning(message)
+        elif self._period_mismatch:
+            self._log.info(f"joint_states period {1000 * median_s:.3g} ms matches loop_period_s again")
+        self._period_mismatch = mismatch
+        return median_s, message
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         candidate = dict(self._values)

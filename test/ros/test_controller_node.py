@@ -221,3 +221,36 @@ def test_watchdog_stops_and_resumes_commanding(controller_and_probe):
     assert probe.spin_until(lambda: watchdog_stops() > stops, 3.0), process.output()[-2000:]
     assert probe.set_parameter("watchdog_timeout_s", 0.2).successful
     probe.tick(20)
+
+
+def test_a_state_period_other_than_loop_period_is_reported(controller_and_probe):
+    """States every 2 ms to a controller whose stability caps assume loop_period_s = 1 ms
+    (FRI at a 2 ms send period with the 1 ms default): a WARN naming both periods and the
+    parameter, one log line; back at 1 ms the warning goes and the log says so."""
+    process, probe = controller_and_probe
+
+    def values():
+        return {v.key: v.value for v in probe.diagnostics[-1].values}
+
+    def states_every(period_s: float, predicate) -> bool:
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end:
+            for _ in range(5):
+                probe.clock["t"] += period_s
+                probe.send_state(Q0, np.zeros(7), probe.clock["t"])
+                probe.spin_for(0.002)
+            if probe.diagnostics and predicate():
+                return True
+        return False
+
+    assert states_every(0.001, lambda: values().get("state_period_median_ms") == "1"), values()
+    assert "loop_period_s" not in probe.diagnostics[-1].message
+    assert states_every(0.002, lambda: "loop_period_s" in probe.diagnostics[-1].message), process.output()[-2000:]
+    status = probe.diagnostics[-1]
+    assert status.level == DiagnosticStatus.WARN
+    assert "joint_states arrive every 2 ms (median) but loop_period_s is 1 ms" in status.message
+    assert values()["state_period_median_ms"] == "2"
+    assert process.wait_for_output("joint_states arrive every 2 ms (median) but loop_period_s is 1 ms", 2.0)
+    assert states_every(0.001, lambda: "loop_period_s" not in probe.diagnostics[-1].message)
+    assert process.wait_for_output("joint_states period 1 ms matches loop_period_s again", 2.0)
+    assert process.output().count("joint_states arrive every") == 1  # one line, not one per diagnostics

@@ -22,7 +22,9 @@ real-time priority is measured by ``scripts/bench_fri --pacing``. Otherwise both
 as a user types it (``fri_version:=2.7`` reaches the nodes as a double). The robot
 sends from a fixed port and the bridge accepts datagrams only from that address and
 port (``remote_host`` / ``remote_port``), as KUKA's client does with a configured
-controller address.
+controller address. The controller is given the send period as ``loop_period_s``, as
+docs/real_robot.md says: with the 1 ms default at a 2 ms send period its stability caps
+allowed twice the gains, and under load the A1/A3 mode swung up to a safety stop.
 """
 from __future__ import annotations
 
@@ -64,17 +66,19 @@ def stack(request):
     bridge_args = ["--ros-args", "-p", "bind_host:=127.0.0.1", "-p", f"port:={port}",
                    "-p", "gravity_check_period_s:=0.5", "-p", f"fri_version:={version}",
                    "-p", "remote_host:=127.0.0.1", "-p", f"remote_port:={robot_port}"]
+    # the controller's stability caps assume the send period (docs/real_robot.md)
+    controller_args = ["--ros-args", "--params-file", CONFIG, "-p", "watchdog_timeout_s:=0.5",
+                       "-p", f"loop_period_s:={period_ms / 1000}"]
     try:
-        yield from _stack(period_ms, context, robot_args, bridge_args)
+        yield from _stack(period_ms, context, robot_args, bridge_args, controller_args)
     finally:
         context.try_shutdown()
 
 
-def _stack(period_ms, context, robot_args, bridge_args):
+def _stack(period_ms, context, robot_args, bridge_args, controller_args):
     with running_node("fri_robot", robot_args) as robot, \
             running_node("fri_bridge", bridge_args) as bridge, \
-            running_node("controller", ["--ros-args", "--params-file", CONFIG,
-                                             "-p", "watchdog_timeout_s:=0.5"]) as controller:
+            running_node("controller", controller_args) as controller:
         probe = Probe(f"fri_probe_{period_ms}", context=context)
         fri = {}
 
