@@ -411,8 +411,13 @@ class EnergyAwareController:
         array = np.asarray(values, dtype=float)
         if array.shape != (self.n_joints,):
             raise InputError(f"{name} must have {self.n_joints} values, got shape {array.shape}")
-        # one dot product: finite unless a value is inf/NaN (or so large its square overflows)
-        if not math.isfinite(array.dot(array)) and not all_finite(array):
+        # one exact sum: finite unless a value is inf/NaN (huge finite values raise
+        # OverflowError, inf and -inf ValueError, not a warning; the per-value check decides)
+        try:
+            total = math.fsum(array)
+        except (OverflowError, ValueError):
+            total = math.inf
+        if not math.isfinite(total) and not all_finite(array):
             raise InputError(f"{name} must be finite, got {array.tolist()}")
         return array
 
@@ -435,8 +440,9 @@ class EnergyAwareController:
                         control_period_s: float | None = None, last_task_nm: np.ndarray = _NO_LAST_TASK,
                         max_change_nm: float = 0.0, last_scales: np.ndarray = _NO_LAST_TASK) -> ControllerTick:
         """:meth:`compute` for inputs already validated (float arrays of n finite values,
-        scale in [0, 1]): the control loop's hot path. With ``control_period_s`` the
-        damping scale β is capped for digital stability (:mod:`.damping_injection`).
+        scale in [0, 1]): the control loop's hot path. ``control_period_s`` is the measured
+        step since the last tick (None: unknown); only the goal torque's rise limit uses it —
+        the stability caps use the configured ``loop_period_s`` (:mod:`.loop_stability`).
         ``last_task_nm`` (the last tick's ``task_nm``) and ``max_change_nm`` (> 0) rate-limit
         the task part of the tick's ``command_nm``; ``last_scales`` (λ, the motion scale and β of
         the last tick) limits how fast they change (``scale_rise_per_s``, ``power_cap_rate_per_s``,

@@ -1,5 +1,7 @@
 """The core's Python-level helpers around the kernels (used by tools, docs and the
 Monte Carlo), each against its closed form; found untested by the mutation run."""
+import warnings
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -81,10 +83,14 @@ def test_saturation_helper_and_finite_check():
     assert all_finite(np.array([1e200, -1e200, 0.0]))
     assert not all_finite(np.array([0.0, np.nan])) and not all_finite(np.array([np.inf]))
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG)
-    # huge but finite values (their squares overflow) are finite: not refused as non-finite
-    np.testing.assert_array_equal(controller.checked_joint_vector(np.full(7, 1e200), "q"), np.full(7, 1e200))
-    with pytest.raises(InputError, match="finite"):
-        controller.checked_joint_vector(np.array([0, 0, 0, np.inf, 0, 0, 0]), "q")
+    # huge but finite values (their sum overflows) are finite: not refused, and no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_array_equal(controller.checked_joint_vector(np.full(7, 1.7e308), "q"),
+                                      np.full(7, 1.7e308))
+    for bad in ([0, 0, 0, np.inf, 0, 0, 0], [np.inf, -np.inf, 0, 0, 0, 0, 0], [1.7e308, np.nan, 0, 0, 0, 0, 0]):
+        with pytest.raises(InputError, match="finite"):
+            controller.checked_joint_vector(np.array(bad), "q")
 
 
 def test_beta_is_one_when_the_damping_power_vanishes():
