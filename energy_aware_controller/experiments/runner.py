@@ -245,9 +245,15 @@ def _write_overrides(experiment: Experiment, path: Path) -> Path:
     return path
 
 
+def default_loop_delay_ticks(clock_mode: str, delay_steps: int) -> int:
+    """The controller's ``loop_delay_ticks`` for a run: the sim's command delay, plus 2 in
+    real time (an answer lands one or two steps after the state it answers), at most 3."""
+    return min(delay_steps + (0 if clock_mode == "lockstep" else 2), 3)
+
+
 def run_experiment(experiment: Experiment, output: Path, progress: Progress,
                    wall_timeout_s: float | None = None, clock_mode: str = "lockstep", delay_steps: int = 0,
-                   encoder_resolution_rad: float = 0.0) -> tuple[Path, float]:
+                   encoder_resolution_rad: float = 0.0, loop_delay_ticks: int | None = None) -> tuple[Path, float]:
     """Run one experiment with the real nodes; returns (recording, experiment time zero).
 
     Lockstep: the sim starts paused at t = 0; every node is started and connected first,
@@ -262,9 +268,9 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
     overrides = _write_overrides(experiment, work / f"{tag}_controller_overrides.yaml")
     sim_time = ["-p", "use_sim_time:=true"]
     lockstep = clock_mode == "lockstep"
-    # the loop's delay for the controller's stability caps: the sim's own, plus in real time
-    # the tick an answer that lands after the next state costs
-    loop_delay = min(delay_steps + (0 if lockstep else 2), 3)
+    # the loop's delay for the controller's stability caps (unless given): the sim's own,
+    # plus in real time the ticks an answer that lands after the next state costs
+    loop_delay = default_loop_delay_ticks(clock_mode, delay_steps) if loop_delay_ticks is None else loop_delay_ticks
     wall_timeout_s = wall_timeout_s or 60.0 + 30.0 * experiment.duration_s
     rclpy.init()
     player = PushPlayer(experiment)
@@ -453,6 +459,9 @@ def main(argv=None) -> int:
     parser.add_argument("--encoder-resolution", type=float, default=0.0,
                         help="joint positions quantised to this resolution (rad) and velocities differenced "
                              "(default 0: exact)")
+    parser.add_argument("--loop-delay-ticks", type=int, default=None, choices=range(0, 4),
+                        help="the controller's loop_delay_ticks (default: the sim's delay, plus 2 in real time, "
+                             "at most 3)")
     args = parser.parse_args(argv)
     from .summary import write_summary
 
@@ -468,7 +477,8 @@ def main(argv=None) -> int:
             if args.quick:
                 experiment = experiment.quick()
             mcap, t0 = run_experiment(experiment, output, progress, clock_mode=args.clock_mode,
-                                      delay_steps=args.delay, encoder_resolution_rad=args.encoder_resolution)
+                                      delay_steps=args.delay, encoder_resolution_rad=args.encoder_resolution,
+                                      loop_delay_ticks=args.loop_delay_ticks)
             progress.line(f"experiment {number}: analysing {mcap.name}")
             result = analyse_recording(mcap, experiment, output, t0)
             results.append(result)
