@@ -154,6 +154,20 @@ class PushPlayer:
     def subscribed(self, topic: str, node_name: str) -> bool:
         return any(info.node_name == node_name for info in self.node.get_subscriptions_info_by_topic(topic))
 
+    def pushes_matched(self) -> bool:
+        """Every subscriber of the push topics the graph shows (the sim among them) has
+        matched this node's writers: a sample published before its reader matched reaches
+        nobody (volatile), so the pushes sent ahead wait for this."""
+        publishers = [(self.wrench_pub, "external_wrench")]
+        if self.experiment.joint_pushes:
+            publishers.append((self.torque_pub, "external_joint_torques"))
+        for publisher, topic in publishers:
+            readers = self.node.get_subscriptions_info_by_topic(self.node.resolve_topic_name(topic))
+            if not any(info.node_name == "sim" for info in readers) \
+                    or publisher.get_subscription_count() < len(readers):
+                return False
+        return True
+
     def publishes(self, topic: str, node_name: str) -> bool:
         return any(info.node_name == node_name for info in self.node.get_publishers_info_by_topic(topic))
 
@@ -334,7 +348,11 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
                     raise RuntimeError(f"controller not ready or not recorded after 60 s; logs in {work / 'logs'}")
             if lockstep:
                 # everything sent ahead is in the sim's and the controller's queues before time starts
-                player.spin(1.0)  # the graph is up: let every endpoint match
+                while not player.pushes_matched():
+                    player.spin(0.05)
+                    if time.monotonic() > deadline:
+                        raise RuntimeError(f"the sim's push subscriptions did not match in 60 s; logs in "
+                                           f"{work / 'logs'}")
                 t0 = LOCKSTEP_T0_S
                 player.t0 = t0
                 pushes = player.publish_all_pushes()
