@@ -112,7 +112,8 @@ class PushPlayer:
         self.node = rclpy.create_node("experiment_runner")
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        ahead = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        # keep all: a sample a slow reader has not acknowledged yet is never overwritten
+        ahead = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         self.info_pub = self.node.create_publisher(String, "/experiment", latched)
         self.wrench_pub = self.node.create_publisher(WrenchStamped, "external_wrench", ahead)
         self.torque_pub = self.node.create_publisher(Float64MultiArray, "external_joint_torques", ahead)
@@ -190,9 +191,14 @@ class PushPlayer:
             t = k * PUSH_PERIOD_S
             count += self._publish_pushes(t, self.t0 + t)
             k += 1
-            if k % 200 == 0:  # let the sim take them before the writer's history fills
+            if k % 200 == 0:  # let the readers take them: a loaded machine's sim takes them slowly
                 for publisher in (self.wrench_pub, self.torque_pub):
-                    publisher.wait_for_all_acked(Duration(seconds=10.0))
+                    waited_s = 0.0
+                    while not publisher.wait_for_all_acked(Duration(seconds=1.0)):
+                        waited_s += 1.0
+                        if waited_s >= QUEUE_STALL_S:
+                            raise RuntimeError(f"the push readers took none of the pushes sent ahead in "
+                                               f"{QUEUE_STALL_S:.0f} s")
             if t >= end:
                 break
         self._done = True
