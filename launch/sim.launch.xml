@@ -8,7 +8,11 @@
        description="controller parameter file (keyed /**/controller)"/>
   <arg name="clock_mode" default="realtime" description="sim clock: realtime or lockstep"/>
   <arg name="loop_delay_ticks" default="2"
-       description="the controller's loop_delay_ticks: 2 for the real-time sim (its answers land 1-2 steps late on a busy machine), 0 with clock_mode:=lockstep"/>
+       description="the controller's loop_delay_ticks: 2 for the real-time sim (its answers land 1-2 states late on a busy machine), 0 with clock_mode:=lockstep"/>
+  <arg name="publish_every_n_steps" default="2"
+       description="the sim publishes joint_states every N 1 ms physics steps (2: a 500 Hz loop, which a busy 2-core machine keeps up with in real time)"/>
+  <arg name="loop_period_s" default="0.002"
+       description="the controller's loop_period_s: publish_every_n_steps times the 1 ms step"/>
   <arg name="use_sim_time" default="false" description="nodes follow the sim's /clock (needed with clock_mode:=lockstep)"/>
   <arg name="recorder" default="false" description="record to an MCAP file"/>
   <arg name="output_path" default="recordings/" description="recorder: file, or directory for a timestamped file"/>
@@ -23,11 +27,13 @@
     <push-ros-namespace namespace="$(var namespace)"/>
     <node pkg="energy_aware_controller" exec="sim" name="sim" output="screen">
       <param name="clock_mode" value="$(var clock_mode)" type="str"/>
+      <param name="publish_every_n_steps" value="$(var publish_every_n_steps)"/>
       <param name="use_sim_time" value="$(var use_sim_time)"/>
     </node>
     <node pkg="energy_aware_controller" exec="controller" name="controller" output="screen">
       <param from="$(var params_file)"/>
       <param name="loop_delay_ticks" value="$(var loop_delay_ticks)"/>
+      <param name="loop_period_s" value="$(var loop_period_s)"/>
       <param name="use_sim_time" value="$(var use_sim_time)"/>
     </node>
     <node pkg="energy_aware_controller" exec="recorder" name="recorder" output="screen" if="$(var recorder)">

@@ -43,6 +43,11 @@ QUEUE_STALL_S = 30.0
 """Lockstep: how long the sim's and the controller's queues of inputs sent ahead may stop growing."""
 GOAL_READERS = 3
 """goal_pose's readers the trajectory waits for: the controller, the recorder and this runner."""
+# real time: the sim publishes a state every this many 1 ms physics steps and the controller
+# is told that period; at 1 kHz this 2-core machine's controller answered about every other
+# state (median tick period 2 ms), so the caps assumed half the period the loop ran at
+REALTIME_STEPS_PER_STATE = 2
+SIM_TIMESTEP_S = 0.001  # the sim's default physics step
 LOCKSTEP_T0_S = 0.5           # lockstep: the experiment's time zero (the controller's first tick is at 0)
 TRAJECTORY_HOLD_S = 0.5       # the trajectory's first pose is held this long after time zero
 # The controller's watchdog runs on wall time; in lockstep on a loaded machine a 50 ms
@@ -291,6 +296,7 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
     # the loop's delay for the controller's stability caps (unless given): the sim's own,
     # plus in real time the ticks an answer that lands after the next state costs
     loop_delay = default_loop_delay_ticks(clock_mode, delay_steps) if loop_delay_ticks is None else loop_delay_ticks
+    loop_period_s = SIM_TIMESTEP_S * (1 if lockstep else REALTIME_STEPS_PER_STATE)
     wall_timeout_s = wall_timeout_s or 60.0 + 30.0 * experiment.duration_s
     rclpy.init()
     player = PushPlayer(experiment)
@@ -306,6 +312,8 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
                         "-p", f"encoder_resolution_rad:={encoder_resolution_rad}"]
             if lockstep:
                 sim_args += ["-p", "paused:=true"]
+            else:
+                sim_args += ["-p", f"publish_every_n_steps:={REALTIME_STEPS_PER_STATE}"]
             sim = children.start("sim", sim_args, f"{tag}-sim")
             player.publish_info({"key": experiment.key, "number": experiment.number,
                                  "time_scale": experiment.time_scale, "t0": None})
@@ -337,7 +345,8 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
             controller = children.start("controller", ["--ros-args", "--params-file", str(config_path("iiwa7.yaml")),
                                                        "--params-file", str(overrides), *sim_time,
                                                        "-p", f"watchdog_timeout_s:={WATCHDOG_TIMEOUT_S}",
-                                                       "-p", f"loop_delay_ticks:={loop_delay}"],
+                                                       "-p", f"loop_delay_ticks:={loop_delay}",
+                                                       "-p", f"loop_period_s:={loop_period_s}"],
                                         f"{tag}-controller")
             deadline = time.monotonic() + 60.0
 
