@@ -123,6 +123,19 @@ class Children:
             self.started.remove(child)
         return code
 
+    def stop_together(self, *children: NodeProcess, timeout_s: float = 10.0) -> None:
+        """SIGINT all of ``children`` at once, then stop each (waiting, then escalating):
+        a sim and its controller stopped one after the other would each see the other
+        vanish first (the sim's brakes engage, the controller's watchdog trips) and log
+        it as an error."""
+        for child in children:
+            if child.popen.poll() is None:
+                child.signal_group(signal.SIGINT)
+        for child in children:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                child.popen.wait(timeout=timeout_s)
+            self.stop(child)
+
     def __enter__(self) -> "Children":
         return self
 

@@ -436,6 +436,7 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
                     if not child.alive():
                         raise RuntimeError(f"{child.name} exited early; see {child.log_path}")
             progress.line(f"experiment {experiment.number}: done, closing the recording")
+            children.stop_together(sim, controller)
     finally:
         player.destroy()
         rclpy.try_shutdown()
