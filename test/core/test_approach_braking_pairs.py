@@ -132,3 +132,34 @@ def test_two_braking_pairs_share_the_budget_by_their_summed_gains():
     assert braked.braking_pairs == 2 and braked.beta == off.beta == 1.0
     np.testing.assert_allclose(braked.torque_unsaturated_nm - off.torque_unsaturated_nm, scale * force,
                                rtol=1e-6, atol=1e-12)
+
+
+def test_a_point_that_cannot_move_along_the_push_is_not_braked():
+    """A point 0.1-0.2 µm off link_2's origin, 3 mm above a wall (inside the saturation
+    distance: no speed allowed), approaching it at 0.4 µm/s: its mobility along the push
+    (nᵀJ_v M⁻¹ J_vᵀn ≈ 1e-14 1/kg) is below the threshold, so it gets no braking gain and
+    is not counted as a braking pair."""
+    q = np.array([0.3, 0.5, -0.2, -1.2, 0.4, 0.7, 0.1])
+    offset = np.array([1e-7, 2e-7, 1e-7])
+    probe = EnergyAwareController.from_parameters({"walls.names": [], "points.names": []})
+    model = probe.robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    frame = probe.robot.frame_id("link_2")
+    placement = data.oMf[frame]
+    point = placement.act(offset)
+    jacobian = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
+    lever = point - placement.translation
+    row = (jacobian[:3] + np.cross(jacobian[3:].T, lever).T)[2]       # +z: the wall's push
+    height = point[2] - 0.003
+    ctrl = EnergyAwareController.from_parameters({
+        "points.names": ["p"], "points.p.link": "link_2", "points.p.offset_m": offset.tolist(),
+        "walls.names": ["floor"], "walls.floor.corners_m": [-1, -1, height, 1, -1, height, 1, 1, height, -1, 1, height],
+        "walls.floor.allowed_direction": [0.0, 0.0, 1.0], "walls.floor.points": ["p"],
+        "wall_approach.deceleration_m_per_s2": 4.0, "stability_caps": False, "joint_limits.enabled": False,
+        "compensate_gravity": False, "compensate_coriolis": False})
+    dq = np.array([3.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert row @ np.linalg.solve(mass_matrix(ctrl, q), row) < 1e-12 and -row @ dq > 1e-7
+    tick = ctrl.compute_checked(q, dq, ctrl.ee_pose(q), 1.0, 0.001)
+    assert tick.wall_contacts and tick.wall_contacts[0].signed_distance_m == pytest.approx(0.003)
+    assert tick.braking_pairs == 0
