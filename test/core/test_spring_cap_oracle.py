@@ -14,8 +14,10 @@ import pinocchio as pin
 import pytest
 
 from energy_aware_controller.core import EnergyAwareController
+from energy_aware_controller.core.pose import Pose
 from energy_aware_controller.core.loop_stability import (B_INIT_SHARE, SPRING_SHARE, stiffness_bound,
                                                          stiffness_bound_table, velocity_feedback_bound)
+from helpers import panda_urdf
 
 pytestmark = pytest.mark.core
 
@@ -99,3 +101,41 @@ def test_the_spring_cap_scale_matches_the_flange_jacobian_oracle(spring, posture
     tick = controller.compute(q, np.zeros(7), controller.ee_pose(q))
     assert tick.spring_stability_scale == pytest.approx(expected, rel=1e-9), f"binding joint {binding}"
 
+
+
+def test_with_a_prismatic_joint_only_its_translational_stiffness_counts():
+    """The Panda with a finger's prismatic joint controlled and its fingertip as the
+    end-effector: the light finger binds the cap."""
+    parameters = {"robot_description_file": str(panda_urdf()), "base_frame": "panda_link0",
+                  "ee_frame": "panda_leftfinger",
+                  "joint_names": [f"panda_joint{i}" for i in range(1, 8)] + ["panda_finger_joint1"],
+                  "locked_joints.names": ["panda_finger_joint2"], "locked_joints.positions": [0.02],
+                  "joint_limits.enabled": False, "joint_limits.activation_distance_rad": [0.2] * 7 + [0.01],
+                  "joint_limits.saturation_distance_rad": 0.002, "walls.names": [], "points.names": [],
+                  **SPRINGS["table_i"]}
+    controller = EnergyAwareController.from_parameters(parameters)
+    q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8, 0.02])
+    expected, binding = _expected_scale(controller, parameters, q)
+    assert expected < 1.0 and binding == 7
+    tick = controller.compute(q, np.zeros(8), controller.ee_pose(q))
+    assert tick.spring_stability_scale == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.parametrize("stiffness_scale", [0.3, 0.8, 1.0])
+def test_the_ramps_scale_and_the_caps_multiply(stiffness_scale):
+    """The cap is computed for the ramped spring s K (κ_i ∝ s), so the spring applied is
+    s · min(1, c₁ / s) K = min(s, c₁) K, c₁ the cap of the full spring."""
+    stiffness = {"stiffness.translational_n_per_m": [2000.0], "stiffness.rotational_nm_per_rad": [100.0],
+                 "walls.names": [], "points.names": []}
+    capped = EnergyAwareController.from_parameters(stiffness)
+    paper = EnergyAwareController.from_parameters({**stiffness, "stability_caps": False})
+    q = POSTURES[0]
+    ee = capped.ee_pose(q)
+    goal = Pose(ee.position_m + np.array([0.004, -0.002, 0.003]), ee.rotation)   # U ≪ E_max: λ = 1
+    full_cap = capped.compute(q, np.zeros(7), goal).spring_stability_scale
+    assert 0.3 < full_cap < 0.8
+    tick = capped.compute(q, np.zeros(7), goal, stiffness_scale)
+    reference = paper.compute(q, np.zeros(7), goal)
+    assert tick.lam == reference.lam == 1.0
+    np.testing.assert_allclose(tick.motion_torque_nm, min(stiffness_scale, full_cap) * reference.motion_torque_nm,
+                               rtol=1e-9, atol=1e-12)
