@@ -56,3 +56,11 @@ def test_at_the_activation_distance_the_joint_is_in_its_zone(q):
 
 def test_outside_every_zone_nothing_and_not_active():
     assert field(0.0, np.inf) == (False, 0.0, 0.0)
+
+
+def test_integer_limits_are_stored_as_floats():
+    from energy_aware_controller.core.joint_limit_field import JointLimitField
+    field_of_ints = JointLimitField(np.array([-2, -1]), np.array([2, 1]), np.array([1, 1]) * 0.2, 0.025)
+    for values in (field_of_ints.lower_rad, field_of_ints.upper_rad, field_of_ints.activation_distance_rad):
+        assert values.dtype == np.float64
+    np.testing.assert_array_equal(field_of_ints.lower_rad, [-2.0, -1.0])
