@@ -26,6 +26,13 @@ def first_steps_after(controller, goal, steps):
     return [loop.step(Q_CLEAR, REST, 1.0 + 0.001 * k).tick for k in range(1, steps + 1)]
 
 
+def near_goal_and_its_torque(controller, dx_m: float):
+    """A goal ``dx_m`` along x from the flange at Q_CLEAR, and the unlimited motion torque there."""
+    ee = controller.ee_pose(Q_CLEAR)
+    goal = Pose(ee.position_m + np.array([dx_m, 0.0, 0.0]), ee.rotation)
+    return goal, controller.compute(Q_CLEAR, REST, goal).motion_torque_nm
+
+
 def test_a_rate_below_one_nm_per_s_still_limits():
     controller = controller_with(0.5, 1.0)
     goal = far_goal(controller)
@@ -36,9 +43,7 @@ def test_a_rate_below_one_nm_per_s_still_limits():
 
 def test_a_free_size_below_one_nm_bounds_the_first_step():
     controller = controller_with(20.0, 0.2)
-    ee = controller.ee_pose(Q_CLEAR)
-    goal = Pose(ee.position_m + np.array([0.0025, 0.0, 0.0]), ee.rotation)
-    full = controller.compute(Q_CLEAR, REST, goal).motion_torque_nm
+    goal, full = near_goal_and_its_torque(controller, 0.0025)
     assert 0.3 < np.abs(full).max() < 1.0
     first, second = first_steps_after(controller, goal, 2)
     np.testing.assert_allclose(first.motion_torque_nm, full * 0.2 / np.abs(full).max(), rtol=1e-12)
@@ -47,9 +52,7 @@ def test_a_free_size_below_one_nm_bounds_the_first_step():
 
 def test_a_torque_below_the_free_size_is_not_limited_and_is_the_reported_peak():
     controller = controller_with(20.0, 0.2)
-    ee = controller.ee_pose(Q_CLEAR)
-    goal = Pose(ee.position_m + np.array([0.0005, 0.0, 0.0]), ee.rotation)
-    full = controller.compute(Q_CLEAR, REST, goal).motion_torque_nm
+    goal, full = near_goal_and_its_torque(controller, 0.0005)
     assert 0.01 < np.abs(full).max() < 0.2
     (tick,) = first_steps_after(controller, goal, 1)
     np.testing.assert_allclose(tick.motion_torque_nm, full, rtol=1e-12, atol=1e-15)
