@@ -169,6 +169,9 @@ class ControllerTick:
                                  doc="the factor on the motion torque from its rise limit (1: none)")
     braking_pairs = property(lambda self: int(self._values[k.BRAKING_PAIRS]),
                              doc="(point, wall) pairs whose approach braking acts (field_damping.py)")
+    capped_wall_pairs = property(lambda self: int(self._values[k.CAPPED_WALL_PAIRS]),
+                                 doc="active (point, wall) pairs whose push stiffness the loop's stability "
+                                     "cap reduced (loop_stability.py, cap 6)")
     spring_stability_scale = property(lambda self: float(self._values[k.SPRING_CAP_SCALE]),
                                       doc="the spring's stiffness scale from the loop's stability cap (1: none)")
 

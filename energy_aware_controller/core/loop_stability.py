@@ -64,7 +64,16 @@ The caps (applied per tick by the tick kernel, :mod:`.tick_kernel`), with a gain
    ``power_cap_rate_per_s`` · Δt per tick, both ways (β within its cap 1), so the power
    may exceed P_max for a few ms; λ, which bounds the stored energy, still falls at once.
 
-The walls' stiffness is not capped; the stability oracle test includes it.
+6. the walls' push stiffness (eq. 19's slope |dF/dd| = l u^(γ−1) (1/d − u/γ), u = 1/d − 1/x,
+   which grows without bound towards the wall: ~2·10⁵ N/m at 5 mm for Table I's l = 10 N/m)
+   loads joint i with k r_i² (r = nᵀ J_v at the point, summed over the active pairs). The
+   walls together may take ``min(stiffness_bound(α_lo + α_w), stiffness_bound(α_cap)) / g``
+   less what the spring and the joint-limit field take, α_w their own damping (which grows
+   with √k, so the bisection credits it), and never less than ``WALL_MIN_SHARE`` of the
+   joint's stiffness budget (a wall always pushes). Beyond that slope the push continues
+   linearly from its knee (:func:`.virtual_walls.knee_push_scale`), still growing towards
+   the wall; the wall's damping follows the capped slope. With one tick of delay this binds
+   only millimetres from a wall (Table I's walls: from ~5 mm); with three, from ~8 mm.
 """
 from __future__ import annotations
 
@@ -78,6 +87,7 @@ from .jit import kernel
 MAX_DELAY_TICKS = 3
 B_INIT_SHARE = 0.5  # at most this share of a joint's damping budget goes to B_init
 SPRING_SHARE = 0.5  # at most this share of a joint's stiffness budget goes to the spatial spring
+WALL_MIN_SHARE = 0.25  # the walls keep at least this share of a joint's stiffness budget
 STIFFNESS_TABLE_POINTS = 65  # samples of stiffness_bound over α ∈ [0, velocity_feedback_bound(d)]
 
 

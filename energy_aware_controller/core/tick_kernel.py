@@ -32,7 +32,7 @@ from .saturation import saturate_torque, shape_torque_into
 from .small_linalg import cholesky_lower, inverse_quadratic_form
 from .spatial_spring import spring_energy_and_body_wrench
 from .virtual_walls import (PAIR_ACTIVE, PAIR_COLUMNS, PAIR_DAMPING, PAIR_NORMAL, PAIR_SATURATION, PAIR_SIGNED,
-                            PAIR_STIFFNESS, PAIR_WRENCH, evaluate_wall_field)
+                            PAIR_STIFFNESS, PAIR_WRENCH, cap_wall_stiffness, evaluate_wall_field)
 
 # rows of the torque output (N m; SATURATED is 1.0 where the joint was clipped). The
 # shaped rows: COMMAND (what the loop sends), TASK (its rate-limited task part),
@@ -43,8 +43,9 @@ TORQUE_ROWS = 14
 
 # entries of the scalar output
 (E_TOTAL, T_KINETIC, U_SPRING, LAMBDA, P_MOTION, BETA, BETA_CAPPED, MIN_WALL_DISTANCE, MAX_JLA_TORQUE,
- ACTIVE_PAIRS, SPRING_CAP_SCALE, MOTION_SCALE, MOTION_PEAK, MOTION_RISE_SCALE, BRAKING_PAIRS) = range(15)
-VALUES = 15
+ ACTIVE_PAIRS, SPRING_CAP_SCALE, MOTION_SCALE, MOTION_PEAK, MOTION_RISE_SCALE, BRAKING_PAIRS,
+ CAPPED_WALL_PAIRS) = range(16)
+VALUES = 16
 
 # entries of the settings input (constant for a configuration)
 (E_MAX, P_MAX, COMPENSATE_CORIOLIS, COMPENSATE_GRAVITY, JLA_ENABLED, JLA_GAIN, JLA_SATURATION,
@@ -117,6 +118,7 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
     # the spring's joint stiffness within its share of each joint's stiffness budget: one
     # scale for the whole spring (loop_stability.py, cap 3)
     stiffness_budget = np.full(n, np.inf)
+    spring_kappa = np.zeros(n)  # the spring's normalised joint stiffness, after its cap
     spring_cap_scale = 1.0
     if caps:
         table = settings[STIFFNESS_TABLE:STIFFNESS_TABLE + STIFFNESS_TABLE_POINTS]
@@ -137,9 +139,12 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
                                                  + settings[SPRING_ROTATIONAL_MAX] * angular
                                                  + 2.0 * settings[SPRING_COUPLING_MAX] * np.sqrt(linear * angular))
             kappa = joint_stiffness * cap_period * cap_period / inertia[i]
+            spring_kappa[i] = kappa
             if kappa > 0.0:
                 spring_cap_scale = min(spring_cap_scale, SPRING_SHARE * stiffness_budget[i] / kappa)
         stiffness_scale *= spring_cap_scale
+        for i in range(n):
+            spring_kappa[i] *= spring_cap_scale
 
     # the end-effector in the base frame
     ee_rotation_world = frames[EE_FRAME, :3, :3]
@@ -208,6 +213,7 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
 
     # joint limit avoidance, eqs. (23)-(24) (stiffness capped), and the damping in its zones
     max_jla = 0.0
+    jla_kappa = np.zeros(n)  # the joint-limit field's normalised stiffness, after its cap
     field_damping = torques[FIELD_DAMPING]
     if settings[JLA_ENABLED] != 0.0:
         stiffness = np.zeros(n)
@@ -232,6 +238,8 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
                                                             settings[JLA_SATURATION], stiffness_cap,
                                                             torques[JOINT_LIMIT], stiffness)
             for i in range(n):
+                if caps:
+                    jla_kappa[i] = stiffness[i] * cap_period * cap_period / inertia[i]
                 max_jla = max(max_jla, abs(torques[JOINT_LIMIT, i]))
                 if settings[JLA_DAMPING_RATIO] > 0.0 and stiffness[i] > 0.0:
                     gain = min(2.0 * settings[JLA_DAMPING_RATIO] * np.sqrt(stiffness[i] * mass_diagonal[i]),
@@ -253,6 +261,12 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
             for j in range(3):
                 rotations[u, i, j] = frame[i, j]
     distances, pairs = evaluate_wall_field(positions, rotations, point_table[:, 3], wall_acts, wall_table)
+    capped_pairs = 0
+    if caps:
+        capped_pairs = cap_wall_stiffness(pairs, wall_table, jacobian_world, supports, positions, mass_factor, inertia, budget,
+                                          remaining, spring_kappa, jla_kappa, stiffness_budget, alpha_cap,
+                                          settings[STIFFNESS_TABLE:STIFFNESS_TABLE + STIFFNESS_TABLE_POINTS],
+                                          alpha_bound, settings[GAIN_MARGIN], cap_period)
     shared_damping = np.zeros(n)   # walls' and velocity limits' damping torque, before the budget
     shared_gain = np.zeros(n)      # their gain on each joint's own velocity (N m s/rad)
     active_pairs = 0
@@ -376,6 +390,7 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
     values[MOTION_PEAK] = motion_peak
     values[MOTION_RISE_SCALE] = motion_rise_scale
     values[BRAKING_PAIRS] = braking_pairs
+    values[CAPPED_WALL_PAIRS] = capped_pairs
     return torques, values, ee, point_distances, pairs
 
 

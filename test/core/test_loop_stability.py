@@ -219,12 +219,12 @@ def flange_at(controller, x_m, z_m):
 
 @pytest.mark.parametrize("d", DELAYS)
 def test_a_point_close_to_a_wall_is_stable(d):
-    """The flange 8-30 mm above wall C3 (z = 0.1): its push and its damping active. The
-    walls' stiffness is not capped (core/loop_stability.py): with 3 ticks of delay the loop
-    near a wall is stable down to ~1.5 cm and not at 8 mm, so that case is left out there."""
+    """The flange 5-30 mm above wall C3 (z = 0.1): its push and its damping active, and the
+    walls' stiffness cap (core/loop_stability.py, cap 6) binding where the push is steep
+    (without it, with 3 ticks of delay the loop was stable down to ~1.5 cm, not at 8 mm)."""
     controller = controller_for(d)
     tested = []
-    for height in (0.03, 0.015) + ((0.008,) if d < 3 else ()):
+    for height in (0.03, 0.015, 0.008, 0.005):
         q = flange_at(controller, 0.35, 0.1 + height)
         tick = controller.compute_checked(q, np.full(7, 1e-3), controller.ee_pose(q), 1.0, PERIOD_S)
         assert any(c.wall == "C3" and c.point == "flange" for c in tick.wall_contacts), f"C3 not active at {height}"
@@ -232,7 +232,7 @@ def test_a_point_close_to_a_wall_is_stable(d):
             continue
         assert_stable(controller, q, np.full(7, 1e-3), controller.ee_pose(q), d, f"flange {height} m from C3")
         tested.append(height)
-    assert min(tested, default=1.0) <= 0.015, f"only {tested} m tested"
+    assert min(tested, default=1.0) <= 0.008, f"only {tested} m tested"
 
 
 @pytest.mark.parametrize("d", DELAYS)
