@@ -111,3 +111,29 @@ def test_the_paper_gains_leave_the_walls_uncapped():
     force, tick = c3_push(controller_for(3, stability_caps=False), 0.008)
     assert tick.capped_wall_pairs == 0
     assert force == pytest.approx(eq_19_push(0.008), rel=1e-4)
+
+
+def test_with_one_tick_of_delay_the_walls_own_damping_lets_eq_19_push_through_at_8_mm():
+    """The cap credits the damping that comes with the walls' stiffness (the stiffness
+    bound grows with the damping): without that credit the push at 8 mm would be capped
+    to ~280 N with one tick of delay."""
+    force, tick = c3_push(controller_for(1), 0.008)
+    assert tick.capped_wall_pairs == 0
+    assert force == pytest.approx(eq_19_push(0.008), rel=1e-4)
+
+
+def test_a_capped_pair_reports_its_capped_slope_and_push_scale():
+    """The pair table of a capped pair: the push stiffness the wall's damping uses is the
+    capped slope, and the force is eq. (19)'s times the knee's scale for that slope."""
+    from energy_aware_controller.core.virtual_walls import (PAIR_PUSH_SCALE, PAIR_SIGNED, PAIR_STIFFNESS,
+                                                            push_stiffness_n_per_m)
+    force, tick = c3_push(controller_for(3), 0.008)
+    table = tick.contact_table
+    walls, points = tick.contact_names
+    record = table[points.index("flange"), walls.index("C3")]
+    distance = float(record[PAIR_SIGNED])
+    uncapped_slope = push_stiffness_n_per_m(distance, ACTIVATION_M, 2.0, 10.0)
+    factor = record[PAIR_STIFFNESS] / uncapped_slope
+    assert 0.0 < factor < 1.0
+    assert record[PAIR_PUSH_SCALE] == pytest.approx(knee_push_scale(distance, ACTIVATION_M, 2.0, factor), rel=1e-12)
+    assert force == pytest.approx(record[PAIR_PUSH_SCALE] * eq_19_push(distance), rel=1e-9)
