@@ -42,6 +42,7 @@ import numpy as np
 from .controller import ControllerTick, EnergyAwareController
 from .errors import InputError
 from .goal_filter import filtered_goal
+from .loop_period import AssumedLoopPeriod
 from .pose import Pose
 
 _NO_LAST_TASK = np.zeros(0)
@@ -81,6 +82,8 @@ class ControlLoop:
         self._resume_within_s: float | None = None  # set while suspended
         self._pending: list[tuple[float, int, Pose]] = []  # scheduled goals, by time then arrival
         self._scheduled = 0
+        # the period the stability caps assume follows states that come further apart (loop_period.py)
+        self._period = AssumedLoopPeriod(controller.config.loop_period_s)
 
     # -- configuration changes keep the loop's state ----------------------------------------
     def replace_controller(self, controller: EnergyAwareController) -> None:
@@ -89,6 +92,7 @@ class ControlLoop:
             raise InputError(f"replacement controller has {controller.n_joints} joints, "
                              f"the loop runs {self.controller.n_joints}")
         self.controller = controller
+        self._period = AssumedLoopPeriod(controller.config.loop_period_s)
 
     # -- goal --------------------------------------------------------------------------------
     @property
@@ -146,6 +150,8 @@ class ControlLoop:
         self._goal_from_user = False
         self._resume_within_s = None
         self._pending.clear()
+        if self._period.reset():
+            self.controller.assume_loop_period(self._period.assumed_s)
 
     def suspend(self, resume_within_s: float) -> None:
         """Pause (inputs stopped): see the module docstring."""
@@ -201,6 +207,8 @@ class ControlLoop:
                                                 config.goal_filter_time_constant_s, config.energy_limit_j,
                                                 *self.controller.spring_stiffness_maxima)
         period_s = None if activated or self._last_time_s is None else time_s - self._last_time_s
+        if period_s is not None and self._period.add(period_s):
+            self.controller.assume_loop_period(self._period.assumed_s)
         rate = self.controller.config.torque_rate_limit_nm_per_s
         last_task = _NO_LAST_TASK if self._last_task_nm is None else self._last_task_nm
         max_change = rate * (time_s - self._last_time_s) if rate > 0.0 and self._last_task_nm is not None else 0.0

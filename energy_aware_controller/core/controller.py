@@ -439,13 +439,28 @@ class EnergyAwareController:
             raise InputError(f"stiffness_scale must be in [0, 1], got {stiffness_scale!r}")
         return self.compute_checked(q, dq, goal, stiffness_scale)
 
+    def assume_loop_period(self, period_s: float) -> float:
+        """Make the stability caps assume the longer of ``loop_period_s`` and ``period_s``
+        from the next tick on (:mod:`.loop_period`: states that come further apart than
+        configured). Returns the period now assumed (s)."""
+        period_s = float(period_s)
+        assumed = max(period_s, self.config.loop_period_s) if np.isfinite(period_s) else self.config.loop_period_s
+        self._tables[1][k.LOOP_PERIOD] = assumed
+        return assumed
+
+    @property
+    def assumed_loop_period_s(self) -> float:
+        """The period the stability caps assume (s): ``loop_period_s`` unless
+        :meth:`assume_loop_period` set a longer one."""
+        return float(self._tables[1][k.LOOP_PERIOD])
+
     def compute_checked(self, q: np.ndarray, dq: np.ndarray, goal: Pose, stiffness_scale: float,
                         control_period_s: float | None = None, last_task_nm: np.ndarray = _NO_LAST_TASK,
                         max_change_nm: float = 0.0, last_scales: np.ndarray = _NO_LAST_TASK) -> ControllerTick:
         """:meth:`compute` for inputs already validated (float arrays of n finite values,
         scale in [0, 1]): the control loop's hot path. ``control_period_s`` is the measured
         step since the last tick (None: unknown); only the goal torque's rise limit uses it —
-        the stability caps use the configured ``loop_period_s`` (:mod:`.loop_stability`).
+        the stability caps use :attr:`assumed_loop_period_s` (:mod:`.loop_stability`).
         ``last_task_nm`` (the last tick's ``task_nm``) and ``max_change_nm`` (> 0) rate-limit
         the task part of the tick's ``command_nm``; ``last_scales`` (λ, the motion scale and β of
         the last tick) limits how fast they change (``scale_rise_per_s``, ``power_cap_rate_per_s``,

@@ -131,8 +131,8 @@ class ControllerNode(Node):
         self._counts = {"ticks": 0, "refused_states": 0, "refused_goals": 0, "goals": 0, "watchdog_stops": 0,
                         "repeated_states": 0, "goals_kept_after_stall": 0}
         self._tick_times_s: list[float] = []
-        # state-stamp steps between the last ticks: the stability caps assume loop_period_s,
-        # so a source that sends at another period is reported
+        # state-stamp steps between the last ticks: a source that sends at another period than
+        # loop_period_s is reported (the control loop's caps follow a longer one, loop_period.py)
         self._state_periods_s: deque[float] = deque(maxlen=PERIOD_WINDOW)
         self._period_mismatch = False
         self._max_state_gap_s = 0.0  # largest wall-time gap between states this diagnostics period
@@ -420,6 +420,7 @@ class ControllerNode(Node):
         median_period_s, period_warning = self._period_check()
         if median_period_s is not None:
             values["state_period_median_ms"] = f"{1000 * median_period_s:.4g}"
+        values["assumed_loop_period_ms"] = f"{1000 * self.controller.assumed_loop_period_s:.4g}"
         if period_warning:
             warnings.append(period_warning)
         if gap_s > 0.5 * self._local["watchdog_timeout_s"]:
@@ -461,11 +462,12 @@ class ControllerNode(Node):
         """The median state period of the last ``PERIOD_WINDOW`` ticks against ``loop_period_s``.
 
         The stability caps (core/loop_stability.py) scale every feedback gain with the
-        period they assume: states that come at twice loop_period_s double every
-        normalised gain, which with one tick of delay is the edge of stability. Reported
-        (diagnostics WARN, one log line when it starts and when it ends), not adapted: the
-        period is a setting of the deployment, and a measured one would make the law depend
-        on the scheduler's jitter.
+        period they assume: states that come at twice loop_period_s would double every
+        normalised gain, which with one tick of delay is the edge of stability. The control
+        loop makes the caps assume the longer period while it lasts (core/loop_period.py);
+        a mismatch is still reported (diagnostics WARN, one log line when it starts and when
+        it ends): the period is a setting of the deployment, and states slower than it cost
+        the stiffness and damping the caps then take away.
         """
         periods = np.asarray(self._state_periods_s)
         if periods.size < MIN_PERIOD_SAMPLES:
@@ -476,8 +478,9 @@ class ControllerNode(Node):
         message = ""
         if mismatch:
             message = (f"joint_states arrive every {1000 * median_s:.3g} ms (median) but loop_period_s is "
-                       f"{1000 * configured_s:.3g} ms: the stability caps assume loop_period_s, set it to the "
-                       "state period (FRI: the send period)")
+                       f"{1000 * configured_s:.3g} ms: the stability caps assume "
+                       f"{1000 * self.controller.assumed_loop_period_s:.3g} ms meanwhile; set loop_period_s to "
+                       "the state period (FRI: the send period)")
             if not self._period_mismatch:
                 self._log.warning(message)
         elif self._period_mismatch:

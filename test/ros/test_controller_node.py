@@ -250,7 +250,9 @@ def test_a_state_period_other_than_loop_period_is_reported(controller_and_probe)
     assert status.level == DiagnosticStatus.WARN
     assert "joint_states arrive every 2 ms (median) but loop_period_s is 1 ms" in status.message
     assert values()["state_period_median_ms"] == "2"
+    assert values()["assumed_loop_period_ms"] == "2"  # the caps follow the slower states
     assert process.wait_for_output("joint_states arrive every 2 ms (median) but loop_period_s is 1 ms", 2.0)
     assert states_every(0.001, lambda: "loop_period_s" not in probe.diagnostics[-1].message)
     assert process.wait_for_output("joint_states period 1 ms matches loop_period_s again", 2.0)
+    assert values()["assumed_loop_period_ms"] == "1"
     assert process.output().count("joint_states arrive every") == 1  # one line, not one per diagnostics

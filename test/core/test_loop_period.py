@@ -1,0 +1,78 @@
+"""The period the stability caps assume (core/loop_period.py): the configured one, or
+the median of the recent state steps when the states come further apart."""
+import numpy as np
+import pytest
+
+from energy_aware_controller.core.control_loop import ControlLoop
+from energy_aware_controller.core.controller import EnergyAwareController
+from energy_aware_controller.core.loop_period import WINDOW, AssumedLoopPeriod
+from helpers import IIWA_CONFIG
+
+pytestmark = pytest.mark.core
+
+Q0 = np.array([0.0, 0.1, 0.0, -1.5, 0.0, 1.7, 0.0])
+
+
+def test_the_assumed_period_is_never_shorter_than_configured():
+    period = AssumedLoopPeriod(0.002, window=5, every=1)
+    for _ in range(5):
+        period.add(0.001)
+    assert period.assumed_s == 0.002
+    for _ in range(3):
+        period.add(0.004)
+    assert period.assumed_s == 0.004  # the median of 0.001 ×2, 0.004 ×3
+    assert period.reset() and period.assumed_s == 0.002
+
+
+def test_single_late_states_do_not_move_it_and_bad_steps_are_ignored():
+    period = AssumedLoopPeriod(0.002, window=50, every=10)
+    for k in range(200):
+        period.add(0.05 if k % 10 == 3 else 0.002)  # one state in ten 50 ms late
+    assert period.assumed_s == 0.002
+    for bad in (0.0, -0.002, float("nan"), float("inf")):
+        assert not period.add(bad)
+    with pytest.raises(ValueError, match="configured loop period"):
+        AssumedLoopPeriod(0.0)
+
+
+def wrist_damping_nm(loop, time_s, dq):
+    return loop.step(Q0, dq, time_s).tick.damping_torque_nm[6]
+
+
+def test_the_control_loop_caps_follow_states_that_come_twice_as_far_apart():
+    """Configured 2 ms, states every 4 ms: after the window the caps assume 4 ms, which
+    halves the wrist's capped B_init (its velocity-feedback budget α m / Δt), and back at
+    2 ms they are the configured ones again."""
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"loop_period_s": 0.002,
+                                                                         "loop_delay_ticks": 2})
+    loop = ControlLoop(controller)
+    dq = np.zeros(7)
+    dq[6] = 0.1
+    t = 0.0
+    loop.step(Q0, dq, t)
+    for _ in range(2 * WINDOW):
+        t += 0.002
+        at_configured = wrist_damping_nm(loop, t, dq)
+    assert controller.assumed_loop_period_s == 0.002
+    for _ in range(2 * WINDOW):
+        t += 0.004
+        slow = wrist_damping_nm(loop, t, dq)
+    assert controller.assumed_loop_period_s == pytest.approx(0.004)
+    assert slow == pytest.approx(0.5 * at_configured, rel=1e-6)
+    for _ in range(2 * WINDOW):
+        t += 0.002
+        again = wrist_damping_nm(loop, t, dq)
+    assert controller.assumed_loop_period_s == 0.002
+    assert again == pytest.approx(at_configured, rel=1e-9)
+
+
+def test_a_restarted_source_starts_from_the_configured_period():
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"loop_period_s": 0.001})
+    loop = ControlLoop(controller)
+    t = 0.0
+    for _ in range(2 * WINDOW):
+        t += 0.003
+        loop.step(Q0, np.zeros(7), t)
+    assert controller.assumed_loop_period_s == pytest.approx(0.003)
+    loop.deactivate()
+    assert controller.assumed_loop_period_s == 0.001
