@@ -77,6 +77,10 @@ def test_zones_may_meet_in_the_middle_but_not_overlap():
             activation_distance_rad=np.array([0.2, 1.25, 0.2]))
     refused("joint 3: activation distance 0.75 rad overlaps from both limits (range 1 rad)",
             activation_distance_rad=np.array([0.2, 0.2, 0.75]))
+    # the first joint whose zones overlap is named, not one with room to spare (joint 1:
+    # 2 × 1.5 rad of its 4 rad range)
+    refused("joint 3: activation distance 0.75 rad overlaps from both limits (range 1 rad)",
+            activation_distance_rad=np.array([1.5, 0.2, 0.75]))
 
 
 def test_gain_omega_finite_and_not_negative():
@@ -99,6 +103,9 @@ def test_a_valid_field_stores_float_arrays_and_a_read_only_table():
                              (f.activation_distance_rad, [1.0, 1.0])):
         assert isinstance(values, np.ndarray) and values.dtype == np.float64
         assert values.tolist() == expected
+    per_joint = JointLimitField(np.array([-2, -1]), np.array([2, 1]), np.array([1, 1]), 0.025, 0.5)
+    assert per_joint.activation_distance_rad.dtype == np.float64
+    assert per_joint.activation_distance_rad.tolist() == [1.0, 1.0]
     assert f.table.dtype == np.float64 and f.table.shape == (3, 2)
     assert f.table.tolist() == [[-2.0, -1.0], [2.0, 1.0], [1.0, 1.0]]
     assert f.table.flags.c_contiguous and not f.table.flags.writeable
