@@ -81,6 +81,9 @@ def test_zones_may_meet_in_the_middle_but_not_overlap():
     # 2 × 1.5 rad of its 4 rad range)
     refused("joint 3: activation distance 0.75 rad overlaps from both limits (range 1 rad)",
             activation_distance_rad=np.array([1.5, 0.2, 0.75]))
+    # nor a joint whose zones only meet (joint 2)
+    refused("joint 3: activation distance 0.75 rad overlaps from both limits (range 1 rad)",
+            activation_distance_rad=np.array([0.2, 1.0, 0.75]))
 
 
 def test_gain_omega_finite_and_not_negative():
