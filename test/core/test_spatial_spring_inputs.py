@@ -26,3 +26,19 @@ def test_a_missing_value_is_refused_as_not_finite():
         SpatialStiffness(values, np.eye(3), np.zeros((3, 3)))
     assert str(error.value) == ("translational stiffness K_t must be finite, got "
                                 "[[1000.0, 0.0, 0.0], [0.0, nan, 0.0], [0.0, 0.0, 2000.0]]")
+
+
+@pytest.mark.parametrize("k_t, message", [
+    # eigenvalues −500, 2500, 2000: an indefinite K_t is named with its smallest eigenvalue
+    ([[1000.0, 1500.0, 0.0], [1500.0, 1000.0, 0.0], [0.0, 0.0, 2000.0]],
+     "translational stiffness K_t must be positive definite; smallest eigenvalue -500 of "
+     "[[1000.0, 1500.0, 0.0], [1500.0, 1000.0, 0.0], [0.0, 0.0, 2000.0]]"),
+    # a direction without stiffness (semi-definite) is refused too
+    ([[1000.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 2000.0]],
+     "translational stiffness K_t must be positive definite; smallest eigenvalue 0 of "
+     "[[1000.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 2000.0]]"),
+])
+def test_a_stiffness_that_is_not_positive_definite_is_named_with_its_smallest_eigenvalue(k_t, message):
+    with pytest.raises(ConfigError) as error:
+        SpatialStiffness(k_t, np.eye(3), np.zeros((3, 3)))
+    assert str(error.value) == message
