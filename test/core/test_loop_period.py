@@ -76,3 +76,36 @@ def test_a_restarted_source_starts_from_the_configured_period():
     assert controller.assumed_loop_period_s == pytest.approx(0.003)
     loop.deactivate()
     assert controller.assumed_loop_period_s == 0.001
+
+
+def test_window_and_every_of_one_are_valid_and_below_one_refused():
+    assert AssumedLoopPeriod(0.001, window=1, every=1).assumed_s == 0.001  # nothing added yet
+    for window, every in ((0, 1), (1, 0)):
+        with pytest.raises(ValueError, match=f"window and every must be >= 1, got {window}, {every}"):
+            AssumedLoopPeriod(0.001, window=window, every=every)
+
+
+def test_the_median_is_taken_every_nth_step_and_add_says_when_it_changed():
+    period = AssumedLoopPeriod(0.001, window=3, every=3)
+    assert [period.add(0.004) for _ in range(3)] == [False, False, True]
+    assert period.assumed_s == 0.004
+    assert [period.add(0.004) for _ in range(3)] == [False, False, False]  # recomputed, unchanged
+    latest = AssumedLoopPeriod(0.001, window=1, every=3)  # the median of one: the latest step
+    assert [latest.add(step) for step in (0.004, 0.004, 0.004, 0.004, 0.008, 0.008)] == \
+        [False, False, True, False, False, True]  # the 0.008 of the fifth is seen at the sixth
+    assert period.reset() and period.assumed_s == 0.001
+    assert not period.reset()
+    assert [period.add(0.005) for _ in range(3)] == [False, False, True]  # counting starts over
+
+
+def test_a_step_at_the_slack_is_the_configured_period_and_zero_or_infinite_steps_are_ignored():
+    from energy_aware_controller.core.loop_period import SLACK
+    period = AssumedLoopPeriod(0.001, window=2, every=1)
+    assert not period.add(0.001 * (1.0 + SLACK))
+    assert period.assumed_s == 0.001
+    period = AssumedLoopPeriod(0.002, window=2, every=1)
+    period.add(0.004)
+    period.add(0.004)
+    for ignored in (0.0, float("inf")):
+        assert not period.add(ignored)
+        assert period.assumed_s == 0.004
