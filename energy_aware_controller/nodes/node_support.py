@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import functools
 import gc
+import os
 import time
 
 import rclpy
@@ -83,6 +84,86 @@ def contained(callback):
     return wrapper
 
 
+# set by the user: the transports are theirs (Fast DDS's variable, a profiles file)
+_USER_TRANSPORT_VARIABLES = ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                             "FASTDDS_DEFAULT_PROFILES_FILE")
+_FASTDDS_RMWS = ("", "rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
+DDS_TRANSPORT_VARIABLE = "EAC_DDS_TRANSPORT"  # "udp" (default) or "default" (Fast DDS's own: SHM + UDP)
+LOCALHOST_UDP_PROFILE = "fastdds_udp_localhost.xml"  # in the package's config/
+
+_TRANSPORT_LINES = {
+    "udp": f"DDS transport: UDPv4 only, no shared memory (a new participant cannot stall this node's "
+           f"publishing; {DDS_TRANSPORT_VARIABLE}=default keeps Fast DDS's defaults)",
+    "udp-localhost": f"DDS transport: this host only, UDPv4 only, no shared memory (profile "
+                     f"{LOCALHOST_UDP_PROFILE} in place of ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; a new "
+                     f"participant cannot stall this node's publishing; {DDS_TRANSPORT_VARIABLE}=default keeps "
+                     "Fast DDS's defaults)",
+    "default": f"DDS transport: Fast DDS's defaults with shared memory ({DDS_TRANSPORT_VARIABLE}=default): a new "
+               "participant, e.g. a ros2 CLI call, can stall this node's publishing for ~0.33 s",
+    "user": "DDS transport: as the user set it (FASTDDS_BUILTIN_TRANSPORTS, a Fast DDS profiles file, or "
+            "ROS_STATIC_PEERS with LOCALHOST): shared memory, if on, can stall this node's publishing when a new "
+            "participant appears",
+    "other-rmw": "DDS transport: the RMW implementation's own (not Fast DDS)",
+}
+
+
+def choose_dds_transport(environ=None, localhost_profile=None) -> str:
+    """Keep Fast DDS's shared-memory transport out of this process; returns what was chosen.
+
+    Fast DDS opens a peer's shared-memory port on the first message it sends there and
+    first checks that the port's listeners are alive. When the listener was verified a
+    moment ago and has not counted since (an idle listener counts every third of
+    ``healthy_check_timeout_ms``), the check sleeps that third, 333 ms by default, in the
+    sending thread, with the participant's send resources held: every publish of the
+    process waits. Each new participant (a ``ros2`` CLI call, a node starting) brings
+    such new ports, used first for discovery and then for each reader or service client
+    of ours it has, often over a second later. Over UDPv4 a first send is a ``sendto``.
+
+    * default range (SUBNET) or SYSTEM_DEFAULT: ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` ("udp");
+    * ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (or ``ROS_LOCALHOST_ONLY=1``): rmw_fastrtps
+      then installs shared memory itself, whatever the variable says, so the packaged
+      profile ``config/fastdds_udp_localhost.xml`` (the same localhost-only discovery over
+      UDPv4) is loaded with the range SYSTEM_DEFAULT ("udp-localhost");
+    * left alone when the user set ``FASTDDS_BUILTIN_TRANSPORTS`` or a profiles file, or
+      ``ROS_STATIC_PEERS`` with LOCALHOST ("user"), for another RMW ("other-rmw"), or with
+      ``EAC_DDS_TRANSPORT=default`` ("default").
+
+    Must run before ``rclpy.init`` (rcl and the participant read the variables then).
+
+    Raises:
+        ConfigError: ``EAC_DDS_TRANSPORT`` is neither ``udp`` nor ``default``.
+    """
+    from ..core.errors import ConfigError
+
+    env = os.environ if environ is None else environ
+    choice = env.get(DDS_TRANSPORT_VARIABLE, "udp").strip().lower()
+    if choice not in ("udp", "default"):
+        raise ConfigError(f"{DDS_TRANSPORT_VARIABLE} must be 'udp' or 'default', got {env[DDS_TRANSPORT_VARIABLE]!r}")
+    if env.get("RMW_IMPLEMENTATION", "") not in _FASTDDS_RMWS:
+        return "other-rmw"
+    if any(env.get(name) for name in _USER_TRANSPORT_VARIABLES):
+        return "user"
+    if choice == "default":
+        return "default"
+    discovery_range = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper()
+    if discovery_range == "LOCALHOST" or (not discovery_range and env.get("ROS_LOCALHOST_ONLY", "") == "1"):
+        if env.get("ROS_STATIC_PEERS"):  # rmw_fastrtps adds them in its LOCALHOST set-up, the profile cannot
+            return "user"
+        if localhost_profile is None:
+            from ..description import config_path
+
+            localhost_profile = config_path(LOCALHOST_UDP_PROFILE)
+        if not os.path.isfile(localhost_profile):
+            raise ConfigError(f"the Fast DDS profile {localhost_profile} is missing (run scripts/setup); "
+                              f"{DDS_TRANSPORT_VARIABLE}=default runs with Fast DDS's shared memory instead")
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(localhost_profile)
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+        env.pop("ROS_LOCALHOST_ONLY", None)
+        return "udp-localhost"
+    env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+    return "udp"
+
+
 _PR_SET_TIMERSLACK = 29  # linux/prctl.h
 
 
@@ -110,7 +191,8 @@ def tighten_timer_slack() -> bool:
 def run_node(node_class, name: str, args=None) -> int:
     """The ``main()`` of a node: init, build, spin on the EventsExecutor, always clean up.
 
-    Timer slack is tightened first (:func:`tighten_timer_slack`); the start-up heap is
+    Timer slack is tightened first (:func:`tighten_timer_slack`) and the DDS transport
+    chosen (:func:`choose_dds_transport`, logged once the node exists); the start-up heap is
     frozen (``gc.freeze``) before spinning.
 
     A configuration problem at start-up (ConfigError, a missing file, a parameter of
@@ -128,6 +210,11 @@ def run_node(node_class, name: str, args=None) -> int:
     from ..core.errors import ConfigError
 
     tighten_timer_slack()
+    try:
+        transport = choose_dds_transport()
+    except ConfigError as exc:
+        rclpy.logging.get_logger(name).fatal(f"cannot start: {exc}")
+        return 1
     rclpy.init(args=args)
     # SIGINT / SIGTERM end the spin between callbacks (a KeyboardInterrupt raised inside a
     # callback would be logged by the executor as a FATAL callback failure)
@@ -147,6 +234,7 @@ def run_node(node_class, name: str, args=None) -> int:
     signal.signal(signal.SIGTERM, request_shutdown)
     try:
         node = node_class()
+        node.get_logger().info(_TRANSPORT_LINES[transport])
         # what start-up built lives as long as the node: out of the collector's sight, so
         # a full collection later scans only what came since (~60 ms for the start-up heap
         # of pinocchio, numba and rclpy, 60 missed cycles at 1 kHz)
