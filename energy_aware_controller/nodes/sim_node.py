@@ -54,13 +54,13 @@ Clock modes (``clock_mode``):
   as fast as sim and controller allow, deterministically.
 
 Command timeout and brakes: the arm starts braked (holding ``initial_positions_rad``)
-until the first valid command. When a published state has gone unanswered for
-``command_timeout_s`` of sim time (no valid command came since it was published) the
-brakes engage and hold the current position (a real arm's reaction to lost commands),
-logged and reported as ERROR; the next valid command releases them. The time counts
-from the first state published after the last command, so steps the real-time sim
-takes at once to catch up after it was itself descheduled count only once a state
-went out unanswered before them: a stalled sim is not a silent controller.
+until the first valid command. When the states published since the last valid command
+have shown ``command_timeout_s`` of sim time without an answer, the brakes engage and
+hold the current position (a real arm's reaction to lost commands), logged and
+reported as ERROR; the next valid command releases them. Each unanswered state counts
+at most one publish period, so the steps the real-time sim takes at once to catch up
+after it was itself descheduled count as one period: a stalled sim is not a silent
+controller (its answer may be waiting in the queue).
 """
 from __future__ import annotations
 
@@ -191,8 +191,9 @@ _PARAMETERS = {
                    "(each publish waits for the answering command)", None),
     "lockstep_timeout_s": (0.1, "lockstep: wall time without an answer after which the state is "
                            "published again (sim time does not advance without one) (s)", (0.001, 60.0)),
-    "command_timeout_s": (0.05, "sim time a published state may go unanswered (no valid command since) "
-                          "before the brakes engage and hold the position (s)", (0.001, 60.0)),
+    "command_timeout_s": (0.05, "sim time the states published since the last valid command may show "
+                          "unanswered (each at most one period) before the brakes engage and hold the "
+                          "position (s)", (0.001, 60.0)),
     "joint_damping_nms_per_rad": (0.2, "viscous damping added to every joint (N m s/rad)", (0.0, 100.0)),
     "armature_kgm2": (0.01, "reflected rotor inertia added to every joint (kg m^2)", (0.0, 10.0)),
     "payload_mass_kg": (0.0, "tool payload: point mass on the flange (kg)", (0.0, 50.0)),
@@ -236,8 +237,9 @@ class SimNode(Node):
         self._command_nm = np.zeros(self._n)
         self._command_step: int | None = None  # step count when the last valid command came
         self._timeout_steps = int(np.floor(self.config.command_timeout_s / self.config.timestep_s))
-        # step count of the first state published since the last valid command (None: none yet)
-        self._unanswered_step: int | None = None
+        # sim time (steps) shown in states published since the last valid command, each state
+        # counting at most one period; None: a command came after the last state published
+        self._unanswered_steps: int | None = None
         self._brake_reason = "waiting for the first command"
         self._waiting_since: float | None = None  # lockstep: wall time of the last publish
         self._stats = _Stats()
@@ -377,7 +379,7 @@ class SimNode(Node):
             return
         self._command_nm = command
         self._command_step = self._step_count
-        self._unanswered_step = None
+        self._unanswered_steps = None
         if self._latency is not None:
             self._latency["commands"].append(received)
         self._last_command_wall = time.monotonic()
@@ -484,10 +486,12 @@ class SimNode(Node):
     # ------------------------------------------------------------------ stepping
     def _step_once(self) -> None:
         sim = self.sim
-        # only sim time shown to the controller in a state counts (module docstring)
+        # only sim time shown to the controller in states counts, at most a period per state
+        # (module docstring): steps taken at once to catch up count as one period
         stale = (self._command_step is None
-                 or (self._unanswered_step is not None
-                     and self._step_count - self._unanswered_step >= self._timeout_steps))
+                 or (self._unanswered_steps is not None
+                     and self._unanswered_steps + min(self._step_count - self._published_step,
+                                                      self._steps_per_publish) >= self._timeout_steps))
         if stale and not sim.braked:
             self._brake_reason = (f"no effort command for {self.config.command_timeout_s} s "
                                   "(command timeout)")
@@ -642,9 +646,11 @@ class SimNode(Node):
                 self._clock_pub.publish(self._clock_writer.serialize(sec, nanosec))
             self._waiting_since = time.monotonic()
             return
+        if self._unanswered_steps is None:
+            self._unanswered_steps = 0  # the first state since the last command: its time starts now
+        else:
+            self._unanswered_steps += min(self._step_count - self._published_step, self._steps_per_publish)
         self._published_step = self._step_count
-        if self._unanswered_step is None:
-            self._unanswered_step = self._step_count
         self._answered = False
         sim = self.sim
         self._last_publish_wall = time.monotonic()

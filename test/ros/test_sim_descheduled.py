@@ -12,6 +12,7 @@ import os
 import signal
 import time
 
+import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -111,3 +112,58 @@ def test_a_descheduled_controller_still_trips_the_command_timeout(loop):
     assert probe.total("command_timeouts", since) >= 1, sim.output()[-2000:]
     assert "(command timeout): brakes engaged" in sim.output(), sim.output()[-2000:]
     assert sim.alive() and controller.alive()
+
+
+def test_in_process_the_timeout_counts_published_states_only(monkeypatch):
+    """The same rule on the node's own clock (no scheduling noise): a tick 80 steps late,
+    after an answered state, takes the steps at once without braking; states published
+    unanswered for command_timeout_s (50 steps) then engage the brakes."""
+    import energy_aware_controller.nodes.sim_node as sim_node_module
+    from energy_aware_controller.nodes.sim_node import SimNode
+
+    ros_init()
+    node = SimNode()
+    fake_now = {"s": time.monotonic()}
+
+    class FakeTime:
+        monotonic = staticmethod(lambda: fake_now["s"])
+
+        def __getattr__(self, name):
+            return getattr(time, name)
+    monkeypatch.setattr(sim_node_module, "time", FakeTime())
+    command = np.zeros(7).astype("<f8")
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray
+    raw = serialize_message(Float64MultiArray(data=command.tolist()))
+    try:
+        assert node.config.command_timeout_s == 0.05 and node._steps_per_publish == 1
+        start = node._step_count
+        node._steps_at_wall_start = start
+
+        def tick_at(elapsed_steps: float) -> None:
+            node._wall_start = fake_now["s"] - elapsed_steps * 0.001
+            node._realtime_tick()
+        node._on_command(raw)                 # the first command: brakes released, one step ahead
+        tick_at(1.0)
+        assert not node.sim.braked
+        node._on_command(raw)                 # answers the state of step 1
+        tick_at(80.0)                         # the sim was held up: 78 steps at once, one state
+        assert node._step_count == start + 80
+        assert not node.sim.braked and node._stats.command_timeouts == 0
+        for k in range(1, 49):                # unanswered states, under 50 steps of them
+            tick_at(80.0 + k)
+        assert not node.sim.braked
+        for k in range(49, 53):
+            tick_at(80.0 + k)
+        assert node.sim.braked and node._stats.command_timeouts == 1
+        node._on_command(raw)                 # released; the next state is answered...
+        tick_at(134.0)
+        assert not node.sim.braked
+        # ...the one after is not: the sim is held up before its answer is taken, 80 steps
+        # at once count as one period of an unanswered state, no brakes
+        tick_at(135.0)
+        tick_at(215.0)
+        assert not node.sim.braked and node._stats.command_timeouts == 1
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
