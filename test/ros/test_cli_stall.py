@@ -34,9 +34,11 @@ from ros_probe import ros_init, spin_until
 
 pytestmark = pytest.mark.ros
 
-ROUNDS = 4
-PARTICIPANTS_PER_ROUND = 6
-AGE_S = 1.3  # a participant's age when its reader and client appear
+ROUNDS = 6
+PARTICIPANTS_PER_ROUND = 8
+# a participant's age when its reader and client appear: over a second (a CLI call first
+# waits for discovery), spread over 0.8 s (the port check sleeps only in part of its cycle)
+AGE_S = (1.2, 2.0)
 # the largest state gap allowed: far above this loaded machine's usual (tens of ms), below
 # the 333 ms the shared-memory port check sleeps
 MAX_GAP_MS = 250.0
@@ -131,8 +133,9 @@ def run_loop_beside_participants(node_env: dict) -> tuple[float, ControllerDiagn
                     for i in range(PARTICIPANTS_PER_ROUND):
                         participants.append(ShortLivedParticipant(round_index * PARTICIPANTS_PER_ROUND + i))
                         spin_all(participants, probe, 0.1)
-                    for participant in participants:
-                        spin_all(participants, probe, max(0.0, participant.born + AGE_S - time.monotonic()))
+                    for i, participant in enumerate(participants):
+                        age_s = AGE_S[0] + (AGE_S[1] - AGE_S[0]) * i / (PARTICIPANTS_PER_ROUND - 1)
+                        spin_all(participants, probe, max(0.0, participant.born + age_s - time.monotonic()))
                         participant.reach_in()
                     spin_all(participants, probe, 1.0)
                     answered += sum(1 for p in participants if p.future.done() and p.future.result() is not None)
