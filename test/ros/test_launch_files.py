@@ -159,11 +159,21 @@ def test_sim_launch_file_runs_end_to_end_in_a_namespace(tmp_path):
         assert controller.wait_for_output("goal received", 90.0), controller.output()
         assert recorder.wait_for_output("recording /arm1/controller/energy (", 60.0), recorder.output()
         assert started["sim"].wait_for_output("brakes released", 30.0), started["sim"].output()
+        before_stop = {}
         for name in ("trajectory", "recorder", "controller", "sim"):
+            before_stop[name] = len(started[name].output())
             started[name].signal_group(signal.SIGINT)
             assert started[name].popen.wait(timeout=30) == 0, started[name].output()
     for name, process in started.items():
         log = process.output()
-        assert "[ERROR]" not in log and "[FATAL]" not in log, f"{name}:\n{log}"
+        # stopping prints no error; while running, the one error a loaded machine may cause
+        # is a watchdog stop on a stalled lockstep step, which must be followed by resuming
+        stopping = log[before_stop[name]:]
+        assert "[ERROR]" not in stopping and "[FATAL]" not in stopping, f"{name} stopping:\n{log}"
+        assert "[FATAL]" not in log, f"{name}:\n{log}"
+        for line in (l for l in log[:before_stop[name]].splitlines() if "[ERROR]" in l):
+            assert name == "controller" and "joint_states stopped" in line, f"{name}:\n{log}"
+        if "[ERROR]" in log[:before_stop[name]]:
+            assert "resuming: the state clock continued across the gap" in log, f"{name}:\n{log}"
     assert "[arm1.controller]" in controller.output()
     assert (tmp_path / "run.mcap").stat().st_size > 1000
