@@ -393,12 +393,14 @@ def cap_wall_stiffness(pairs, table, jacobian_world, supports, positions_m, mass
     rows = np.zeros((n_used, n_walls, n))
     demand = np.zeros(n)
     damping = np.zeros(n)
+    loaded = np.empty((n_used * n_walls, 2), dtype=np.int64)  # (u, w) of the pairs with a stiffness
     active = 0
     for u in range(n_used):
         for w in range(n_walls):
             record = pairs[u, w]
             if record[PAIR_ACTIVE] == 0.0 or not record[PAIR_STIFFNESS] > 0.0:
                 continue
+            loaded[active, 0], loaded[active, 1] = u, w
             active += 1
             row = rows[u, w]
             directional_jacobian_row(jacobian_world, supports[1 + u], positions_m[u],
@@ -418,18 +420,15 @@ def cap_wall_stiffness(pairs, table, jacobian_world, supports, positions_m, mass
                                          WALL_MIN_SHARE * stiffness_budget[i] / demand[i], bound_table, alpha_bound,
                                          gain_margin)
     capped = 0
-    for u in range(n_used):
-        for w in range(n_walls):
-            record = pairs[u, w]
-            if record[PAIR_ACTIVE] == 0.0 or not record[PAIR_STIFFNESS] > 0.0:
-                continue
-            factor = 1.0
-            for i in range(n):
-                if rows[u, w, i] != 0.0:
-                    factor = min(factor, share[i])
-            if factor < 1.0:
-                cap_pair_stiffness(record, table[w], factor)
-                capped += 1
+    for k in range(active):
+        u, w = loaded[k, 0], loaded[k, 1]
+        factor = 1.0
+        for i in range(n):
+            if rows[u, w, i] != 0.0:
+                factor = min(factor, share[i])
+        if factor < 1.0:
+            cap_pair_stiffness(pairs[u, w], table[w], factor)
+            capped += 1
     return capped
 
 
