@@ -38,6 +38,35 @@ def spin_until(executor, predicate, timeout_s: float = 10.0) -> bool:
     return predicate()
 
 
+class DiagnosticsProbe:
+    """A node of its own that records every ``/diagnostics`` status as it arrives."""
+
+    def __init__(self, name: str):
+        self.node = Node(name)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.records: list[tuple[float, str, str, dict]] = []  # (arrival, status name, message, values)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        now = time.monotonic()
+        for status in msg.status:
+            self.records.append((now, status.name, status.message, {kv.key: kv.value for kv in status.values}))
+
+    def of(self, prefix: str) -> list[tuple[float, str, dict]]:
+        """(arrival, message, values) of the statuses whose name starts with ``prefix``."""
+        return [(t, message, values) for t, name, message, values in self.records if name.startswith(prefix)]
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
 def stamp_s(header) -> float:
     return header.stamp.sec + header.stamp.nanosec * 1e-9
 

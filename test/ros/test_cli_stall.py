@@ -19,7 +19,6 @@ import time
 
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -30,7 +29,7 @@ from energy_aware_controller.core.errors import ConfigError
 from energy_aware_controller.nodes.node_support import DDS_TRANSPORT_VARIABLE, choose_dds_transport
 from helpers import IIWA_CONFIG
 from process_harness import running_node
-from ros_probe import ros_init, spin_until
+from ros_probe import DiagnosticsProbe, ros_init, spin_until
 
 pytestmark = pytest.mark.ros
 
@@ -44,35 +43,21 @@ AGE_S = (1.2, 2.0)
 MAX_GAP_MS = 250.0
 
 
-class ControllerDiagnostics:
+class ControllerDiagnostics(DiagnosticsProbe):
     def __init__(self):
-        self.node = Node("cli_stall_probe")
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.values: list[tuple[float, dict]] = []
-        self.sim_messages: list[tuple[float, str]] = []
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
+        super().__init__("cli_stall_probe")
 
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        now = time.monotonic()
-        for status in msg.status:
-            if status.name.startswith("controller"):
-                self.values.append((now, {kv.key: kv.value for kv in status.values}))
-            elif status.name.startswith("sim"):
-                self.sim_messages.append((now, status.message))
+    @property
+    def values(self) -> list[tuple[float, dict]]:
+        return [(t, values) for t, _, values in self.of("controller")]
 
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
+    @property
+    def sim_messages(self) -> list[tuple[float, str]]:
+        return [(t, message) for t, message, _ in self.of("sim")]
 
     def max_gap_ms(self, since: float) -> float:
         return max((float(v["max_state_gap_ms"]) for t, v in self.values if t >= since and "max_state_gap_ms" in v),
                    default=float("nan"))
-
-    def close(self) -> None:
-        self.executor.remove_node(self.node)
-        self.node.destroy_node()
 
 
 class ShortLivedParticipant:

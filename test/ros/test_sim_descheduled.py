@@ -15,13 +15,10 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 
 from helpers import IIWA_CONFIG
 from process_harness import running_node
-from ros_probe import ros_init, spin_until
+from ros_probe import DiagnosticsProbe, ros_init, spin_until
 
 pytestmark = pytest.mark.ros
 
@@ -32,30 +29,17 @@ STOP_S = 0.075
 STOPS = 3
 
 
-class SimDiagnostics:
+class SimDiagnostics(DiagnosticsProbe):
     def __init__(self):
-        self.node = Node("descheduled_probe")
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.values: list[tuple[float, dict]] = []  # (arrival, sim diagnostics values)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
+        super().__init__("descheduled_probe")
 
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        for status in msg.status:
-            if status.name.startswith("sim"):
-                self.values.append((time.monotonic(), {kv.key: kv.value for kv in status.values}))
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
+    @property
+    def values(self) -> list[tuple[float, dict]]:
+        """(arrival, the sim's diagnostics values)"""
+        return [(t, values) for t, _, values in self.of("sim")]
 
     def total(self, key: str, since: float) -> int:
         return sum(int(v[key]) for t, v in self.values if t >= since)
-
-    def close(self) -> None:
-        self.executor.remove_node(self.node)
-        self.node.destroy_node()
 
 
 @pytest.fixture
