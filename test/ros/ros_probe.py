@@ -57,6 +57,10 @@ class DiagnosticsProbe:
         """(arrival, message, values) of the statuses whose name starts with ``prefix``."""
         return [(t, message, values) for t, name, message, values in self.records if name.startswith(prefix)]
 
+    def values_of(self, prefix: str) -> list[tuple[float, dict]]:
+        """(arrival, values) of the statuses whose name starts with ``prefix``."""
+        return [(t, values) for t, _, values in self.of(prefix)]
+
     def spin_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds
         while time.monotonic() < end:

@@ -44,20 +44,14 @@ MAX_GAP_MS = 250.0
 
 
 class ControllerDiagnostics(DiagnosticsProbe):
+    """The controller's diagnostics values and the sim's status messages, by arrival."""
+
     def __init__(self):
         super().__init__("cli_stall_probe")
 
-    @property
-    def values(self) -> list[tuple[float, dict]]:
-        return [(t, values) for t, _, values in self.of("controller")]
-
-    @property
-    def sim_messages(self) -> list[tuple[float, str]]:
-        return [(t, message) for t, message, _ in self.of("sim")]
-
     def max_gap_ms(self, since: float) -> float:
-        return max((float(v["max_state_gap_ms"]) for t, v in self.values if t >= since and "max_state_gap_ms" in v),
-                   default=float("nan"))
+        return max((float(v["max_state_gap_ms"]) for t, v in self.values_of("controller")
+                    if t >= since and "max_state_gap_ms" in v), default=float("nan"))
 
 
 class ShortLivedParticipant:
@@ -108,7 +102,7 @@ def run_loop_beside_participants(node_env: dict) -> tuple[float, ControllerDiagn
         with running_node("sim", sim_args, env=node_env) as sim, \
                 running_node("controller", controller_args, env=node_env) as controller:
             assert controller.wait_for_output("active: holding", 120.0), controller.output()
-            assert spin_until(probe.executor, lambda: len(probe.values) >= 5, 30.0), controller.output()
+            assert spin_until(probe.executor, lambda: len(probe.values_of("controller")) >= 5, 30.0), controller.output()
             probe.spin_for(1.0)
             since = time.monotonic()
             answered = 0
@@ -141,7 +135,7 @@ def run_loop_beside_participants(node_env: dict) -> tuple[float, ControllerDiagn
 def test_short_lived_participants_do_not_stall_the_loop():
     max_gap_ms, probe, sim_log = run_loop_beside_participants({})
     assert "DDS transport: this host only, UDPv4 only" in sim_log, sim_log[:3000]
-    sim_problems = [m for t, m in probe.sim_messages if m != "running"]
+    sim_problems = [m for t, m, _ in probe.of("sim") if m != "running"]
     assert max_gap_ms <= MAX_GAP_MS, (f"largest state gap {max_gap_ms:.0f} ms beside {ROUNDS * PARTICIPANTS_PER_ROUND} "
                                       f"short-lived participants; sim said {sim_problems[-5:]}")
 

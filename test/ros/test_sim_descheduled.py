@@ -29,24 +29,16 @@ STOP_S = 0.075
 STOPS = 3
 
 
-class SimDiagnostics(DiagnosticsProbe):
-    def __init__(self):
-        super().__init__("descheduled_probe")
-
-    @property
-    def values(self) -> list[tuple[float, dict]]:
-        """(arrival, the sim's diagnostics values)"""
-        return [(t, values) for t, _, values in self.of("sim")]
-
-    def total(self, key: str, since: float) -> int:
-        return sum(int(v[key]) for t, v in self.values if t >= since)
+def total(probe: DiagnosticsProbe, key: str, since: float) -> int:
+    """The sum of the sim's diagnostics value ``key`` over the statuses since ``since``."""
+    return sum(int(v[key]) for t, v in probe.values_of("sim") if t >= since)
 
 
 @pytest.fixture
 def loop():
     """Real-time sim (a state every 2 ms) and controller, commanding; the sim's diagnostics."""
     ros_init()
-    probe = SimDiagnostics()
+    probe = DiagnosticsProbe("descheduled_probe")
     sim_args = ["--ros-args", "-p", "clock_mode:=realtime", "-p", "publish_every_n_steps:=2",
                 "-p", f"command_timeout_s:={COMMAND_TIMEOUT_S}", "-p", "diagnostics_period_s:=0.1"]
     # a watchdog longer than the stops: the controller answers straight through them
@@ -57,7 +49,7 @@ def loop():
             assert controller.wait_for_output("active: holding", 120.0), controller.output()
             assert sim.wait_for_output("brakes released", 30.0), sim.output()
             # diagnostics flowing, the loop settled
-            assert spin_until(probe.executor, lambda: len(probe.values) >= 5, 30.0), sim.output()
+            assert spin_until(probe.executor, lambda: len(probe.values_of("sim")) >= 5, 30.0), sim.output()
             probe.spin_for(1.0)
             yield sim, controller, probe
     finally:
@@ -65,7 +57,7 @@ def loop():
         rclpy.try_shutdown()
 
 
-def deschedule(pid: int, probe: SimDiagnostics) -> float:
+def deschedule(pid: int, probe: DiagnosticsProbe) -> float:
     """SIGSTOP ``pid`` for STOP_S, STOPS times, 1 s apart; returns when it began (monotonic)."""
     start = time.monotonic()
     for _ in range(STOPS):
@@ -83,8 +75,8 @@ def test_a_descheduled_sim_catches_up_without_a_command_timeout(loop):
     since = deschedule(sim.pid, probe)
     probe.spin_for(0.5)  # the last window's diagnostics
     # it did catch up: each stop left ~STOP_S / 2 ms states computed at once, only the newest published
-    assert probe.total("dropped_states", since) >= 10, (probe.values[-3:], sim.output()[-2000:])
-    assert probe.total("command_timeouts", since) == 0, sim.output()[-2000:]
+    assert total(probe, "dropped_states", since) >= 10, (probe.values_of("sim")[-3:], sim.output()[-2000:])
+    assert total(probe, "command_timeouts", since) == 0, sim.output()[-2000:]
     assert "brakes engaged" not in sim.output(), sim.output()[-2000:]
     assert sim.alive() and controller.alive()
 
@@ -93,7 +85,7 @@ def test_a_descheduled_controller_still_trips_the_command_timeout(loop):
     sim, controller, probe = loop
     since = deschedule(controller.pid, probe)
     probe.spin_for(0.5)
-    assert probe.total("command_timeouts", since) >= 1, sim.output()[-2000:]
+    assert total(probe, "command_timeouts", since) >= 1, sim.output()[-2000:]
     assert "(command timeout): brakes engaged" in sim.output(), sim.output()[-2000:]
     assert sim.alive() and controller.alive()
 
