@@ -5,35 +5,13 @@ The domain is one no other session on this machine holds: each session takes an
 exclusive lock on ``$TMPDIR/eac-ros-domain-<id>.lock`` (fcntl, released by the kernel
 when the process ends, even when it is killed) and keeps it for its lifetime.
 """
-import fcntl
 import os
-import random
-import tempfile
 
 import pytest
 
-DOMAIN_IDS = range(1, 102)  # valid on every platform
+from energy_aware_controller.ros_domain import lock_free_domain
+
 _DOMAIN_LOCK = None  # the open, locked file: held until the session's process exits
-
-
-def lock_free_domain(lock_dir: str = tempfile.gettempdir()) -> tuple[int, object]:
-    """(a ROS domain id no other holder of these locks has, its locked file object).
-
-    Raises:
-        RuntimeError: every domain id is held by another session.
-    """
-    ids = list(DOMAIN_IDS)
-    start = random.SystemRandom().randrange(len(ids))  # spread sessions, fewer lock attempts
-    for domain in ids[start:] + ids[:start]:
-        handle = open(os.path.join(lock_dir, f"eac-ros-domain-{domain}.lock"), "a")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
-    raise RuntimeError(f"every ROS domain id {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} is locked by another "
-                       f"test session (locks in {lock_dir})")
 
 
 if "EAC_TEST_DOMAIN_FIXED" not in os.environ:

@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -42,6 +41,7 @@ import psutil
 
 from ..description import config_path
 from ..processes import Children
+from ..ros_domain import hold_ros_domain
 from .stats import cpu_time_ticks, machine_info, steal_pct, summarize_us, write_json
 
 def analyse(log: dict, period_s: float) -> dict:
@@ -199,8 +199,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error(f"--repeats must be at least 1, got {args.repeats}")
-    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    hold_ros_domain()  # a domain no other session of this package holds, localhost discovery
     realtime_runs, lockstep_runs = [], []
     with tempfile.TemporaryDirectory(prefix="eac-bench-") as tmp:
         work = Path(tmp)

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -29,6 +28,7 @@ import time
 
 import numpy as np
 
+from ..ros_domain import hold_ros_domain
 from .stats import machine_info, write_json
 
 _SUBSCRIBER = """
@@ -183,8 +183,7 @@ def main(argv=None) -> int:
     parser.add_argument("--ticks", type=int, default=4000)
     parser.add_argument("--output", default="bench_results/node_tick.json")
     args = parser.parse_args(argv)
-    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    hold_ros_domain()  # a domain no other session of this package holds, localhost discovery
     result = {"benchmark": "node_tick", "ticks": args.ticks}
     for name, run in (("controller", controller_ticks), ("sim", sim_steps)):
         for listen in (False, True):

@@ -11,15 +11,15 @@ reads every recording back, computes the criteria and writes ``results/``: figur
     experiments                       # all three, results/ in the current directory
     experiments --experiments 1,3 --quick --output /tmp/results
 
-Without ROS_DOMAIN_ID set, it picks a random domain and restricts discovery to
-localhost, so it does not disturb (or hear) other ROS systems; it says which.
+Without ROS_DOMAIN_ID set, it takes a domain no other session of this package on the
+machine holds (a lock, :mod:`..ros_domain`) and restricts discovery to localhost, so it
+does not disturb (or hear) other ROS systems; it says which.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
-import random
 import sys
 import time
 from dataclasses import replace
@@ -28,6 +28,7 @@ from pathlib import Path
 import yaml
 
 from ..description import config_path
+from ..ros_domain import hold_ros_domain
 from ..processes import Children
 from .run_data import RunData, TimeSeries
 from .scenario import EXPERIMENT_KEYS, Experiment, experiment_path, load_experiment, scaled_trajectory_document
@@ -54,22 +55,6 @@ TRAJECTORY_HOLD_S = 0.5       # the trajectory's first pose is held this long af
 # pause between states is normal, and a re-activation would drop the goal mid-experiment.
 WATCHDOG_TIMEOUT_S = 2.0
 SETTLE_S = 0.3                # sim time after the controller starts before the experiment's time zero
-
-
-def isolate_ros_domain() -> str:
-    """Default to a random domain on localhost when the user has not chosen one."""
-    notes = []
-    if "ROS_DOMAIN_ID" not in os.environ:
-        os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
-        notes.append(f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (random, set ROS_DOMAIN_ID to choose)")
-    else:
-        notes.append(f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (yours)")
-    if "ROS_AUTOMATIC_DISCOVERY_RANGE" not in os.environ and "ROS_LOCALHOST_ONLY" not in os.environ:
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        notes.append("discovery LOCALHOST")
-    else:
-        notes.append(f"discovery {os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOCALHOST_ONLY')}")
-    return ", ".join(notes)
 
 
 def crop(run: RunData, t0: float) -> RunData:
@@ -500,7 +485,7 @@ def main(argv=None) -> int:
     from .summary import write_summary
 
     progress = Progress()
-    progress.line(f"ROS isolation: {isolate_ros_domain()}")
+    progress.line(f"ROS isolation: {hold_ros_domain()}")
     output = args.output.resolve()
     output.mkdir(parents=True, exist_ok=True)
     results = []
