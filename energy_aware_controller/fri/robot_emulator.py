@@ -276,6 +276,9 @@ class Pacing:
                              gap_p99_us=gap_p99, gap_max_us=round(self.gaps.max_us, 1))
 
 
+PREPARE_MARGIN_S = 0.0003  # a cycle without a reply to the newest message is prepared this long before its slot
+
+
 class FriRobotEmulator:
     """See module docstring. ``start()``/``stop()`` run it in a thread; ``address`` is its socket."""
 
@@ -312,6 +315,8 @@ class FriRobotEmulator:
         self.latency = TurnaroundHistogram()
         self.pacing = Pacing(self._period_s)
         self._send_monotonic_ns = 0
+        self._prepared = None  # (datagram, expects a reply) of the cycle prepared for the next slot
+        self._newest_answered = False  # a reply to the newest message sent has been read
         self._lock = threading.Lock()
         self._external_torque = np.zeros(NUMBER_OF_JOINTS)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -446,6 +451,17 @@ class FriRobotEmulator:
         """The robot's cycle until ``stop()``, on a fixed grid of send slots of the
         monotonic clock (one every send period from the start).
 
+        Each cycle is computed ahead of its slot and only sent at it: steps 1–4 and
+        the message of step 5 (:meth:`_prepare_cycle`) run as soon as the reply to the
+        newest message has arrived, or ``PREPARE_MARGIN_S`` before the slot without
+        one; at the slot the ready datagram leaves (:meth:`_transmit`). What a
+        message carries is what it carried when the cycle ran at the slot: the
+        plant was advanced with the newest reply's command either way. A reply that
+        arrives less than the margin before the slot acts from the next cycle on
+        (as one arriving after the slot did), and still counts as in time if it
+        met its deadline. Why: the cycle's work (~0.1–0.5 ms in Python, more when
+        caches went cold during the wait) then no longer delays the send.
+
         A slot's message leaves as soon as its time has come; one that leaves more
         than half a period after its slot is late (``pacing.late``). When the loop
         finds itself past the half of the next slot (this process was not scheduled),
@@ -461,26 +477,27 @@ class FriRobotEmulator:
         self._running.set()
         period_ns = int(round(self._period_s * 1e9))
         half_ns = period_ns // 2
+        margin_ns = min(int(PREPARE_MARGIN_S * 1e9), half_ns)
         watched = [self._sock] if control is None else [self._sock, control[0]]
         pacing = self.pacing
         slot_ns = time.monotonic_ns()
         pacing.start()
         while self._running.is_set():
-            while True:
-                wait_ns = slot_ns - time.monotonic_ns()
-                if wait_ns <= 0:
-                    break
-                readable, _, _ = select.select(watched, [], [], wait_ns / 1e9)
-                if self._sock in readable:
-                    self._drain()
-                if control is not None and control[0] in readable:
-                    control[1]()
+            self._wait(watched, control, slot_ns - margin_ns, until_answered=True)
             self._drain()
-            self._send_monotonic_ns = 0
             try:
-                self.cycle()
+                with self._lock:
+                    self._prepare_cycle()
             except Exception as exc:  # keep playing the robot; report
                 self.status.last_error = f"emulator cycle failed: {exc!r}"
+                self._prepared = None
+            self._wait(watched, control, slot_ns, until_answered=False)
+            self._send_monotonic_ns = 0
+            try:
+                with self._lock:
+                    self._transmit()
+            except Exception as exc:
+                self.status.last_error = f"emulator send failed: {exc!r}"
             pacing.sent(slot_ns, self._send_monotonic_ns or time.monotonic_ns())
             if after_cycle is not None:
                 after_cycle()
@@ -491,6 +508,19 @@ class FriRobotEmulator:
                 self.status.counters.overruns += 1
                 pacing.skipped += int(skipped)
                 slot_ns += int(skipped) * period_ns
+
+    def _wait(self, watched, control, until_ns: int, until_answered: bool) -> None:
+        """Serve the sockets until ``until_ns`` (monotonic); with ``until_answered``
+        also return once a reply to the newest message has been read."""
+        while not (until_answered and self._newest_answered):
+            wait_ns = until_ns - time.monotonic_ns()
+            if wait_ns <= 0:
+                return
+            readable, _, _ = select.select(watched, [], [], wait_ns / 1e9)
+            if self._sock in readable:
+                self._drain()
+            if control is not None and control[0] in readable:
+                control[1]()
 
     def _drain(self) -> None:
         self._drained_until_ns = time.time_ns()
@@ -558,6 +588,8 @@ class FriRobotEmulator:
                                       f"which none of the last {SENT_HISTORY} monitoring messages carried "
                                       f"(newest {self._sequence})")
             return
+        if reflected == self._sequence:
+            self._newest_answered = True
         if not self._client_counter_advances(header.sequenceCounter):
             self._outstanding.pop(reflected, None)  # answered wrongly: a missed reply
             counters.missed_replies += 1
@@ -656,14 +688,20 @@ class FriRobotEmulator:
     # --- one robot cycle ---
 
     def cycle(self) -> None:
-        """Judge the last reply, step the session and the plant, send a monitoring message."""
+        """Judge the last reply, step the session and the plant, send a monitoring message
+        (steps 1–5 at once; :meth:`run` prepares them ahead of the slot instead)."""
         with self._lock:
-            if self._pending:
-                self._release_delayed()
-            self._judge_reply()
-            self._step_session()
-            self._step_plant()
-            self._send_monitoring()
+            self._prepare_cycle()
+            self._transmit()
+
+    def _prepare_cycle(self) -> None:
+        """Steps 1–4 and step 5's datagram, ready for :meth:`_transmit`."""
+        if self._pending:
+            self._release_delayed()
+        self._judge_reply()
+        self._step_session()
+        self._step_plant()
+        self._build_monitoring()
 
     def _judge_reply(self) -> None:
         """Messages past their deadline without a reply count as missed (only those whose
@@ -826,7 +864,9 @@ class FriRobotEmulator:
         ipo.trackingPerformance = 1.0
         return message
 
-    def _send_monitoring(self) -> None:
+    def _build_monitoring(self) -> None:
+        """Step 5's message, serialised (``self._prepared``; None when the loss
+        impairment drops it): everything but the ``sendto``."""
         schema = self.schema
         message = self._monitoring
         self._sequence = next_counter(self._sequence)
@@ -866,13 +906,24 @@ class FriRobotEmulator:
         self._sent_state.pop((self._sequence - SENT_HISTORY) % 2**32, None)
         self.status.safety_state = self._safety
         expects_reply = self._state != self._states["IDLE"] and self._sequence % self._multiplier == 0
+        self._newest_answered = False
         counters = self.status.counters
         if self._loss and self._rng.random() < self._loss:
             counters.monitoring_dropped += 1
             if expects_reply:  # dropped by the impairment: its reply is missed for sure
                 counters.missed_replies += 1
                 self._window.append(False)
+            self._prepared = None
             return
+        self._prepared = (payload, expects_reply)
+
+    def _transmit(self) -> None:
+        """Send the prepared datagram (the deadline of its reply runs from here)."""
+        prepared, self._prepared = self._prepared, None
+        if prepared is None:
+            return
+        payload, expects_reply = prepared
+        counters = self.status.counters
         copies = 2 if self._duplicate and self._rng.random() < self._duplicate else 1
         sent_ns = None
         for copy in range(copies):
