@@ -13,7 +13,8 @@ the bound at B_init's damping alone, and α_lo,i the joint's damping before the 
 B_init within its share plus the joint-limit field's 2 ζ √(k_JLA M_ii) (within the budget
 left). k_JLA is eq. (23)'s slope Ω (3/δ⁴ − 2/(q_J δ³)), or where that does not fit,
 cap 2's: the largest k with k Δt²/m_i ≤ min(κ̂(α_B + α_JLA(k)), κ̂(α_cap)) / g −
-SPRING_SHARE κ_budget,i (found here by a scan).
+SPRING_SHARE κ_budget,i (test_tick_joint_limit_cap.py's oracle, which checks the tick's
+field against it).
 
 Two postures load a joint whose field is active: A6 inside its zone (the field's own
 slope fits, so its torque is eq. (23)'s), the flange 30 mm above a stiff C3; and A7
@@ -29,6 +30,7 @@ from energy_aware_controller.core.loop_stability import (B_INIT_SHARE, SPRING_SH
 from energy_aware_controller.core.virtual_walls import PAIR_SATURATION, PAIR_SIGNED, PAIR_STIFFNESS, \
     push_stiffness_n_per_m
 from test_loop_stability import PERIOD_S, controller_for
+from test_tick_joint_limit_cap import field_oracle
 
 pytestmark = pytest.mark.core
 
@@ -80,38 +82,8 @@ class Oracle:
         alpha_b = b_effective * period / inertia
         self.stiffness_budget = np.array([min(bound(a), bound(alpha_cap)) / margin for a in alpha_b])
 
-        # the joint-limit field: eq. (23)'s slope, then cap 2 where it does not fit
-        field = controller.joint_limit_field
-        zeta = config.joint_limits.damping_ratio
-        self.field_slope = np.zeros(7)
-        self.field_stiffness = np.zeros(7)
-        field_gain = np.zeros(7)
-        for i in range(7):
-            for distance in (q[i] - field.lower_rad[i], field.upper_rad[i] - q[i]):
-                distance = max(distance, field.saturation_distance_rad)
-                activation = field.activation_distance_rad[i]
-                if distance <= activation:
-                    self.field_slope[i] = field.gain_omega * (3.0 / distance ** 4 - 2.0 / (activation * distance ** 3))
-            if self.field_slope[i] == 0.0:
-                continue
-            scale = period ** 2 / inertia[i]
-
-            def fits(kappa, i=i):
-                alpha_field = 2.0 * zeta * np.sqrt(kappa / scale * mass[i, i]) * period / inertia[i]
-                alpha = alpha_b[i] + min(alpha_field, max(alpha_cap - alpha_b[i], 0.0))
-                return kappa <= min(bound(alpha), bound(alpha_cap)) / margin - SPRING_SHARE * self.stiffness_budget[i]
-
-            kappa = self.field_slope[i] * scale
-            if not fits(kappa):
-                grid = np.linspace(0.0, kappa, 20001)
-                ok = np.array([fits(k) for k in grid])
-                low, high = grid[ok].max(), grid[~ok].min()
-                for _ in range(60):
-                    low, high = ((low + high) / 2, high) if fits((low + high) / 2) else (low, (low + high) / 2)
-                kappa = low
-            self.field_stiffness[i] = kappa / scale
-            field_gain[i] = min(2.0 * zeta * np.sqrt(self.field_stiffness[i] * mass[i, i]),
-                                damping_budget[i] - b_effective[i])
+        # the joint-limit field after cap 2 (the oracle of test_tick_joint_limit_cap.py)
+        self.field_slope, self.field_stiffness, _, field_gain, _ = field_oracle(controller, q)
         self.alpha_low = (b_effective + field_gain) * period / inertia
         self.field_kappa = self.field_stiffness * period ** 2 / inertia
 
