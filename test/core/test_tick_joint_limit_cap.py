@@ -6,7 +6,8 @@ state them, the walls off (the field damping is then the joint-limit field's alo
     κ_cap = the largest κ ≤ k_J Δt²/m_i with κ ≤ min(κ̂(α_B + min(2 ζ √(κ M_ii / m_i), α_cap − α_B)),
             κ̂(α_cap)) / g − SPRING_SHARE κ_budget                  (found here by a scan),
     τ_JLA = eq. (23) where k_J fits, else Ω/δ_k² (1/δ_k − 1/q_J) + k_c (δ_k − δ), δ_k the root of
-            k_c q_J δ⁴ + 2 Ω δ − 3 Ω q_J = 0 in (δ, q_J)            (the field continued from its knee),
+            k_c q_J δ⁴ + 2 Ω δ − 3 Ω q_J = 0 beyond δ, or q_J if that is past the zone's edge
+            (the field continued from its knee),
     τ_damp = −min(2 ζ √(k M_ii), α_cap m_i/Δt − B_eff) q̇_i,  k the field's slope after the cap,
 
 m_i = 1/(M⁻¹)_ii, α_B = B_eff Δt / m_i with B_eff = min(B_ii, B_INIT_SHARE α_cap m_i / Δt), κ_budget =
@@ -76,9 +77,11 @@ def field_oracle(controller, q):
                     low, high = ((low + high) / 2, high) if fits((low + high) / 2) else (low, (low + high) / 2)
                 capped[i] = low / scale
                 roots = np.roots([capped[i] * activation, 0.0, 0.0, 2.0 * omega, -3.0 * omega * activation])
-                knee = [r.real for r in roots if abs(r.imag) < 1e-9 and distance <= r.real <= activation]
+                # the slope falls with δ: one root beyond δ; past the zone's edge the field is
+                # linear over the whole zone (the knee at q_J, where the torque is 0)
+                knee = [r.real for r in roots if abs(r.imag) < 1e-9 and r.real >= distance]
                 assert len(knee) == 1, roots
-                knee = knee[0]
+                knee = min(knee[0], activation)
                 magnitude = omega / knee ** 2 * (1.0 / knee - 1.0 / activation) + capped[i] * (knee - distance)
             torque[i] = side * magnitude
             gain[i] = min(2.0 * zeta * np.sqrt(capped[i] * mass[i, i]), damping_budget[i] - b_effective[i])
@@ -135,3 +138,24 @@ def test_outside_every_zone_no_field_and_no_largest_torque():
     assert not field_oracle(controller, q)[0].any()
     assert tick.max_jla_torque_nm == 0.0
     assert not tick.joint_limit_torque_nm.any() and not tick.field_damping_torque_nm.any()
+
+
+@pytest.mark.parametrize("period_s", [0.005, 0.01])
+def test_a_field_gentler_than_one_nm_per_rad_is_capped_too(period_s):
+    """Ω = 0.001 N m rad², three ticks of delay and a 5 or 10 ms loop: 0.19 rad from its
+    limit A7's field has a slope below 1 N m/rad, yet more than the joint's budget allows
+    (κ grows with Δt²). At 10 ms even the zone's edge is too steep: the field is linear
+    from there, k_c (q_J − δ)."""
+    controller = controller_for(3, **{f"walls.{w}.enabled": False for w in ("C1", "C2", "C3")},
+                                **{"joint_limits.gain": 0.001, "loop_period_s": period_s})
+    q = Q_START.copy()
+    limit = controller.joint_limit_field
+    q[6] = limit.upper_rad[6] - 0.19
+    dq = np.full(7, 0.1)
+    tick = controller.compute_checked(q, dq, controller.ee_pose(q), 1.0, period_s)
+    slope, capped, torque, gain, _ = field_oracle(controller, q)
+    assert 0.0 < capped[6] < 0.95 * slope[6] < 1.0
+    if period_s == 0.01:
+        assert torque[6] == pytest.approx(-capped[6] * (limit.activation_distance_rad[6] - 0.19), rel=1e-12)
+    np.testing.assert_allclose(tick.joint_limit_torque_nm, torque, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(tick.field_damping_torque_nm, -gain * dq, rtol=1e-6, atol=1e-12)
