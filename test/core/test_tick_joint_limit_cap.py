@@ -3,9 +3,8 @@ cap 2) against an oracle from pinocchio's mass matrix and the rules as the docst
 state them, the walls off (the field damping is then the joint-limit field's alone):
 
     k_J   = Ω (3/δ⁴ − 2/(q_J δ³))                                  eq. (23)'s slope at δ,
-    κ_cap = the largest κ ≤ k_J Δt²/m_i with
-            κ ≤ min(κ̂(α_B + min(2 ζ √(κ M_ii / m_i), α_cap − α_B)), κ̂(α_cap)) / g − SPRING_SHARE κ_budget
-            (found here by a scan),
+    κ_cap = the largest κ ≤ k_J Δt²/m_i with κ ≤ min(κ̂(α_B + α_f(κ)), κ̂(α_cap)) / g − SPRING_SHARE κ_budget,
+            α_f(κ) = min(2 ζ √(κ M_ii / m_i), α_cap − α_B)              (found here by a scan),
     τ_JLA = eq. (23) where k_J fits, else Ω/δ_k² (1/δ_k − 1/q_J) + k_c (δ_k − δ), δ_k the root of
             k_c q_J δ⁴ + 2 Ω δ − 3 Ω q_J = 0 beyond δ, or q_J if that is past the zone's edge
             (the field continued from its knee),
