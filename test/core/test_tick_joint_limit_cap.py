@@ -159,3 +159,32 @@ def test_a_field_gentler_than_one_nm_per_rad_is_capped_too(period_s):
         assert torque[6] == pytest.approx(-capped[6] * (limit.activation_distance_rad[6] - 0.19), rel=1e-12)
     np.testing.assert_allclose(tick.joint_limit_torque_nm, torque, rtol=1e-6, atol=1e-12)
     np.testing.assert_allclose(tick.field_damping_torque_nm, -gain * dq, rtol=1e-6, atol=1e-12)
+
+
+@pytest.mark.parametrize("distance", [0.19, 0.17])
+def test_beta_keeps_within_what_the_field_damping_leaves_of_the_budget(distance):
+    """β's stability cap (core/loop_stability.py, cap 5) is what each joint's damping budget
+    leaves after B_eff and the field's damping: β ≤ min_i (α_cap m_i/Δt − g_i) / B_eff,i. A7
+    just inside its zone (its field damping below what is left) and the spring pulling hard
+    with the arm moving along: eq. (15) wants more, β is held at the cap A7 sets."""
+    from energy_aware_controller.core.pose import Pose
+
+    controller = walls_off()
+    config = controller.config
+    q = Q_START.copy()
+    q[6] = controller.joint_limit_field.upper_rad[6] - distance
+    ee = controller.ee_pose(q)
+    goal = Pose(ee.position_m + np.array([0.03, 0.0, -0.02]), ee.rotation)
+    pull = controller.compute_checked(q, np.zeros(7), goal, 1.0, PERIOD_S).motion_torque_nm
+    dq = 0.3 * pull / np.linalg.norm(pull)
+    tick = controller.compute_checked(q, dq, goal, 1.0, PERIOD_S)
+    _, _, _, gain, b_effective = field_oracle(controller, q)
+    inertia = 1.0 / np.diag(np.linalg.inv(mass_matrix(controller, q)))
+    alpha_cap = velocity_feedback_bound(config.loop_delay_ticks) / config.stability_gain_margin
+    budget = alpha_cap * inertia / config.loop_period_s
+    assert 0.0 < gain[6] < budget[6] - b_effective[6]
+    caps = (budget - gain) / b_effective
+    assert np.argmin(caps) == 6 and caps.min() > 1.0
+    assert tick.beta_capped
+    assert tick.beta == pytest.approx(caps.min(), rel=1e-9)
+    np.testing.assert_allclose(tick.damping_torque_nm, tick.beta * b_effective * dq, rtol=1e-9, atol=1e-15)
