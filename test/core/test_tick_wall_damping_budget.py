@@ -1,0 +1,62 @@
+"""The walls' damping (core/field_damping.py) shares what each joint's damping budget
+leaves (core/loop_stability.py): every active pair p with a damping ratio ζ adds
+c_p = 2 ζ √(k_p m_p) along its push (k_p the pair's stiffness after the walls' cap, m_p =
+1 / (r_p M⁻¹ r_pᵀ), r_p = nᵀ J_v of the point), and where the pairs together ask a joint for
+more than its budget leaves, Σ_p c_p r_p,i² > α_cap m_i/Δt − B_eff,i, all of it is scaled by
+
+    s = min(1, min_i (α_cap m_i/Δt − B_eff,i) / Σ_p c_p r_p,i²),
+    τ_field damping = −s Σ_p c_p (r_p · q̇) r_p,
+
+with M, J from pinocchio, the approach braking off; a joint inside its limit zone has its
+field's damping g_JLA,i first (test_tick_joint_limit_cap.py's oracle) and the walls share
+what that leaves."""
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from energy_aware_controller.core.loop_stability import B_INIT_SHARE, velocity_feedback_bound
+from energy_aware_controller.core.virtual_walls import PAIR_DAMPING, PAIR_STIFFNESS
+from test_loop_stability import controller_for
+from test_tick_joint_limit_cap import field_oracle
+from test_wall_cap_joint_limit import NORMALS, posture
+
+pytestmark = pytest.mark.core
+
+
+@pytest.mark.parametrize("x_m, z_m, pairs", [(0.45, 0.108, 5), (0.35, 0.108, 2), (0.45, 0.3, 2)])
+def test_the_walls_damping_shares_each_joints_budget(x_m, z_m, pairs):
+    controller = controller_for(1, **{"wall_approach.deceleration_m_per_s2": 0.0})
+    config = controller.config
+    q = posture(controller, x_m, z_m, [0.0, 0.6, 0.0, -1.6, 0.0, 1.0, 0.0])
+    dq = np.array([0.3, -0.4, 0.2, 0.5, -0.3, 0.6, 0.1])
+    tick = controller.compute_checked(q, dq, controller.ee_pose(q), 1.0, config.loop_period_s)
+    model = controller.robot.model
+    data = model.createData()
+    mass = pin.crba(model, data, q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    mass_inverse = np.linalg.inv(mass)
+    inertia = 1.0 / np.diag(mass_inverse)
+    alpha_cap = velocity_feedback_bound(config.loop_delay_ticks) / config.stability_gain_margin
+    budget = alpha_cap * inertia / config.loop_period_s
+    field_gain = field_oracle(controller, q)[3]
+    assert bool(field_gain.any()) == ((x_m, z_m) == (0.35, 0.108))  # A4 in its zone there
+    left = budget - np.minimum(np.diag(controller.damping_nms_per_rad), B_INIT_SHARE * budget) - field_gain
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    walls, names = tick.contact_names
+    table = tick.contact_table
+    gain, damping = np.zeros(7), np.zeros(7)
+    for u, w in zip(*np.nonzero(table[:, :, 0])):
+        record = table[u, w]
+        frame = model.getFrameId(next(p for p in controller.points if p.name == names[u]).link)
+        row = NORMALS[walls[w]] @ pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)[:3]
+        coefficient = 2.0 * record[PAIR_DAMPING] * np.sqrt(record[PAIR_STIFFNESS] * (1.0 / (row @ mass_inverse @ row)))
+        gain += coefficient * row ** 2
+        damping -= coefficient * (row @ dq) * row
+    assert len(tick.wall_contacts) == pairs
+    loaded = gain > 0.0
+    scale = min(1.0, float(np.min(left[loaded] / gain[loaded])))
+    if pairs == 5:
+        assert scale < 0.95  # the budget binds here
+    np.testing.assert_allclose(tick.field_damping_torque_nm, scale * damping - field_gain * dq, rtol=1e-9,
+                               atol=1e-12)
