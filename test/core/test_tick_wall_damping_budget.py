@@ -9,7 +9,9 @@ more than its budget leaves, Σ_p c_p r_p,i² > α_cap m_i/Δt − B_eff,i, all 
 
 with M, J from pinocchio, the approach braking off; a joint inside its limit zone has its
 field's damping g_JLA,i first (test_tick_joint_limit_cap.py's oracle) and the walls share
-what that leaves."""
+what that leaves. The soft velocity limits (``velocity_limits.fraction`` of the URDF's
+velocities) share it with them: a joint beyond its limit v adds −d (q̇_i − clip(q̇_i, ±v))
+with the gain d to its row of the sum and d to its Σ."""
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -23,9 +25,12 @@ from test_wall_cap_joint_limit import NORMALS, posture
 pytestmark = pytest.mark.core
 
 
-@pytest.mark.parametrize("x_m, z_m, pairs", [(0.45, 0.108, 5), (0.35, 0.108, 2), (0.45, 0.3, 2)])
-def test_the_walls_damping_shares_each_joints_budget(x_m, z_m, pairs):
-    controller = controller_for(1, **{"wall_approach.deceleration_m_per_s2": 0.0})
+@pytest.mark.parametrize("x_m, z_m, pairs, fraction", [(0.45, 0.108, 5, 0.0), (0.35, 0.108, 2, 0.0),
+                                                       (0.45, 0.3, 2, 0.0), (0.45, 0.3, 2, 0.15),
+                                                       (0.35, 0.3, 0, 0.15)])
+def test_the_walls_damping_shares_each_joints_budget(x_m, z_m, pairs, fraction):
+    controller = controller_for(1, **{"wall_approach.deceleration_m_per_s2": 0.0,
+                                      "velocity_limits.fraction": fraction, "velocity_limits.gain_nms_per_rad": 30.0})
     config = controller.config
     q = posture(controller, x_m, z_m, [0.0, 0.6, 0.0, -1.6, 0.0, 1.0, 0.0])
     dq = np.array([0.3, -0.4, 0.2, 0.5, -0.3, 0.6, 0.1])
@@ -39,14 +44,20 @@ def test_the_walls_damping_shares_each_joints_budget(x_m, z_m, pairs):
     alpha_cap = velocity_feedback_bound(config.loop_delay_ticks) / config.stability_gain_margin
     budget = alpha_cap * inertia / config.loop_period_s
     field_gain = field_oracle(controller, q)[3]
-    assert bool(field_gain.any()) == ((x_m, z_m) == (0.35, 0.108))  # A4 in its zone there
+    assert bool(field_gain.any()) == (x_m == 0.35)  # A4 in its zone there
     left = budget - np.minimum(np.diag(controller.damping_nms_per_rad), B_INIT_SHARE * budget) - field_gain
     pin.computeJointJacobians(model, data, q)
     pin.updateFramePlacements(model, data)
     walls, names = tick.contact_names
     table = tick.contact_table
     gain, damping = np.zeros(7), np.zeros(7)
-    for u, w in zip(*np.nonzero(table[:, :, 0])):
+    soft = fraction * model.velocityLimit
+    beyond = np.abs(dq) > soft
+    if fraction > 0.0:
+        assert 2 <= beyond.sum() < 7
+        gain += 30.0 * beyond
+        damping -= 30.0 * (dq - np.clip(dq, -soft, soft))
+    for u, w in zip(*np.nonzero(table[:, :, 0]) if table is not None else ()):
         record = table[u, w]
         frame = model.getFrameId(next(p for p in controller.points if p.name == names[u]).link)
         row = NORMALS[walls[w]] @ pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)[:3]
@@ -56,7 +67,7 @@ def test_the_walls_damping_shares_each_joints_budget(x_m, z_m, pairs):
     assert len(tick.wall_contacts) == pairs
     loaded = gain > 0.0
     scale = min(1.0, float(np.min(left[loaded] / gain[loaded])))
-    if pairs == 5:
+    if pairs == 5 or fraction > 0.0:
         assert scale < 0.95  # the budget binds here
     np.testing.assert_allclose(tick.field_damping_torque_nm, scale * damping - field_gain * dq, rtol=1e-9,
                                atol=1e-12)
