@@ -71,3 +71,44 @@ def test_the_walls_damping_shares_each_joints_budget(x_m, z_m, pairs, fraction):
         assert scale < 0.95  # the budget binds here
     np.testing.assert_allclose(tick.field_damping_torque_nm, scale * damping - field_gain * dq, rtol=1e-9,
                                atol=1e-12)
+
+
+@pytest.mark.parametrize("fraction, limit_gain", [(0.05, 30.0), (0.02, 0.1), (0.02, 0.05)])
+def test_beta_keeps_within_what_the_shared_damping_leaves(fraction, limit_gain):
+    """β's stability cap after the shared damping: β ≤ min_i (B_eff,i + left_i − s G_i) / B_eff,i
+    with G_i the soft velocity limits' gain on joint i, s their share of the budget (above)
+    and left_i what B_eff and the joint-limit field leave; the spring pulling hard with the
+    arm moving along (eq. (15) wants more than the cap), joints beyond their limits."""
+    from energy_aware_controller.core.pose import Pose
+    from test_loop_stability import Q_START
+
+    controller = controller_for(1, **{f"walls.{w}.enabled": False for w in ("C1", "C2", "C3")},
+                                **{"velocity_limits.fraction": fraction, "velocity_limits.gain_nms_per_rad": limit_gain})
+    config = controller.config
+    q = Q_START.copy()
+    ee = controller.ee_pose(q)
+    goal = Pose(ee.position_m + np.array([0.03, 0.0, -0.02]), ee.rotation)
+    pull = controller.compute_checked(q, np.zeros(7), goal, 1.0, config.loop_period_s).motion_torque_nm
+    dq = 0.3 * pull / np.linalg.norm(pull)
+    tick = controller.compute_checked(q, dq, goal, 1.0, config.loop_period_s)
+    model = controller.robot.model
+    mass = pin.crba(model, model.createData(), q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    inertia = 1.0 / np.diag(np.linalg.inv(mass))
+    alpha_cap = velocity_feedback_bound(config.loop_delay_ticks) / config.stability_gain_margin
+    budget = alpha_cap * inertia / config.loop_period_s
+    b_effective = np.minimum(np.diag(controller.damping_nms_per_rad), B_INIT_SHARE * budget)
+    left = budget - b_effective - field_oracle(controller, q)[3]
+    soft = fraction * model.velocityLimit
+    beyond = np.abs(dq) > soft
+    assert 1 <= beyond.sum() < 7
+    gain = limit_gain * beyond
+    loaded = gain > left
+    scale = min(1.0, float(np.min(left[loaded] / gain[loaded]))) if loaded.any() else 1.0
+    caps = (b_effective + left - scale * gain) / b_effective
+    expected = max(1.0, float(caps.min()))
+    assert expected > 1.05
+    assert tick.beta_capped
+    assert tick.beta == pytest.approx(expected, rel=1e-9)
+    np.testing.assert_allclose(tick.field_damping_torque_nm, -scale * gain * (dq - np.clip(dq, -soft, soft)),
+                               rtol=1e-9, atol=1e-12)
