@@ -188,3 +188,8 @@ def test_beta_keeps_within_what_the_field_damping_leaves_of_the_budget(distance)
     assert tick.beta_capped
     assert tick.beta == pytest.approx(caps.min(), rel=1e-9)
     np.testing.assert_allclose(tick.damping_torque_nm, tick.beta * b_effective * dq, rtol=1e-9, atol=1e-15)
+    # after a tick with β = 2.5 the power cap's rate limit would let β fall by only
+    # power_cap_rate_per_s Δt: the stability cap holds it at the cap at once
+    assert caps.min() < 2.0 - 0.1
+    after = controller.compute_checked(q, dq, goal, 1.0, PERIOD_S, last_scales=np.array([1.0, 1.0, 2.5]))
+    assert after.beta == pytest.approx(caps.min(), rel=1e-9)

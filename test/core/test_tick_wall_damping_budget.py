@@ -83,7 +83,8 @@ def test_beta_keeps_within_what_the_shared_damping_leaves(fraction, limit_gain):
     from test_loop_stability import Q_START
 
     controller = controller_for(1, **{f"walls.{w}.enabled": False for w in ("C1", "C2", "C3")},
-                                **{"velocity_limits.fraction": fraction, "velocity_limits.gain_nms_per_rad": limit_gain})
+                                **{"velocity_limits.fraction": fraction,
+                                   "velocity_limits.gain_nms_per_rad": limit_gain})
     config = controller.config
     q = Q_START.copy()
     ee = controller.ee_pose(q)
