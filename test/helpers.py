@@ -23,6 +23,18 @@ def panda_urdf() -> Path:
     raise FileNotFoundError("example-robot-data's panda.urdf not found")
 
 
+def joint_space_inertia(controller, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(M(q) from pinocchio's CRBA, symmetrised; M⁻¹; each joint's inertia 1 / (M⁻¹)_ii
+    with the other joints free), for the stability oracles."""
+    import pinocchio as pin
+
+    model = controller.robot.model
+    mass = pin.crba(model, model.createData(), np.asarray(q, dtype=float))
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    mass_inverse = np.linalg.inv(mass)
+    return mass, mass_inverse, 1.0 / np.diag(mass_inverse)
+
+
 def random_configuration(rng: np.random.Generator, lower: np.ndarray, upper: np.ndarray,
                          margin: float = 0.3) -> np.ndarray:
     return rng.uniform(lower + margin, upper - margin)

@@ -18,6 +18,7 @@ import pytest
 
 from energy_aware_controller.core.loop_stability import B_INIT_SHARE, velocity_feedback_bound
 from energy_aware_controller.core.virtual_walls import PAIR_DAMPING, PAIR_STIFFNESS
+from helpers import joint_space_inertia
 from test_loop_stability import controller_for
 from test_tick_joint_limit_cap import field_oracle
 from test_wall_cap_joint_limit import NORMALS, posture
@@ -37,10 +38,7 @@ def test_the_walls_damping_shares_each_joints_budget(x_m, z_m, pairs, fraction):
     tick = controller.compute_checked(q, dq, controller.ee_pose(q), 1.0, config.loop_period_s)
     model = controller.robot.model
     data = model.createData()
-    mass = pin.crba(model, data, q)
-    mass = np.triu(mass) + np.triu(mass, 1).T
-    mass_inverse = np.linalg.inv(mass)
-    inertia = 1.0 / np.diag(mass_inverse)
+    _, mass_inverse, inertia = joint_space_inertia(controller, q)
     alpha_cap = velocity_feedback_bound(config.loop_delay_ticks) / config.stability_gain_margin
     budget = alpha_cap * inertia / config.loop_period_s
     field_gain = field_oracle(controller, q)[3]
@@ -93,9 +91,7 @@ def test_beta_keeps_within_what_the_shared_damping_leaves(fraction, limit_gain):
     dq = 0.3 * pull / np.linalg.norm(pull)
     tick = controller.compute_checked(q, dq, goal, 1.0, config.loop_period_s)
     model = controller.robot.model
-    mass = pin.crba(model, model.createData(), q)
-    mass = np.triu(mass) + np.triu(mass, 1).T
-    inertia = 1.0 / np.diag(np.linalg.inv(mass))
+    inertia = joint_space_inertia(controller, q)[2]
     alpha_cap = velocity_feedback_bound(config.loop_delay_ticks) / config.stability_gain_margin
     budget = alpha_cap * inertia / config.loop_period_s
     b_effective = np.minimum(np.diag(controller.damping_nms_per_rad), B_INIT_SHARE * budget)

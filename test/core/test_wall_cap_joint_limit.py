@@ -29,6 +29,7 @@ from energy_aware_controller.core.loop_stability import (B_INIT_SHARE, SPRING_SH
                                                          stiffness_bound_table, velocity_feedback_bound)
 from energy_aware_controller.core.virtual_walls import PAIR_SATURATION, PAIR_SIGNED, PAIR_STIFFNESS, \
     push_stiffness_n_per_m
+from helpers import joint_space_inertia
 from test_loop_stability import PERIOD_S, controller_for
 from test_tick_joint_limit_cap import field_oracle
 
@@ -62,10 +63,8 @@ class Oracle:
         config = controller.config
         model = controller.robot.model
         data = model.createData()
-        mass = pin.crba(model, data, q)
-        mass = np.triu(mass) + np.triu(mass, 1).T
-        mass_inverse = np.linalg.inv(mass)
-        self.inertia = inertia = 1.0 / np.diag(mass_inverse)
+        _, mass_inverse, inertia = joint_space_inertia(controller, q)
+        self.inertia = inertia
         period, margin = config.loop_period_s, config.stability_gain_margin
         alpha_bound = velocity_feedback_bound(config.loop_delay_ticks)
         self.alpha_cap = alpha_cap = alpha_bound / margin

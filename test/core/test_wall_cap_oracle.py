@@ -20,6 +20,7 @@ from energy_aware_controller.core.loop_stability import (B_INIT_SHARE, WALL_MIN_
 from energy_aware_controller.core.virtual_walls import (PAIR_FORCE_WORLD, PAIR_PUSH_SCALE, PAIR_SATURATION,
                                                         PAIR_SIGNED, PAIR_STIFFNESS, PAIR_WRENCH, knee_push_scale,
                                                         push_stiffness_n_per_m)
+from helpers import joint_space_inertia
 from test_loop_stability import PERIOD_S, controller_for, flange_at
 
 pytestmark = pytest.mark.core
@@ -33,10 +34,7 @@ def oracle_factors(controller, q, contacts, wall):
     config = controller.config
     model = controller.robot.model
     data = model.createData()
-    mass = pin.crba(model, data, q)
-    mass = np.triu(mass) + np.triu(mass, 1).T
-    mass_inverse = np.linalg.inv(mass)
-    inertia = 1.0 / np.diag(mass_inverse)
+    _, mass_inverse, inertia = joint_space_inertia(controller, q)
     period, delay, margin = config.loop_period_s, config.loop_delay_ticks, config.stability_gain_margin
     alpha_bound = velocity_feedback_bound(delay)
     alpha_cap = alpha_bound / margin
