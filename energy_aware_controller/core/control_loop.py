@@ -201,7 +201,7 @@ class ControlLoop:
             self._last_scales = _NO_LAST_TASK
             self._filtered_goal = self._goal
             activated = True
-        else:
+        elif self._filtered_goal is not self._goal:  # once it has reached the goal it is the goal
             config = self.controller.config
             self._filtered_goal = filtered_goal(self._filtered_goal, self._goal, time_s - self._last_time_s,
                                                 config.goal_filter_time_constant_s, config.energy_limit_j,

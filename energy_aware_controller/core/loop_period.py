@@ -18,6 +18,8 @@ looser, so a fast machine keeps the configured gains.
 """
 from __future__ import annotations
 
+import math
+import statistics
 from collections import deque
 
 import numpy as np
@@ -44,14 +46,14 @@ class AssumedLoopPeriod:
     def add(self, step_s: float) -> bool:
         """One state-time step (s; ignored unless finite and > 0). Returns True when
         :attr:`assumed_s` changed."""
-        if not (np.isfinite(step_s) and step_s > 0.0):
+        if not (math.isfinite(step_s) and step_s > 0.0):
             return False
         self._steps.append(float(step_s))
         self._since += 1
         if self._since < self._every:
             return False
         self._since = 0
-        median = float(np.median(self._steps))
+        median = float(statistics.median(self._steps))
         assumed = median if median > self.configured_s * (1.0 + SLACK) else self.configured_s
         changed = assumed != self.assumed_s
         self.assumed_s = assumed
