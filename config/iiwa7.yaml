@@ -33,7 +33,7 @@
       fraction: 0.0                   # velocities (0.8 tried: excites the wrist over FRI's delay)
       gain_nms_per_rad: 30.0
     wall_approach:                    # extension: brake a point towards a wall beyond the speed
-      deceleration_m_per_s2: 0.25     # this deceleration still stops before the wall (0 = off)
+      deceleration_m_per_s2: 0.1      # this deceleration still stops before the wall (0 = off)
       time_constant_s: 0.02
     motion_torque_rise_nm_per_s: 10.0 # extension: the spring torque rises this fast (0 = at once)
     joint_limits:

@@ -140,7 +140,7 @@ _STATIC = [
                   "rings a joint at ~50 Hz with one tick of loop delay; the power may exceed P_max for a few "
                   "ms (core/loop_stability.py); 0 = at once, the paper's (then scale_rise_per_s limits the "
                   "scale's rise)", "1/s", 0.0, 1e4),
-    ParameterSpec("wall_approach.deceleration_m_per_s2", "double", 0.25,
+    ParameterSpec("wall_approach.deceleration_m_per_s2", "double", 0.1,
                   "a point approaching a wall faster than this deceleration could still stop it before the "
                   "wall's saturation distance is braked along the push, also in front of the zone "
                   "(core/field_damping.py); 0 = off, the paper's", "m/s²", 0.0, 1e3),
