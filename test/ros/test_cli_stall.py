@@ -38,9 +38,11 @@ PARTICIPANTS_PER_ROUND = 8
 # a participant's age when its reader and client appear: over a second (a CLI call first
 # waits for discovery), spread over 0.8 s (the port check sleeps only in part of its cycle)
 AGE_S = (1.2, 2.0)
-# the largest state gap allowed: far above this loaded machine's usual (tens of ms), below
-# the 333 ms the shared-memory port check sleeps
-MAX_GAP_MS = 250.0
+# the largest state gap allowed: just below the 333 ms the shared-memory port check sleeps
+# (with EAC_DDS_TRANSPORT=default this test's gaps are 470-510 ms), far above the usual gap
+# (~10 ms); a machine busy with other work stalls the real-time loop now and then for up
+# to a few hundred ms (266 ms seen once in a CI run)
+MAX_GAP_MS = 320.0
 
 
 class ControllerDiagnostics(DiagnosticsProbe):
