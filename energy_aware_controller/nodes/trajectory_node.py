@@ -43,6 +43,8 @@ PARAMETERS = {
                                 "controller and a recorder), so that goals sent ahead are not sent to nobody."),
 }
 
+ZERO_TIME_STAMP_NS = 1  # the stamp of a goal for time zero (see publish_goal)
+
 
 class TrajectoryNode(Node):
     """Publishes ``goal_pose`` sampled from the trajectory, time zero at the first tick."""
@@ -97,7 +99,10 @@ class TrajectoryNode(Node):
         t_s = max(goal_ns - self.start_ns, 0) * 1e-9
         position, orientation = self.trajectory.sample(t_s, loop=self.loop)
         msg = PoseStamped()
-        msg.header.stamp = Time(nanoseconds=goal_ns).to_msg()
+        # a zero stamp means "no stamp, apply on arrival" to the controller (ROS's
+        # convention), so the goal for time zero would act at whatever tick it happens to
+        # arrive at; stamped 1 ns it acts at the first tick after time zero, every run
+        msg.header.stamp = Time(nanoseconds=max(goal_ns, ZERO_TIME_STAMP_NS)).to_msg()
         msg.header.frame_id = self.frame_id
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, position)
         (msg.pose.orientation.x, msg.pose.orientation.y,

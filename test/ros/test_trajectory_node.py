@@ -149,6 +149,29 @@ def test_follows_simulation_time_not_the_wall_clock(ros_node, ramp_file):
     assert stamp_s(listener.messages[-1]) == pytest.approx(sim_ns * 1e-9, abs=0.1)
 
 
+def test_a_goal_for_time_zero_carries_a_stamp(ros_node, ramp_file):
+    """Lockstep set-up: sim time 0, goals sent ahead from time zero. The controller reads
+    a zero stamp as "apply on arrival", so the goal for t = 0 must not carry one."""
+    listener = GoalListener(ros_node)
+    clock_pub = ros_node.create_publisher(Clock, "/clock", QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    args = ["--ros-args", "-p", f"trajectory_file:={ramp_file}", "-p", f"rate_hz:={RATE_HZ}",
+            "-p", "use_sim_time:=true", "-p", "start_time_s:=0.0", "-p", "lead_s:=0.5"]
+    expected = int(0.5 * RATE_HZ) + 1  # the goals for 0, 0.02, ..., 0.5 s
+    with running_node("trajectory", args) as node:
+        deadline = time.monotonic() + 20.0
+        while len(listener.messages) < expected and time.monotonic() < deadline:
+            clock_pub.publish(Clock())  # sim time stays at 0, as a paused lockstep sim's
+            listener.spin_for(0.05)
+        assert len(listener.messages) >= expected, (len(listener.messages), node.output())
+    listener.close()
+    ros_node.destroy_publisher(clock_pub)
+    stamps_ns = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in listener.messages]
+    assert stamps_ns[0] == 1  # the goal for time zero, stamped as close to it as a stamp can be
+    assert stamps_ns[1:expected] == [round(k * 1e9 / RATE_HZ) for k in range(1, expected)]
+    assert listener.messages[0].pose.position.x == pytest.approx(0.0, abs=1e-9)  # its pose: t = 0's
+
+
 @pytest.mark.parametrize("content, expected", [
     ({"waypoints": [{"time": 1.0, "position": [0, 0, 0], "orientation": [0, 0, 0, 1]},
                     {"time": 1.0, "position": [1, 0, 0], "orientation": [0, 0, 0, 1]}]},
