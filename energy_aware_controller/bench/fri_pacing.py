@@ -17,7 +17,15 @@ over the window after COMMANDING_ACTIVE, once on the idle machine and once with
   emulator) and notes its lateness — what this machine lets any Python process
   at that priority keep, without the emulator's work; and the CPU time the
   hypervisor stole over the window (``/proc/stat``), since a stolen tick stalls
-  every process on that CPU, real-time or not.
+  every process on that CPU, real-time or not;
+* the machine's own stalls, in the same window: one probe per CPU, pinned to it,
+  one step below the emulator's priority, waits for the same grid and notes every
+  wake-up more than half a period late as the interval from its slot to the wake-up.
+  Where the probes of *every* CPU were late at once, no process of this machine ran
+  (the hypervisor held the whole virtual machine), so no send loop could have been
+  on time: those slots are the machine's (``machine_stalled_slots``, a lower bound,
+  since a stall may begin before the slot a probe waited for), and
+  ``on_time_pct_of_slots_the_machine_ran`` leaves them out.
 
 Target (issue "FRI as KUKA's own clients speak it"): ≥ 99.5 % of the slots on
 time with two hogs.
@@ -127,6 +135,87 @@ PACING_FLOOR = textwrap.dedent("""
 """)
 
 
+STALL_PROBE = textwrap.dedent("""
+    import gc, json, os, select, sys, time
+    os.sched_setaffinity(0, {int(sys.argv[1])})
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(sys.argv[4])))
+    except OSError:
+        pass
+    gc.collect(); gc.freeze(); gc.disable()
+    period_ns, duration_s = int(sys.argv[2]), float(sys.argv[3])
+    half_ns = period_ns // 2
+    slot_ns = time.monotonic_ns()
+    end_ns = slot_ns + int(duration_s * 1e9)
+    late = []
+    while slot_ns < end_ns:
+        while True:
+            wait_ns = slot_ns - time.monotonic_ns()
+            if wait_ns <= 0:
+                break
+            select.select([], [], [], wait_ns / 1e9)
+        now_ns = time.monotonic_ns()
+        if now_ns - slot_ns > half_ns:
+            late.append((slot_ns, now_ns))
+            slot_ns = now_ns
+        slot_ns += period_ns
+    print(json.dumps(late), flush=True)
+""")
+
+
+def start_stall_probes(duration_s: float, period_ms: int, realtime_priority: int) -> list:
+    """One probe per CPU this process may use (see module docstring), running ``duration_s``."""
+    priority = max(1, realtime_priority - 1) if realtime_priority > 0 else 0
+    return [subprocess.Popen([sys.executable, "-c", STALL_PROBE, str(cpu), str(period_ms * 1_000_000),
+                              str(duration_s), str(priority)], stdout=subprocess.PIPE, text=True,
+                             start_new_session=True)
+            for cpu in sorted(os.sched_getaffinity(0))]
+
+
+def collect_stall_probes(probes: list, timeout_s: float) -> list[list[tuple[int, int]]]:
+    """The late intervals ``(slot_ns, woke_ns)`` of every probe, monotonic clock."""
+    import json
+
+    intervals = []
+    for probe in probes:
+        output, _ = probe.communicate(timeout=timeout_s)
+        if probe.returncode != 0:
+            raise RuntimeError(f"a stall probe exited with {probe.returncode}")
+        intervals.append([tuple(pair) for pair in json.loads(output)])
+    return intervals
+
+
+def machine_stall(intervals_per_cpu: list[list[tuple[int, int]]], period_ns: int) -> dict:
+    """Where the late intervals of every CPU's probe overlap: the machine ran nothing.
+
+    Returns the number of such stalls, their total length (ms) and the slots of the
+    grid they cover (total length over the period, rounded down)."""
+    if not intervals_per_cpu or any(not intervals for intervals in intervals_per_cpu):
+        return {"machine_stalls": 0, "machine_stalled_ms": 0.0, "machine_stalled_slots": 0}
+    common = sorted(intervals_per_cpu[0])
+    for intervals in intervals_per_cpu[1:]:
+        other = sorted(intervals)
+        overlap, i, j = [], 0, 0
+        while i < len(common) and j < len(other):
+            start, end = max(common[i][0], other[j][0]), min(common[i][1], other[j][1])
+            if start < end:
+                overlap.append((start, end))
+            if common[i][1] < other[j][1]:
+                i += 1
+            else:
+                j += 1
+        common = overlap
+    total_ns = sum(end - start for start, end in common)
+    return {"machine_stalls": len(common), "machine_stalled_ms": round(total_ns / 1e6, 3),
+            "machine_stalled_slots": int(total_ns // period_ns)}
+
+
+def share_of_running_slots(on_time: int, slots: int, stalled_slots: int) -> float:
+    """On-time share (%) of the slots in which the machine ran anything."""
+    running = slots - min(stalled_slots, slots)
+    return round(100.0 * on_time / running, 3) if running > 0 else float("nan")
+
+
 def run_floor(duration_s: float, period_ms: int = 1, hogs: int = 0, realtime_priority: int = 40) -> dict:
     """The pacing floor (see module docstring) with ``hogs`` CPU hogs."""
     import json
@@ -135,20 +224,25 @@ def run_floor(duration_s: float, period_ms: int = 1, hogs: int = 0, realtime_pri
 
     hog_processes = [subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
                      for _ in range(hogs)]
+    probes: list = []
     try:
         ticks = cpu_time_ticks()
+        probes = start_stall_probes(duration_s, period_ms, realtime_priority)
         output = subprocess.run([sys.executable, "-c", PACING_FLOOR, str(period_ms * 1_000_000), str(duration_s),
                                  str(realtime_priority)], capture_output=True, text=True, timeout=duration_s + 60,
                                 check=True).stdout
         steal = steal_pct(ticks, cpu_time_ticks())
+        stalls = machine_stall(collect_stall_probes(probes, 30.0), period_ms * 1_000_000)
     finally:
-        for process in hog_processes:
+        for process in hog_processes + [probe for probe in probes if probe.poll() is None]:
             os.killpg(process.pid, signal.SIGKILL)
             process.wait(timeout=5)
     result = json.loads(output)
     slots = result["on_time"] + result["late"] + result["skipped"]
     return dict(result, hogs=hogs, slots=slots, on_time_pct=round(100.0 * result["on_time"] / slots, 3),
-                cpu_steal_pct=steal)
+                cpu_steal_pct=steal, **stalls,
+                on_time_pct_of_slots_the_machine_ran=share_of_running_slots(result["on_time"], slots,
+                                                                            stalls["machine_stalled_slots"]))
 
 
 def _percentile_us(values_ns: list[int], p: float) -> float:
@@ -177,6 +271,7 @@ def run_pacing(duration_s: float, period_ms: int = 1, hogs: int = 0, fri_version
     control = os.fdopen(write_fd, "w")
     emulator = None
     events: list = []
+    probes: list = []
     try:
         client_port = int(client.stdout.readline())
         config = EmulatorConfig(fri_version=fri_version, send_period_ms=period_ms, client_port=client_port,
@@ -195,10 +290,12 @@ def run_pacing(duration_s: float, period_ms: int = 1, hogs: int = 0, fri_version
         time.sleep(0.5)
         start = emulator.report()
         ticks = cpu_time_ticks()
+        probes = start_stall_probes(duration_s, period_ms, realtime_priority)
         control.write("start\n")
         control.flush()
         time.sleep(duration_s)
         steal = steal_pct(ticks, cpu_time_ticks())
+        stalls = machine_stall(collect_stall_probes(probes, 30.0), period_ms * 1_000_000)
         control.write("stop\n")
         control.flush()
         arrivals = json.loads(client.stdout.readline())
@@ -207,7 +304,7 @@ def run_pacing(duration_s: float, period_ms: int = 1, hogs: int = 0, fri_version
     finally:
         if emulator is not None:
             emulator.stop()
-        for process in [client, *hog_processes]:
+        for process in [client, *hog_processes, *probes]:
             try:
                 os.killpg(process.pid, signal.SIGKILL)
             except ProcessLookupError:
@@ -223,6 +320,7 @@ def run_pacing(duration_s: float, period_ms: int = 1, hogs: int = 0, fri_version
     return {
         "hogs": hogs,
         "cpu_steal_pct": steal,
+        **stalls,
         "fri_version": fri_version,
         "period_ms": period_ms,
         "emulator": {
@@ -231,6 +329,8 @@ def run_pacing(duration_s: float, period_ms: int = 1, hogs: int = 0, fri_version
             "late": s1.late - s0.late,
             "skipped": s1.skipped - s0.skipped,
             "on_time_pct": round(100.0 * on_time / slots, 3) if slots else float("nan"),
+            "on_time_pct_of_slots_the_machine_ran": share_of_running_slots(on_time, slots,
+                                                                           stalls["machine_stalled_slots"]),
             # the emulator's percentiles are over its whole run (start-up included), the maxima too
             "lateness_p99_us_whole_run": s1.lateness_p99_us,
             "lateness_max_us_whole_run": s1.lateness_max_us,
