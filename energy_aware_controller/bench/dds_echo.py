@@ -6,7 +6,7 @@ same latency log as the sim node (wall times of states sent and answers received
 Both use the EventsExecutor and the QoS of the nodes (states: reliable publisher,
 sensor-data subscriber; commands: reliable keep-last-1 publisher, best-effort
 keep-last-1 subscriber). With ``--raw`` both sides take and publish CDR bytes, as the
-sim and controller nodes do (nodes/serialized_messages.py); without it they go
+sim and controller nodes do (ros_wire/per_tick_messages.py); without it they go
 through rclpy's Python messages.
 """
 from __future__ import annotations
@@ -37,7 +37,7 @@ def main(argv=None) -> int:
     rclpy.init()
     from rclpy.experimental import EventsExecutor
 
-    from ..nodes.serialized_messages import Float64ArrayWriter, JointStateWriter
+    from ..ros_wire.per_tick_messages import Float64ArrayWriter, JointStateWriter
 
     node = Node(f"bench_{args.role}")
     executor = EventsExecutor()

@@ -116,7 +116,7 @@ def controller_ticks(ticks: int, listen: bool) -> dict:
 
     from ..description import config_path
     from ..nodes.controller_node import ControllerNode
-    from ..nodes.serialized_messages import JointStateWriter
+    from ..ros_wire.per_tick_messages import JointStateWriter
     from ..sim.simulation import IIWA7_START_POSE_RAD
 
     rclpy.init(args=["--ros-args", "--params-file", str(config_path("iiwa7.yaml")), "-p", "watchdog_timeout_s:=10.0"])
@@ -157,7 +157,7 @@ def sim_steps(ticks: int, listen: bool) -> dict:
 
     from ..core.robot_model import RobotModel
     from ..description import iiwa7_urdf_path
-    from ..nodes.serialized_messages import Float64ArrayWriter
+    from ..ros_wire.per_tick_messages import Float64ArrayWriter
     from ..nodes.sim_node import SimNode
 
     rclpy.init(args=["--ros-args", "-p", "clock_mode:=lockstep", "-p", "lockstep_timeout_s:=60.0",

@@ -23,7 +23,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from ..core.controller import ENERGY_LABELS
-from ..nodes.serialized_messages import stamp_from_label
+from ..ros_wire.per_tick_messages import stamp_from_label
 from .run_data import XYZ, RunData, TimeSeries
 
 EXPERIMENT_TOPIC = "/experiment"

@@ -6,7 +6,7 @@ messages → plain arrays → :class:`~energy_aware_controller.core.control_loop
 
 * subscribes ``joint_states`` (sensor_msgs/JointState, sensor-data QoS: best effort, so
   reliable and best-effort publishers both connect; taken as CDR bytes and read without
-  building a Python message, serialized_messages.py). Names in any order, extra joints
+  building a Python message, ros_wire/per_tick_messages.py). Names in any order, extra joints
   ignored; missing joints, duplicate names, mismatched lengths, missing velocities,
   NaN/inf or a stamp that does not advance: a throttled error naming the problem and
   no command. The stamp is the tick time (``use_sim_time`` honoured; a zero stamp
@@ -76,9 +76,8 @@ from ..core.so3 import matrix_to_quaternion_xyzw
 from .controller_parameters import NODE_PARAMETERS, declare_controller_parameters
 from .node_support import Throttle, contained, run_node
 from .ros_conversions import pose_from_message
-from .serialized_messages import (JointStateReader, LabelledStampedFloat64ArrayWriter, PoseStampedWriter,
-                                  StampedFloat64ArrayWriter,
-                                  serialize_diagnostic_array)
+from ..ros_wire.per_tick_messages import (JointStateReader, LabelledStampedFloat64ArrayWriter, PoseStampedWriter,
+                                         StampedFloat64ArrayWriter, serialize_diagnostic_array)
 from .wall_markers import wall_markers
 
 # effort_commands: reliable, so reliable subscribers (ros2_control's forward effort controller,
@@ -137,7 +136,7 @@ class ControllerNode(Node):
         self._period_mismatch = False
         self._max_state_gap_s = 0.0  # largest wall-time gap between states this diagnostics period
 
-        # per tick: serialized into preallocated buffers (serialized_messages.py); the optional
+        # per tick: serialized into preallocated buffers (ros_wire/per_tick_messages.py); the optional
         # topics only while someone subscribes (counts kept by the matched events)
         self._effort_pub = self.create_publisher(Float64MultiArray, "effort_commands", EFFORT_QOS)
         self._energy_pub = self.create_publisher(Float64MultiArray, "~/energy", OUTPUT_QOS)

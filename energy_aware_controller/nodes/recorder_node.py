@@ -1,7 +1,7 @@
 """Recorder node: writes chosen topics to one MCAP file that ros2 bag, rosbags and Foxglove read.
 
 Subscribes with ``raw=True`` so messages are stored as the CDR bytes that arrived (minus
-rclpy's slack bytes, see ``recording/cdr.py``). Topic types come from the ROS graph: a
+rclpy's slack bytes, see ``ros_wire/cdr.py``). Topic types come from the ROS graph: a
 topic is subscribed as soon as a publisher of it appears, and with a QoS that matches all
 its publishers (reliable only if every publisher is, transient-local only if every
 publisher is), keeping all (a lagging recorder holds what back-pressure allows rather than
@@ -37,9 +37,8 @@ from rclpy.signals import SignalHandlerOptions
 
 from energy_aware_controller.core.errors import ConfigError
 from energy_aware_controller.nodes.parameters import declare_parameters
-from energy_aware_controller.recording import (McapRecording, RecordingError,
-                                               message_definition, resolve_output_path)
-from energy_aware_controller.recording.cdr import CdrLayout
+from energy_aware_controller.recording import McapRecording, RecordingError, resolve_output_path
+from energy_aware_controller.ros_wire.cdr import CdrLayout, message_definition
 from energy_aware_controller.nodes.node_support import Throttle
 
 DEFAULT_TOPICS = ["joint_states", "effort_commands", "goal_pose", "controller/energy",

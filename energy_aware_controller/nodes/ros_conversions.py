@@ -1,7 +1,7 @@
 """Plain values ⇄ messages, for the nodes (no control logic here).
 
 The per-tick messages do not go through Python message objects at all: see
-serialized_messages.py.
+ros_wire/per_tick_messages.py.
 """
 from __future__ import annotations
 

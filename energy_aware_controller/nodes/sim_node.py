@@ -17,7 +17,7 @@ Topics (relative names, so namespaces and remapping work):
   refused, lockstep steps timed out, real time was not kept, or the brakes are on
   waiting for the first command; ERROR while braked because commands stopped.
 * subscribes ``effort_commands`` (std_msgs/Float64MultiArray, best effort so any
-  publisher connects; taken as CDR bytes, serialized_messages.py): one torque per joint
+  publisher connects; taken as CDR bytes, ros_wire/per_tick_messages.py): one torque per joint
   in ``joint_names`` order. Wrong length or non-finite values: refused
   (throttled log line naming the problem), the last valid command stays. Beyond the
   torque limits: clamped, reported in log and diagnostics.
@@ -90,8 +90,8 @@ from ..sim.encoder_model import EncoderModel
 from ..sim.input_schedule import InputSchedule
 from ..sim.simulation import IIWA7_START_POSE_RAD, Simulation
 from .node_support import Throttle, contained, declare_read_only_parameters, run_node
-from .serialized_messages import (ClockWriter, JointStateWriter, read_float64_array_with_label, serialize_diagnostic_array,
-                                  stamp_from_label)
+from ..ros_wire.per_tick_messages import (ClockWriter, JointStateWriter, read_float64_array_with_label,
+                                         serialize_diagnostic_array, stamp_from_label)
 
 CLOCK_MODES = ("realtime", "lockstep")
 IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
@@ -255,7 +255,7 @@ class SimNode(Node):
                                                  "again every lockstep_timeout_s); set false to run")).value)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        # per step: serialized into preallocated buffers (serialized_messages.py)
+        # per step: serialized into preallocated buffers (ros_wire/per_tick_messages.py)
         self._state_writer = JointStateWriter(self.sim.joint_names)
         self._clock_writer = ClockWriter()
         self._clock_subscribers = 0  # kept by the matched events: /clock only while someone listens

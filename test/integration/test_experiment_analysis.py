@@ -139,7 +139,7 @@ def _write_small_mcap(path: Path, stamped_commands: bool = False) -> None:
     """Joint states, energy, poses and constraints of 1 s of a fake experiment 1."""
     from mcap_ros2.writer import Writer
 
-    from energy_aware_controller.recording.message_definitions import message_definition
+    from energy_aware_controller.ros_wire.cdr import message_definition
     schemas = {}
     with open(path, "wb") as stream:
         writer = Writer(stream)

@@ -17,10 +17,9 @@ from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from energy_aware_controller.recording import (McapRecording, RecordingError,
-                                               message_definition, resolve_output_path)
+from energy_aware_controller.recording import McapRecording, RecordingError, resolve_output_path
 from energy_aware_controller.recording import mcap_file
-from energy_aware_controller.recording.cdr import CdrLayout
+from energy_aware_controller.ros_wire.cdr import CdrLayout, message_definition
 
 pytestmark = pytest.mark.integration
 

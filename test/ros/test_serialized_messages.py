@@ -1,4 +1,4 @@
-"""The CDR fast paths of the nodes (nodes/serialized_messages.py) against rclpy's own
+"""The CDR fast paths of the nodes (ros_wire/per_tick_messages.py) against rclpy's own
 serializer: what they read is what rclpy deserializes, what they write reads back."""
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from energy_aware_controller.nodes.serialized_messages import (ClockWriter, Float64ArrayWriter, JointStateReader,
-                                                               JointStateWriter, read_float64_array)
+from energy_aware_controller.ros_wire.per_tick_messages import (ClockWriter, Float64ArrayWriter, JointStateReader,
+                                                                JointStateWriter, read_float64_array)
 
 pytestmark = pytest.mark.ros
 
@@ -120,7 +120,7 @@ def test_clock_writer_reads_back():
 def test_pose_stamped_writer_reads_back(frame_id):
     from geometry_msgs.msg import PoseStamped
 
-    from energy_aware_controller.nodes.serialized_messages import PoseStampedWriter
+    from energy_aware_controller.ros_wire.per_tick_messages import PoseStampedWriter
 
     message = deserialize_message(PoseStampedWriter(frame_id).serialize(5, 6, np.array([0.1, 0.2, 0.3]),
                                                                         np.array([0.0, 0.6, 0.0, 0.8])), PoseStamped)
@@ -132,7 +132,7 @@ def test_pose_stamped_writer_reads_back(frame_id):
 def test_diagnostic_array_reads_back():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-    from energy_aware_controller.nodes.serialized_messages import serialize_diagnostic_array
+    from energy_aware_controller.ros_wire.per_tick_messages import serialize_diagnostic_array
 
     statuses = [(DiagnosticStatus.WARN, "controller: energy-aware impedance", "energy limit active (λ 0.5)", "/ns/c",
                  {"ticks": "12", "E_total": "1.5", "goal": "holding pose", "": ""}),

@@ -1,21 +1,19 @@
 """The per-tick messages as CDR bytes: read and write them without building Python messages.
 
-At 1 kHz the generated Python message classes cost more than the work they carry: taking
-a ``sensor_msgs/JointState`` builds a JointState, a Header, a Time and three arrays in
-Python (~25-60 us here), publishing converts the Python message to C and serializes it.
-The nodes therefore subscribe their per-tick inputs with ``raw=True`` and read the
-fields they need straight from the bytes, and publish their per-tick outputs as bytes
-written into a preallocated buffer (``Publisher.publish(bytes)``). What goes over the wire
-is the same CDR a regular publisher sends, so every subscriber (``ros2 topic echo``,
-ros2_control, the recorder) sees ordinary messages.
+Hand-written for speed, the per-tick cost: at 1 kHz the generated Python message
+classes cost more than the work they carry. Taking a ``sensor_msgs/JointState`` builds
+a JointState, a Header, a Time and three arrays in Python (~25-60 us here), publishing
+converts the Python message to C and serializes it. The nodes therefore subscribe their
+per-tick inputs with ``raw=True`` and read the fields they need straight from the bytes,
+and publish their per-tick outputs as bytes written into a preallocated buffer
+(``Publisher.publish(bytes)``). What goes over the wire is the same CDR a regular
+publisher sends, so every subscriber (``ros2 topic echo``, ros2_control, the recorder)
+sees ordinary messages.
 
-Encoding: plain CDR (XCDR1) as rmw_fastrtps, rmw_cyclonedds and rmw_zenoh write it: a
-4-byte encapsulation header (``00 01`` = little endian), then the fields in order, each
-aligned to its size counted from the end of that header; a sequence or string is a
-uint32 count followed by its elements (strings with a terminating NUL). Readers handle
-little-endian payloads and return None for anything else (the caller then deserializes
-with rclpy). Writers check themselves once at construction against rclpy's own
-deserializer and raise :class:`ValueError` if the bytes do not read back.
+The encoding and its alignment are :mod:`.cdr`'s. Readers handle little-endian payloads
+and return None for anything else (the caller then deserializes with rclpy). Writers
+check themselves once at construction against rclpy's own deserializer and raise
+:class:`ValueError` if the bytes do not read back.
 """
 from __future__ import annotations
 
@@ -23,14 +21,10 @@ import struct
 
 import numpy as np
 
-CDR_LE = b"\x00\x01\x00\x00"
-_ORIGIN = 4  # alignment counts from the end of the encapsulation header
+from .cdr import CDR_LE, align
+
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
-
-
-def _align(position: int, size: int) -> int:
-    return position + (-(position - _ORIGIN)) % size
 
 
 def _read_string(raw: bytes, position: int) -> tuple[str, int]:
@@ -40,15 +34,15 @@ def _read_string(raw: bytes, position: int) -> tuple[str, int]:
     if end > len(raw):
         raise ValueError("string runs past the end of the message")
     text = raw[start:end - 1 if length else end].decode()
-    return text, _align(end, 4)
+    return text, align(end, 4)
 
 
 def _read_doubles(raw: bytes, position: int) -> tuple[np.ndarray, int]:
-    (count,) = _U32.unpack_from(raw, _align(position, 4))
-    position = _align(position, 4) + 4
+    (count,) = _U32.unpack_from(raw, align(position, 4))
+    position = align(position, 4) + 4
     if count == 0:
         return np.empty(0), position
-    position = _align(position, 8)
+    position = align(position, 8)
     return np.frombuffer(raw, dtype="<f8", count=count, offset=position), position + 8 * count
 
 
@@ -76,7 +70,7 @@ class JointStateReader:
         try:
             sec, nanosec = _STAMP.unpack_from(raw, 4)
             (frame_length,) = _U32.unpack_from(raw, 12)
-            start = _align(16 + frame_length, 4)
+            start = align(16 + frame_length, 4)
             block = self._names_block
             if block and raw[start:start + len(block)] == block:
                 names, position = self._names, start + len(block)
@@ -172,7 +166,7 @@ class _Buffer:
         self.data = bytearray(CDR_LE)
 
     def pad(self, size: int) -> None:
-        self.data += bytes(_align(len(self.data), size) - len(self.data))
+        self.data += bytes(align(len(self.data), size) - len(self.data))
 
     def u32(self, value: int) -> int:
         self.pad(4)
@@ -396,13 +390,13 @@ def serialize_diagnostic_array(sec: int, nanosec: int, statuses) -> bytes:
         nonlocal size
         for text in texts:
             encoded = text.encode()
-            pad = -size & 3  # 4-byte alignment (the origin, 4, is itself aligned)
+            pad = align(size, 4) - size
             parts.append(b"\x00" * pad + pack(len(encoded) + 1) + encoded + b"\x00")
             size += pad + 5 + len(encoded)
 
     def count(n: int) -> None:
         nonlocal size
-        pad = -size & 3
+        pad = align(size, 4) - size
         parts.append(b"\x00" * pad + pack(n))
         size += pad + 4
 
