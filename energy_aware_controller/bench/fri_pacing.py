@@ -5,7 +5,7 @@ SCHED_FIFO ``realtime_priority`` when the machine allows it), answered by a
 minimal torque client in a process of its own (same priority) so that the
 session reaches COMMANDING_ACTIVE and the plant is stepped every cycle. Measured
 over the window after COMMANDING_ACTIVE, once on the idle machine and once with
-``hogs`` processes spinning on the CPU (``while True: pass``, normal priority):
+``hogs`` processes spinning on the CPU (:mod:`.cpu_hog`, normal priority):
 
 * from the emulator (:class:`~..fri.robot_emulator.Pacing`): slots of the 1 ms
   grid, share sent on time (at most half a period after the slot), late ones,
@@ -27,155 +27,39 @@ over the window after COMMANDING_ACTIVE, once on the idle machine and once with
   since a stall may begin before the slot a probe waited for), and
   ``on_time_pct_of_slots_the_machine_ran`` leaves them out.
 
+The client, the floor and the probes are modules of their own (:mod:`.fri_pacing_client`,
+:mod:`.fri_pacing_floor`, :mod:`.fri_stall_probe`). :func:`run_pacing_bench` interleaves
+the conditions over repeated rounds and summarizes them (``scripts/bench_fri --pacing``).
+
 Target (issue "FRI as KUKA's own clients speak it"): ≥ 99.5 % of the slots on
 time with two hogs.
 """
 from __future__ import annotations
 
+import json
 import os
+import platform
 import signal
 import subprocess
-import sys
-import textwrap
 import time
+from pathlib import Path
 
-PACING_CLIENT = textwrap.dedent("""
-    import json, os, socket, sys, time, gc
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(sys.argv[3])))
-    except OSError:
-        pass
-    from energy_aware_controller.fri.commands import build_command
-    from energy_aware_controller.fri.receive_timestamps import enable_receive_timestamps, receive_with_timestamp
-    from energy_aware_controller.fri.schema import schema_for
-    from energy_aware_controller.fri.wire import COMMAND_MESSAGE_ID, encode_command, encode_payload, parse_monitoring
-    schema = schema_for(sys.argv[2])
-    active = schema.enum_value("FRISessionState", "COMMANDING_ACTIVE")
-    monitoring = schema.monitoring_message()
-    command = schema.command_message()
-    command.header.messageIdentifier = COMMAND_MESSAGE_ID
-    command.commandData.jointPosition.value.extend([0.0] * 7)
-    command.commandData.jointTorque.value.extend([0.0] * 7)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    enable_receive_timestamps(sock)
-    sock.settimeout(0.2)
-    print(sock.getsockname()[1], flush=True)
-    gc.collect(); gc.freeze(); gc.disable()
-    counter = 0
-    arrivals = []  # kernel receive time stamps (ns) of messages in COMMANDING_ACTIVE, while recording
-    recording = False
-    control = open(sys.argv[1])
-    os.set_blocking(control.fileno(), False)
-    while True:
-        try:
-            data, address, arrival_ns = receive_with_timestamp(sock)
-        except socket.timeout:
-            data = None
-        line = control.readline()
-        if line.strip() == "start":
-            recording, arrivals = True, []
-        elif line.strip() == "stop":
-            print(json.dumps(arrivals), flush=True)
-            break
-        if data is None:
-            continue
-        parse_monitoring(schema, data, monitoring)
-        if monitoring.connectionInfo.sessionState == active:
-            if recording:
-                arrivals.append(arrival_ns)
-            command.header.sequenceCounter = counter
-            command.header.reflectedSequenceCounter = monitoring.header.sequenceCounter
-            command.commandData.jointPosition.value[:] = monitoring.ipoData.jointPosition.value
-            payload = encode_payload(schema, command.SerializeToString())
-        else:
-            reply = build_command(schema, monitoring, counter, None)
-            payload = encode_command(reply) if reply is not None else None
-        if payload is not None:
-            sock.sendto(payload, address)
-            counter = (counter + 1) % 2**32
-""")
+from .measuring_process import module_command
+from .stats import median, percentile_us
 
-
-PACING_FLOOR = textwrap.dedent("""
-    import gc, json, os, select, sys, time
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(sys.argv[3])))
-    except OSError:
-        pass
-    gc.collect(); gc.freeze(); gc.disable()
-    period_ns, duration_s = int(sys.argv[1]), float(sys.argv[2])
-    half_ns = period_ns // 2
-    slot_ns = time.monotonic_ns()
-    end_ns = slot_ns + int(duration_s * 1e9)
-    on_time = late = skipped = 0
-    lateness_ns = []
-    while slot_ns < end_ns:
-        while True:
-            wait_ns = slot_ns - time.monotonic_ns()
-            if wait_ns <= 0:
-                break
-            select.select([], [], [], wait_ns / 1e9)
-        late_ns = time.monotonic_ns() - slot_ns
-        lateness_ns.append(late_ns)
-        if late_ns <= half_ns:
-            on_time += 1
-        else:
-            late += 1
-        slot_ns += period_ns
-        behind_ns = time.monotonic_ns() - slot_ns
-        if behind_ns > half_ns:
-            missed = behind_ns // period_ns + (behind_ns % period_ns > half_ns)
-            skipped += missed
-            slot_ns += missed * period_ns
-    lateness_ns.sort()
-    print(json.dumps({"on_time": on_time, "late": late, "skipped": skipped,
-                      "lateness_p99_us": lateness_ns[int(0.99 * len(lateness_ns))] / 1000.0,
-                      "lateness_max_us": lateness_ns[-1] / 1000.0}), flush=True)
-""")
-
-
-STALL_PROBE = textwrap.dedent("""
-    import gc, json, os, select, sys, time
-    os.sched_setaffinity(0, {int(sys.argv[1])})
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(sys.argv[4])))
-    except OSError:
-        pass
-    gc.collect(); gc.freeze(); gc.disable()
-    period_ns, duration_s = int(sys.argv[2]), float(sys.argv[3])
-    half_ns = period_ns // 2
-    slot_ns = time.monotonic_ns()
-    end_ns = slot_ns + int(duration_s * 1e9)
-    late = []
-    while slot_ns < end_ns:
-        while True:
-            wait_ns = slot_ns - time.monotonic_ns()
-            if wait_ns <= 0:
-                break
-            select.select([], [], [], wait_ns / 1e9)
-        now_ns = time.monotonic_ns()
-        if now_ns - slot_ns > half_ns:
-            late.append((slot_ns, now_ns))
-            slot_ns = now_ns
-        slot_ns += period_ns
-    print(json.dumps(late), flush=True)
-""")
+PACING_TARGET_PCT = 99.5
 
 
 def start_stall_probes(duration_s: float, period_ms: int, realtime_priority: int) -> list:
     """One probe per CPU this process may use (see module docstring), running ``duration_s``."""
     priority = max(1, realtime_priority - 1) if realtime_priority > 0 else 0
-    return [subprocess.Popen([sys.executable, "-c", STALL_PROBE, str(cpu), str(period_ms * 1_000_000),
-                              str(duration_s), str(priority)], stdout=subprocess.PIPE, text=True,
-                             start_new_session=True)
+    return [subprocess.Popen(module_command("fri_stall_probe", cpu, period_ms * 1_000_000, duration_s, priority),
+                             stdout=subprocess.PIPE, text=True, start_new_session=True)
             for cpu in sorted(os.sched_getaffinity(0))]
 
 
 def collect_stall_probes(probes: list, timeout_s: float) -> list[list[tuple[int, int]]]:
     """The late intervals ``(slot_ns, woke_ns)`` of every probe, monotonic clock."""
-    import json
-
     intervals = []
     for probe in probes:
         output, _ = probe.communicate(timeout=timeout_s)
@@ -218,19 +102,17 @@ def share_of_running_slots(on_time: int, slots: int, stalled_slots: int) -> floa
 
 def run_floor(duration_s: float, period_ms: int = 1, hogs: int = 0, realtime_priority: int = 40) -> dict:
     """The pacing floor (see module docstring) with ``hogs`` CPU hogs."""
-    import json
-
     from .stats import cpu_time_ticks, steal_pct
 
-    hog_processes = [subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+    hog_processes = [subprocess.Popen(module_command("cpu_hog"), start_new_session=True)
                      for _ in range(hogs)]
     probes: list = []
     try:
         ticks = cpu_time_ticks()
         probes = start_stall_probes(duration_s, period_ms, realtime_priority)
-        output = subprocess.run([sys.executable, "-c", PACING_FLOOR, str(period_ms * 1_000_000), str(duration_s),
-                                 str(realtime_priority)], capture_output=True, text=True, timeout=duration_s + 60,
-                                check=True).stdout
+        output = subprocess.run(module_command("fri_pacing_floor", period_ms * 1_000_000, duration_s,
+                                                realtime_priority),
+                                capture_output=True, text=True, timeout=duration_s + 60, check=True).stdout
         steal = steal_pct(ticks, cpu_time_ticks())
         stalls = machine_stall(collect_stall_probes(probes, 30.0), period_ms * 1_000_000)
     finally:
@@ -238,6 +120,9 @@ def run_floor(duration_s: float, period_ms: int = 1, hogs: int = 0, realtime_pri
             os.killpg(process.pid, signal.SIGKILL)
             process.wait(timeout=5)
     result = json.loads(output)
+    lateness_ns = result.pop("lateness_ns")
+    result["lateness_p99_us"] = percentile_us(lateness_ns, 99)
+    result["lateness_max_us"] = max(lateness_ns) / 1000.0
     slots = result["on_time"] + result["late"] + result["skipped"]
     return dict(result, hogs=hogs, slots=slots, on_time_pct=round(100.0 * result["on_time"] / slots, 3),
                 cpu_steal_pct=steal, **stalls,
@@ -245,28 +130,18 @@ def run_floor(duration_s: float, period_ms: int = 1, hogs: int = 0, realtime_pri
                                                                             stalls["machine_stalled_slots"]))
 
 
-def _percentile_us(values_ns: list[int], p: float) -> float:
-    if not values_ns:
-        return float("nan")
-    ordered = sorted(values_ns)
-    return ordered[min(len(ordered) - 1, max(0, int(round(p / 100.0 * len(ordered) + 0.5)) - 1))] / 1000.0
-
-
 def run_pacing(duration_s: float, period_ms: int = 1, hogs: int = 0, fri_version: str = "1.15",
                realtime_priority: int = 40) -> dict:
     """One measurement (see module docstring); returns the numbers as a dict."""
-    import json
-
     from ..fri.robot_emulator import EmulatorConfig
     from ..fri.robot_emulator_process import FriRobotEmulatorProcess
     from .stats import cpu_time_ticks, steal_pct
 
-    hog_processes = [subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+    hog_processes = [subprocess.Popen(module_command("cpu_hog"), start_new_session=True)
                      for _ in range(hogs)]
     read_fd, write_fd = os.pipe()
-    client = subprocess.Popen([sys.executable, "-c", PACING_CLIENT, f"/dev/fd/{read_fd}", fri_version,
-                               str(realtime_priority)], stdout=subprocess.PIPE, text=True, pass_fds=(read_fd,),
-                              start_new_session=True)
+    client = subprocess.Popen(module_command("fri_pacing_client", f"/dev/fd/{read_fd}", fri_version, realtime_priority),
+                              stdout=subprocess.PIPE, text=True, pass_fds=(read_fd,), start_new_session=True)
     os.close(read_fd)
     control = os.fdopen(write_fd, "w")
     emulator = None
@@ -344,10 +219,97 @@ def run_pacing(duration_s: float, period_ms: int = 1, hogs: int = 0, fri_version
             "messages": len(arrivals),
             "window_s": round(window_s, 3),
             "messages_per_s": round((len(arrivals) - 1) / window_s, 1) if len(arrivals) > 1 else float("nan"),
-            "gap_p50_us": _percentile_us(gaps_ns, 50),
-            "gap_p99_us": _percentile_us(gaps_ns, 99),
+            "gap_p50_us": percentile_us(gaps_ns, 50),
+            "gap_p99_us": percentile_us(gaps_ns, 99),
             "gap_max_us": max(gaps_ns) / 1000.0 if gaps_ns else float("nan"),
             "gaps_over_1_5_periods": sum(gap > 1.5 * period_ms * 1e6 for gap in gaps_ns),
         },
         "scheduling": [text for _, text in events if "send loop" in text],
     }
+
+
+def pacing_summary(result: dict) -> dict:
+    """Per condition (floor or FRI version, hogs): the on-time share of every repetition,
+    their median, min and max, the share pooled over all slots, and the ratio of the
+    emulator's off-time share (100 % − on time) to the floor's, both medians."""
+    conditions: dict = {}
+    for floor in result["floor"]:
+        conditions.setdefault(("floor", floor["hogs"]), []).append(
+            (floor["on_time_pct"], floor["on_time"], floor["slots"], floor["on_time_pct_of_slots_the_machine_ran"],
+             floor["machine_stalled_slots"]))
+    for run in result["runs"]:
+        emulator = run["emulator"]
+        conditions.setdefault((run["fri_version"], run["hogs"]), []).append(
+            (emulator["on_time_pct"], emulator["on_time"], emulator["slots"],
+             emulator["on_time_pct_of_slots_the_machine_ran"], run["machine_stalled_slots"]))
+    summary = {}
+    for (name, hogs), entries in conditions.items():
+        shares = [entry[0] for entry in entries]
+        summary[f"{name}/{hogs}_hogs"] = {
+            "kind": name, "hogs": hogs, "repetitions": len(entries), "on_time_pct": shares,
+            "on_time_pct_median": round(median(shares), 3), "on_time_pct_min": min(shares),
+            "on_time_pct_max": max(shares),
+            "on_time_pct_pooled": round(100.0 * sum(e[1] for e in entries) / max(1, sum(e[2] for e in entries)), 3),
+            "machine_stalled_slots": [entry[4] for entry in entries],
+            "on_time_pct_of_slots_the_machine_ran": [entry[3] for entry in entries],
+            "on_time_pct_of_slots_the_machine_ran_median": round(median([entry[3] for entry in entries]), 3)}
+    for entry in summary.values():
+        floor = summary.get(f"floor/{entry['hogs']}_hogs")
+        if entry["kind"] != "floor" and floor is not None:
+            floor_off = 100.0 - floor["on_time_pct_median"]
+            entry["off_time_ratio_to_floor"] = (round((100.0 - entry["on_time_pct_median"]) / floor_off, 2)
+                                                if floor_off > 0 else None)
+            if entry["hogs"] == 2:
+                entry["target_met"] = entry["on_time_pct_median"] >= PACING_TARGET_PCT
+                entry["target_met_on_slots_the_machine_ran"] = (
+                    entry["on_time_pct_of_slots_the_machine_ran_median"] >= PACING_TARGET_PCT)
+    return summary
+
+
+def run_pacing_bench(duration_s: float, period_ms: int, versions: list[str], output: Path,
+                     repetitions: int = 5, realtime_priority: int = 40) -> dict:
+    """``repetitions`` rounds, each: per hog count (0, 2) the floor, then the emulator per
+    version; the conditions interleave, so a slow stretch of the machine falls on all.
+    Prints the summary and writes everything to ``output`` (JSON)."""
+    result = {"target_on_time_pct_with_2_hogs": PACING_TARGET_PCT,
+              "target_judged_on": "the median of the repetitions", "period_ms": period_ms,
+              "window_s": duration_s, "repetitions": repetitions, "runs": [], "floor": []}
+    for repetition in range(repetitions):
+        for hogs in (0, 2):
+            print(f"[bench_fri] pacing {repetition + 1}/{repetitions}: floor (a bare loop on the grid), "
+                  f"{hogs} hogs, {duration_s} s", flush=True)
+            result["floor"].append(dict(run_floor(duration_s, period_ms, hogs, realtime_priority),
+                                        repetition=repetition))
+            for version in versions:
+                print(f"[bench_fri] pacing {repetition + 1}/{repetitions}: emulator (FRI {version}), {hogs} hogs, "
+                      f"{duration_s} s", flush=True)
+                result["runs"].append(dict(run_pacing(duration_s, period_ms, hogs, version, realtime_priority),
+                                           repetition=repetition))
+    result["summary"] = pacing_summary(result)
+    result["machine"] = {"cpus": os.cpu_count(), "load_average_1_5_15": list(os.getloadavg()),
+                         "python": platform.python_version(), "platform": platform.platform()}
+    result["time"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    output.parent.mkdir(parents=True, exist_ok=True)
+    output.write_text(json.dumps(result, indent=2) + "\n")
+    lines = [f"FRI emulator pacing at {period_ms} ms, {repetitions} x {duration_s} s per condition (on time = sent "
+             f"at most half a period after its slot; median of the repetitions [min-max], pooled)"]
+    for key, entry in result["summary"].items():
+        name = "floor (bare loop)" if entry["kind"] == "floor" else f"emulator FRI {entry['kind']}"
+        text = (f"  {name}, {entry['hogs']} hogs: {entry['on_time_pct_median']:.2f} % "
+                f"[{entry['on_time_pct_min']:.2f}-{entry['on_time_pct_max']:.2f}], pooled {entry['on_time_pct_pooled']:.2f} %")
+        text += (f"; of the slots the machine ran {entry['on_time_pct_of_slots_the_machine_ran_median']:.2f} % "
+                 f"(machine stalled {min(entry['machine_stalled_slots'])}-{max(entry['machine_stalled_slots'])} slots)")
+        if entry.get("off_time_ratio_to_floor") is not None:
+            text += f"; off-time {entry['off_time_ratio_to_floor']:.2f} x the floor's"
+        if "target_met" in entry:
+            text += (" (target met)" if entry["target_met"] else f" (target {PACING_TARGET_PCT} % NOT met)")
+            text += (" (met on the slots the machine ran)" if entry["target_met_on_slots_the_machine_ran"]
+                     else " (NOT met on the slots the machine ran either)")
+        lines.append(text)
+    steal = [run["cpu_steal_pct"] for run in result["runs"]] + [floor["cpu_steal_pct"] for floor in result["floor"]]
+    late_gaps = [run["client"]["gap_p99_us"] for run in result["runs"]]
+    lines.append(f"  client-side gaps p99 {min(late_gaps):.0f}-{max(late_gaps):.0f} us; steal "
+                 f"{min(steal):.2f}-{max(steal):.2f} %; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cpus; "
+                 f"written to {output}")
+    print("\n".join(lines))
+    return result

@@ -19,6 +19,24 @@ def summarize_us(samples_s) -> dict:
             "samples": int(us.size)}
 
 
+def percentile_us(samples_ns, p: float) -> float:
+    """The ``p``-th percentile of durations given in nanoseconds, in microseconds: the
+    sample of rank round(p/100 · n + 0.5) (1-based, clipped to 1..n) of the n sorted
+    samples, so always one of the samples (NaN without samples)."""
+    ordered = sorted(samples_ns)
+    if not ordered:
+        return float("nan")
+    index = min(len(ordered) - 1, max(0, int(round(p / 100.0 * len(ordered) + 0.5)) - 1))
+    return ordered[index] / 1000.0
+
+
+def median(values) -> float:
+    """The median of ``values`` (the mean of the two middle ones for an even count)."""
+    ordered = sorted(values)
+    middle = len(ordered) // 2
+    return ordered[middle] if len(ordered) % 2 else 0.5 * (ordered[middle - 1] + ordered[middle])
+
+
 def time_calls(function: Callable[[], object], repetitions: int, warmup: int = 200) -> list[float]:
     """Wall time of each of ``repetitions`` calls (after ``warmup`` untimed ones), seconds."""
     for _ in range(warmup):
