@@ -17,7 +17,7 @@ from geometry_msgs.msg import WrenchStamped
 from std_msgs.msg import Float64MultiArray
 
 from energy_aware_controller.core.controller import ENERGY_LABELS
-from process_harness import start_node
+from energy_aware_controller.processes import start_node
 from ros_probe import JOINTS, Probe, ros_init
 
 pytestmark = pytest.mark.ros

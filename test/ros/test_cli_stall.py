@@ -28,7 +28,7 @@ from sensor_msgs.msg import JointState
 from energy_aware_controller.core.errors import ConfigError
 from energy_aware_controller.nodes.node_support import DDS_TRANSPORT_VARIABLE, choose_dds_transport
 from helpers import IIWA_CONFIG
-from process_harness import running_node
+from energy_aware_controller.processes import running_node
 from ros_probe import DiagnosticsProbe, ros_init, spin_until
 
 pytestmark = pytest.mark.ros

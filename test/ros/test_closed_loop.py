@@ -11,7 +11,7 @@ from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.experiments.criteria import joint_oscillation_criteria
 from energy_aware_controller.experiments.mcap_input import read_run
 from energy_aware_controller.experiments.scenario import Criteria
-from process_harness import running_node
+from energy_aware_controller.processes import running_node
 from ros_probe import Probe, ros_init
 
 pytestmark = pytest.mark.ros

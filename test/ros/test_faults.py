@@ -18,7 +18,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from energy_aware_controller.core.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from helpers import WATCHDOG_LINE, assert_trip_within_bounds, wait_for_watchdog_trip
-from process_harness import running_node, start_node
+from energy_aware_controller.processes import running_node, start_node
 from ros_probe import Probe, ros_init
 
 pytestmark = pytest.mark.ros

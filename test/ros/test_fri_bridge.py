@@ -24,7 +24,7 @@ from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.fri.gravity import gravity_function
 from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
 from ros_probe import ros_init
-from process_harness import running_node
+from energy_aware_controller.processes import running_node
 
 pytestmark = pytest.mark.ros
 

@@ -35,7 +35,7 @@ import pytest
 import rclpy
 from rclpy.context import Context
 
-from process_harness import running_node
+from energy_aware_controller.processes import running_node
 from ros_probe import Probe
 
 pytestmark = pytest.mark.ros

@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
-from process_harness import running_node
+from energy_aware_controller.processes import running_node
 
 pytestmark = pytest.mark.ros
 

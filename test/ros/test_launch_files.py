@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from energy_aware_controller.launch_file import launch_arguments, read_launch_file
-from process_harness import executable
+from energy_aware_controller.processes import executable
 from energy_aware_controller.processes import Children
 
 REPO = Path(__file__).resolve().parents[2]

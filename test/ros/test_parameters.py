@@ -13,7 +13,7 @@ from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, Paramet
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 
 from helpers import IIWA_CONFIG
-from process_harness import running_node
+from energy_aware_controller.processes import running_node
 from ros_probe import ros_init
 
 pytestmark = pytest.mark.ros

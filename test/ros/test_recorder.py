@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ros_probe import ros_init
-from process_harness import running_node
+from energy_aware_controller.processes import running_node
 
 pytestmark = pytest.mark.ros
 

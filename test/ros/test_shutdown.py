@@ -7,7 +7,7 @@ import signal
 import pytest
 
 from helpers import IIWA_CONFIG
-from process_harness import start_node
+from energy_aware_controller.processes import start_node
 
 pytestmark = pytest.mark.ros
 

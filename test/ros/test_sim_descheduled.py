@@ -17,7 +17,7 @@ import pytest
 import rclpy
 
 from helpers import IIWA_CONFIG
-from process_harness import running_node
+from energy_aware_controller.processes import running_node
 from ros_probe import DiagnosticsProbe, ros_init, spin_until
 
 pytestmark = pytest.mark.ros

@@ -13,7 +13,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from process_harness import running_node
+from energy_aware_controller.processes import running_node
 from ros_probe import ros_init, spin_until
 
 pytestmark = pytest.mark.ros

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from helpers import IIWA_CONFIG
-from process_harness import running_node
+from energy_aware_controller.processes import running_node
 from ros_probe import Probe, ros_init
 
 pytestmark = pytest.mark.ros

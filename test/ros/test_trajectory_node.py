@@ -15,7 +15,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from ros_probe import ros_init
-from process_harness import running_node
+from energy_aware_controller.processes import running_node
 
 pytestmark = pytest.mark.ros
 
