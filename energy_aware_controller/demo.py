@@ -47,20 +47,23 @@ def main(argv=None) -> int:
     print(f"  stored energy T + lambda U = {tick.stored_energy_j:.4f} J (E_max {tick.e_max_j} J)")
 
     if args.seconds > 0:
+        from .sim.closed_loop import ClosedLoop
+        from .sim.plant_stepper import PlantStepper
         from .sim.simulation import Simulation
         sim = Simulation.from_urdf(iiwa7_urdf_path())
-        sim.reset(START_RAD)
+        # the bare controller closes the loop (no goal filter, stiffness ramp or rate limit)
+        closed = ClosedLoop(lambda q, dq, time_s: controller.compute(q, dq, goal), PlantStepper(sim))
+        closed.reset(START_RAD)
         steps = int(args.seconds / sim.timestep_s)
         max_stored = 0.0
         for step in range(steps + 1):
-            q, dq = sim.q_rad, sim.qd_rad_per_s
-            tick = controller.compute(q, dq, goal)
+            done = closed.step()
+            tick = done.control
             max_stored = max(max_stored, tick.stored_energy_j)
             if step % int(1.0 / sim.timestep_s) == 0:
                 error = np.linalg.norm(tick.ee_pose.position_m - goal.position_m)
-                print(f"  t = {step * sim.timestep_s:4.1f} s  |flange - goal| = {1000 * error:6.1f} mm  "
+                print(f"  t = {done.time_s:4.1f} s  |flange - goal| = {1000 * error:6.1f} mm  "
                       f"lambda = {tick.lam:.3f}  beta = {tick.beta:6.2f}  T + lambda U = {tick.stored_energy_j:.3f} J")
-            sim.step(tick.torque_nm)
         print(f"  largest stored energy {max_stored:.4f} J (E_max {controller.config.energy_limit_j} J)")
     return 0
 

@@ -1,6 +1,6 @@
 """One experiment run as plain arrays: what the analysis and the figures read.
 
-Built from a recorded MCAP file (:mod:`.mcap_input`) or in-process (:mod:`.offline`).
+Built from a recorded MCAP file (:mod:`.mcap_input`).
 Times are in s (simulation time), every series with its own time axis because topics
 arrive at their own rates. Joint arrays are ordered like ``joint_names``.
 """

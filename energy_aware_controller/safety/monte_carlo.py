@@ -4,12 +4,13 @@ Each case is drawn from its own integer seed, so any case can be replayed alone
 (``--replay SEED``) and gives the same numbers. A case:
 
 * starts the MuJoCo arm at rest at :data:`IIWA7_START_POSE_RAD` (checked to be inside
-  every wall) and closes the loop with the core :class:`ControlLoop` in-process at the
-  simulator's 1 kHz — no ROS, so it is fast and deterministic; the command computed
-  from the state of tick k acts from tick k + d (``command_delay_ticks``, default 1:
-  a real-time loop answering after the next state, FRI's one-cycle turnaround), and
-  the controller is told that d (``loop_delay_ticks``) when its schema has it; with
-  ``encoder_resolution_rad`` > 0 it sees quantised, differenced joint states;
+  every wall) and closes the loop with the core :class:`ControlLoop` in-process
+  (:class:`..sim.closed_loop.ClosedLoop`) at the simulator's 1 kHz — no ROS, so it is
+  fast and deterministic; the command computed from the state of tick k acts from
+  tick k + d (``command_delay_ticks``, default 1: a real-time loop answering after the
+  next state, FRI's one-cycle turnaround), and the controller is told that d
+  (``loop_delay_ticks``) when its schema has it; with ``encoder_resolution_rad`` > 0 it
+  sees quantised, differenced joint states;
 * sends one random goal at ``goal_time_s``: a pose around the workspace, either inside
   the allowed region or 5–25 cm beyond one of the walls C1–C3 (the walls must hold);
   orientation = the start flange orientation turned by up to 0.5 rad;
@@ -74,9 +75,11 @@ from ..core.pose import Pose
 from ..core.saturation import saturate_torque_nm
 from ..description import config_path, iiwa7_urdf_path
 from ..experiments.oscillation import OscillationLimits, joint_oscillations
-from ..sim.command_delay import MAX_DELAY_TICKS, CommandDelay
+from ..sim.closed_loop import ClosedLoop
+from ..sim.command_delay import MAX_DELAY_TICKS
 from ..sim.encoder_model import EncoderModel
 from ..sim.mujoco_plant import PlantOptions
+from ..sim.plant_stepper import PlantStepper
 from ..sim.simulation import IIWA7_START_POSE_RAD, Simulation
 
 SHOVE_LINKS = ("link_3", "link_4", "link_5", "link_6", "link_7")
@@ -244,6 +247,30 @@ class RunSettings:
         return Path(self.config_file) if self.config_file else config_path("iiwa7.yaml")
 
 
+class WholeSumRateLimit:
+    """The rate limit on the whole sum (``shaping: whole_sum``), to compare with the core's
+    shaping, which exempts the constraint fields: each joint's whole command changes by at
+    most ``max_change_nm`` per tick (not the first tick after an activation), then is
+    saturated to ``torque_limits_nm``. The core's own rate limit is off in this mode."""
+
+    def __init__(self, max_change_nm: float, torque_limits_nm: np.ndarray):
+        self.max_change_nm = max_change_nm
+        self.torque_limits_nm = torque_limits_nm
+        self.last_nm: np.ndarray | None = None
+
+    def __call__(self, step) -> tuple[np.ndarray, bool | None]:
+        """(torque to send, whether the limit held a joint back; None when it did not apply)."""
+        command = step.tick.torque_unsaturated_nm
+        limited = None
+        if self.last_nm is not None and not step.activated:
+            change = command - self.last_nm
+            limited = bool(np.any(np.abs(change) > self.max_change_nm))
+            command = self.last_nm + np.clip(change, -self.max_change_nm, self.max_change_nm)
+        torque, _ = saturate_torque_nm(command, self.torque_limits_nm)
+        self.last_nm = torque
+        return torque, limited
+
+
 class CaseRunner:
     """Owns one controller and one simulation; runs cases one after the other."""
 
@@ -259,7 +286,7 @@ class CaseRunner:
         self.controller = EnergyAwareController.from_yaml(settings.resolved_config(), overrides=overrides)
         self.rate_limit_nm_per_s = self.controller.config.torque_rate_limit_nm_per_s
         if settings.shaping == "whole_sum":
-            # the loop's own rate limit off; run() applies it to the whole sum
+            # the loop's own rate limit off; run() applies it to the whole sum (WholeSumRateLimit)
             self.controller = EnergyAwareController(
                 replace(self.controller.config, torque_rate_limit_nm_per_s=0.0), self.controller.robot)
         self.sim = Simulation.from_urdf(iiwa7_urdf_path(), settings.plant,
@@ -270,8 +297,7 @@ class CaseRunner:
         self._point_offsets = np.array([p.offset_in_link_m for p in self.points])
         self.walls = tuple(w for w in self.controller.config.walls if w.enabled)
         self.start_clearance_m = self._check_start_inside()
-        n = self.controller.n_joints
-        self.delay = CommandDelay(n, settings.command_delay_ticks)
+        self.plant = PlantStepper(self.sim, settings.command_delay_ticks)
         self.encoder = (EncoderModel(settings.encoder_resolution_rad, self.sim.timestep_s)
                         if settings.encoder_resolution_rad > 0.0 else None)
         self._scratch = mujoco.MjData(self.sim.model)   # for the resistibility of a shove
@@ -328,18 +354,16 @@ class CaseRunner:
         settings, sim = self.settings, self.sim
         dt = sim.timestep_s
         n_steps = int(round(settings.seconds / dt))
-        sim.reset(self.q_start_rad)
         loop = ControlLoop(self.controller)
-        goal = case.goal
+        loop.schedule_goal(case.goal, case.goal_time_s)
+        closed = ClosedLoop(loop.step, self.plant, self.encoder)
+        closed.reset(self.q_start_rad)
         shove = case.shove
         n_points = len(self.points)
         positions = np.full((n_steps, n_points, 3), np.nan)
         torques = np.full((n_steps, self.controller.n_joints), np.nan)
         q_plant = np.full((n_steps, self.controller.n_joints), np.nan)
         dq_plant = np.full((n_steps, self.controller.n_joints), np.nan)
-        self.delay.reset()
-        if self.encoder is not None:
-            self.encoder.reset()
         stored = np.full(n_steps, np.nan)
         kinetic = np.full(n_steps, np.nan)
         shoved = np.zeros(n_steps, dtype=bool)
@@ -348,49 +372,42 @@ class CaseRunner:
         rate_deficit = np.zeros(n_steps)
         wall_active = np.zeros(n_steps, dtype=bool)
         error = None
-        goal_sent = False
-        whole_sum = settings.shaping == "whole_sum" and self.rate_limit_nm_per_s > 0.0
-        last_command = None
+        whole_sum = (WholeSumRateLimit(self.rate_limit_nm_per_s * dt, self.controller.torque_limits_nm)
+                     if settings.shaping == "whole_sum" and self.rate_limit_nm_per_s > 0.0 else None)
+        limits = self.controller.torque_limits_nm
         k = 0
+
+        def command(step, time_s: float) -> np.ndarray:
+            """Tick k's torque to send, recorded with its tick; a torque that is not finite
+            is recorded and stops the run before the plant is stepped."""
+            tick = step.tick
+            stored[k] = tick.stored_energy_j
+            kinetic[k] = tick.t_kinetic_j
+            torque = step.torque_nm
+            rate_limited[k] = step.rate_limited_joints.any()
+            if whole_sum is not None:
+                torque, limited = whole_sum(step)
+                if limited is not None:
+                    rate_limited[k] = limited
+            torques[k] = torque
+            if not np.all(np.isfinite(torque)):
+                raise InputError(f"non-finite torque command {torque.tolist()} at t = {time_s:.3f} s")
+            saturated[k] = bool(np.any(np.abs(torque) >= limits))
+            wall_active[k] = bool(tick.wall_contacts)
+            if rate_limited[k]:
+                unlimited, _ = saturate_torque_nm(tick.torque_unsaturated_nm, limits)
+                rate_deficit[k] = float(np.abs(unlimited - torque).max())
+            return torque
+
         try:
             for k in range(n_steps):
-                time_s = k * dt
-                if not goal_sent and time_s >= case.goal_time_s:
-                    loop.set_goal(goal)
-                    goal_sent = True
+                # the plant as the metrics see it at the start of the tick
                 positions[k] = self._point_positions_m()
                 q_plant[k], dq_plant[k] = sim.q_rad, sim.qd_rad_per_s
-                if self.encoder is not None:
-                    q_measured, dq_measured = self.encoder.measure(q_plant[k])
-                else:
-                    q_measured, dq_measured = q_plant[k], dq_plant[k]
-                step = loop.step(q_measured, dq_measured, time_s)
-                tick = step.tick
-                stored[k] = tick.stored_energy_j
-                kinetic[k] = tick.t_kinetic_j
-                torque = step.torque_nm
-                rate_limited[k] = step.rate_limited_joints.any()
-                if whole_sum:
-                    command = tick.torque_unsaturated_nm
-                    if last_command is not None and not step.activated:
-                        max_change = self.rate_limit_nm_per_s * dt
-                        change = command - last_command
-                        rate_limited[k] = bool(np.any(np.abs(change) > max_change))
-                        command = last_command + np.clip(change, -max_change, max_change)
-                    torque, _ = saturate_torque_nm(command, self.controller.torque_limits_nm)
-                    last_command = torque
-                torques[k] = torque
-                if not np.all(np.isfinite(torque)):
-                    raise InputError(f"non-finite torque command {torque.tolist()} at t = {time_s:.3f} s")
-                saturated[k] = bool(np.any(np.abs(torque) >= self.controller.torque_limits_nm))
-                wall_active[k] = bool(tick.wall_contacts)
-                if rate_limited[k]:
-                    unlimited, _ = saturate_torque_nm(tick.torque_unsaturated_nm, self.controller.torque_limits_nm)
-                    rate_deficit[k] = float(np.abs(unlimited - torque).max())
-                force = shove.force_world_n(time_s)
-                shoved[k] = bool(force.any())
+                force = shove.force_world_n(k * dt)
                 sim.set_external_wrench(shove.link, force)
-                sim.step(self.delay.push(torque))
+                closed.step(command)
+                shoved[k] = bool(force.any())
         except (InputError, ConfigError, FloatingPointError) as exc:
             error = f"t = {k * dt:.3f} s: {exc}"
         metrics = case_metrics(self, positions, torques, stored, kinetic, shoved, dt)
