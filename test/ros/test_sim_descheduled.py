@@ -107,6 +107,7 @@ def test_in_process_the_timeout_counts_published_states_only(monkeypatch):
         def __getattr__(self, name):
             return getattr(time, name)
     monkeypatch.setattr(sim_node_module, "time", FakeTime())
+    node._pacer.clock = FakeTime.monotonic
     command = np.zeros(7).astype("<f8")
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64MultiArray
@@ -114,10 +115,10 @@ def test_in_process_the_timeout_counts_published_states_only(monkeypatch):
     try:
         assert node.config.command_timeout_s == 0.05 and node._steps_per_publish == 1
         start = node._step_count
-        node._steps_at_wall_start = start
+        node._pacer.steps_at_wall_start = start
 
         def tick_at(elapsed_steps: float) -> None:
-            node._wall_start = fake_now["s"] - elapsed_steps * 0.001
+            node._pacer.wall_start = fake_now["s"] - elapsed_steps * 0.001
             node._realtime_tick()
         node._on_command(raw)                 # the first command: brakes released, one step ahead
         tick_at(1.0)

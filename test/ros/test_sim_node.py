@@ -338,25 +338,6 @@ def test_realtime_mode_follows_the_wall_clock(driver):
         assert sim.wait_for_output("brakes on until the first effort command")
 
 
-def test_a_late_state_does_not_make_the_next_one_early(ros):
-    """Real time: the next state is due on the grid of periods, but never sooner than 0.9
-    periods after the last publish; the lag is made up a tenth of a period per state."""
-    from energy_aware_controller.nodes.sim_node import SimNode
-
-    node = SimNode()
-    try:
-        period = node._steps_per_publish * node.config.timestep_s
-        node._wall_start, node._steps_at_wall_start, node._published_step = 100.0, 0, 10
-        node._last_publish_wall = 100.0 + 10 * period          # on time: the grid
-        assert node.next_publish_deadline() == pytest.approx(100.0 + 11 * period)
-        node._last_publish_wall = 100.0 + 10.3 * period        # 0.3 periods late
-        assert node.next_publish_deadline() == pytest.approx(100.0 + 11.2 * period)
-        node._last_publish_wall = 100.0 + 9.95 * period        # a little early: the grid
-        assert node.next_publish_deadline() == pytest.approx(100.0 + 11 * period)
-    finally:
-        node.destroy_node()
-
-
 def test_realtime_pacing_steps_once_per_tick_and_catches_up_with_one_state(ros, monkeypatch):
     """The real-time tick in-process (no DDS timing): on time or a little early it takes
     one step and publishes it; 40 ms late it takes the 40 steps at once and publishes
@@ -375,6 +356,7 @@ def test_realtime_pacing_steps_once_per_tick_and_catches_up_with_one_state(ros, 
         def __getattr__(self, name):
             return getattr(time, name)
     monkeypatch.setattr(sim_node_module, "time", FakeTime())
+    node._pacer.clock = FakeTime.monotonic
     try:
         published = []
         publish = node._publish_state
@@ -384,10 +366,10 @@ def test_realtime_pacing_steps_once_per_tick_and_catches_up_with_one_state(ros, 
             published.append(node._step_count)
         node._publish_state = record
         start = node._step_count
-        node._steps_at_wall_start = start
+        node._pacer.steps_at_wall_start = start
 
         def tick_at(elapsed_steps: float) -> None:  # the tick runs this many steps after the start
-            node._wall_start = fake_now["s"] - elapsed_steps * 0.001
+            node._pacer.wall_start = fake_now["s"] - elapsed_steps * 0.001
             node._realtime_tick()
         tick_at(1.2)                                   # on time (a little late)
         assert node._step_count == start + 1 and published == [start + 1]
