@@ -99,15 +99,6 @@ def add_velocity_limit_damping(dq_rad_per_s, soft_limit_rad_per_s, gain_nms_per_
     return exceeded
 
 
-def joint_limit_damping_torque_nm(stiffness_nm_per_rad: np.ndarray, mass_diagonal: np.ndarray,
-                                  dq_rad_per_s: np.ndarray, damping_ratio: float) -> np.ndarray:
-    """τ of the joint-limit field damping (zero where the stiffness is zero)."""
-    torque = np.zeros(len(dq_rad_per_s))
-    add_joint_limit_damping(np.asarray(stiffness_nm_per_rad, dtype=float), np.asarray(mass_diagonal, dtype=float),
-                            np.asarray(dq_rad_per_s, dtype=float), float(damping_ratio), torque)
-    return torque
-
-
 def wall_damping_torque_nm(jacobian_linear_world: np.ndarray, normal_world: np.ndarray,
                            stiffness_n_per_m: float, inverse_mass: np.ndarray, dq_rad_per_s: np.ndarray,
                            damping_ratio: float) -> np.ndarray:
@@ -117,15 +108,3 @@ def wall_damping_torque_nm(jacobian_linear_world: np.ndarray, normal_world: np.n
     add_wall_damping(row, float(row @ inverse_mass @ row), float(stiffness_n_per_m),
                      np.asarray(dq_rad_per_s, dtype=float), float(damping_ratio), torque)
     return torque
-
-
-def velocity_limit_damping_torque_nm(dq_rad_per_s: np.ndarray, soft_limit_rad_per_s: np.ndarray,
-                                     gain_nms_per_rad: np.ndarray) -> np.ndarray | None:
-    """τ of the soft velocity limit (None when every joint is below its soft limit)."""
-    n = len(dq_rad_per_s)
-    torque = np.zeros(n)
-    exceeded = add_velocity_limit_damping(np.asarray(dq_rad_per_s, dtype=float),
-                                          np.broadcast_to(np.asarray(soft_limit_rad_per_s, dtype=float), (n,)).copy(),
-                                          np.broadcast_to(np.asarray(gain_nms_per_rad, dtype=float), (n,)).copy(),
-                                          torque)
-    return torque if exceeded else None

@@ -14,7 +14,8 @@ cost about one.
 
 Models with any other joint (continuous joints, which pinocchio represents by
 cos/sin, floating or spherical joints) are not compiled: ``FramePlacements.compiled``
-is False and :meth:`FramePlacements.read_from` reads pinocchio's ``data.oMf`` instead.
+is False and the tick runs on pinocchio's kinematics and dynamics instead
+(``tick_kernel.pinocchio_controller_tick``).
 """
 from __future__ import annotations
 
@@ -130,9 +131,3 @@ class FramePlacements:
         """``frames_out[k]`` = world pose of ``frame_ids[k]`` at ``q_rad`` (compiled models only)."""
         frame_placements(q_rad, self.parents, self.kinds, self.axes, self.q_index, self.joint_placements,
                          self.frame_joints, self.frame_placements_in_joint, self._joints, frames_out)
-
-    def read_from(self, data: pin.Data, frames_out: np.ndarray) -> None:
-        """``frames_out[k]`` from pinocchio's ``data.oMf`` (after ``updateFramePlacements``)."""
-        placements = data.oMf
-        for k, frame_id in enumerate(self.frame_ids):
-            frames_out[k] = placements[frame_id].homogeneous

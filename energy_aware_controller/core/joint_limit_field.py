@@ -129,18 +129,9 @@ class JointLimitField:
                                          self.saturation_distance_rad, torque, stiffness)
         return torque
 
-    def active_torque_nm(self, q_rad: np.ndarray) -> np.ndarray | None:
-        """τ_JLA, or None when every joint is outside its activation zone."""
-        torque = self.torque_nm(q_rad)
-        return torque if torque.any() else None
-
     def stiffness_nm_per_rad(self, q_rad: np.ndarray) -> np.ndarray:
         """|dτ_JLA/dq| per joint (for the field damping, :mod:`.field_damping`)."""
         torque, stiffness = np.zeros(q_rad.shape[0]), np.zeros(q_rad.shape[0])
         joint_limit_torque_and_stiffness(np.asarray(q_rad, dtype=float), self.table, self.gain_omega,
                                          self.saturation_distance_rad, torque, stiffness)
         return stiffness
-
-    def distance_to_limits_rad(self, q_rad: np.ndarray) -> np.ndarray:
-        """min(q̲, q̄) per joint (negative when past a limit)."""
-        return np.minimum(q_rad - self.lower_rad, self.upper_rad - q_rad)

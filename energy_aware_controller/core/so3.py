@@ -13,11 +13,6 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b for 3-vectors (np.cross costs ~25x more for a single pair)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
 def unskew(m: np.ndarray) -> np.ndarray:
     """The vector of a skew-symmetric matrix (inverse of :func:`skew`)."""
     return np.array([m[2, 1], m[0, 2], m[1, 0]])

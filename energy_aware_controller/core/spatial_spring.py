@@ -212,15 +212,3 @@ def spring_energy_and_wrench(g: CoStiffness, rotation_ee_in_desired: np.ndarray,
     energy = spring_energy_and_body_wrench(g.stack, g.has_coupling, np.asarray(rotation_ee_in_desired, dtype=float),
                                            np.asarray(position_ee_in_desired_m, dtype=float), 1.0, wrench)
     return float(energy), wrench
-
-
-def spring_wrench_in_ee(g: CoStiffness, rotation_ee_in_desired: np.ndarray,
-                        position_ee_in_desired_m: np.ndarray) -> np.ndarray:
-    """Body wrench (f, m) on frame 7 in frame 7 (eqs. 5–6), 6-vector [N, N m]."""
-    return spring_energy_and_wrench(g, rotation_ee_in_desired, position_ee_in_desired_m)[1]
-
-
-def spring_energy_j(g: CoStiffness, rotation_ee_in_desired: np.ndarray,
-                    position_ee_in_desired_m: np.ndarray) -> float:
-    """U of eq. (11) with the constant tr(G_r) that makes U = 0 at the goal (DESIGN §3)."""
-    return spring_energy_and_wrench(g, rotation_ee_in_desired, position_ee_in_desired_m)[0]

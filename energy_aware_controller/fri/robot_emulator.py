@@ -405,10 +405,6 @@ class FriRobotEmulator:
         with self._lock:
             return self.data.qpos.copy()
 
-    def joint_velocity_rad_per_s(self) -> np.ndarray:
-        with self._lock:
-            return self.data.qvel.copy()
-
     def commanded_torque_nm(self) -> np.ndarray:
         """The FRI torque (jointTorque) the robot applies now (zero outside COMMANDING_ACTIVE)."""
         with self._lock:

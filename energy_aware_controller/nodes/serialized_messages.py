@@ -193,10 +193,6 @@ class _Buffer:
         self.u32(len(encoded))
         self.data += encoded
 
-    def stamp_value(self, sec: int, nanosec: int) -> None:
-        self.pad(4)
-        self.data += _STAMP.pack(sec, nanosec)
-
     def doubles(self, count: int) -> int:
         """A sequence of ``count`` zeros; returns the offset of the first."""
         self.u32(count)

@@ -171,12 +171,6 @@ class Simulation:
         self._fresh_kinematics()
         return self.data.xpos[body_id].copy()
 
-    def body_rotation(self, name: str) -> np.ndarray:
-        """Rotation matrix of body ``name``'s frame in the world frame, at the current q."""
-        body_id = self.body_id(name)
-        self._fresh_kinematics()
-        return self.data.xmat[body_id].reshape(3, 3).copy()
-
     # ------------------------------------------------------------------ set-up
     def reset(self, q_rad: Sequence[float] | None = None,
               qd_rad_per_s: Sequence[float] | None = None) -> None:
@@ -220,10 +214,6 @@ class Simulation:
             self.data.xfrc_applied[body_id] = 0.0
         else:
             self._wrenches[body_id] = (force, torque)
-
-    def clear_external_wrenches(self) -> None:
-        self._wrenches.clear()
-        self.data.xfrc_applied[:] = 0.0
 
     def set_external_joint_torques(self, torque_nm: Sequence[float]) -> None:
         """Add ``torque_nm`` (one per joint) to every following step until replaced.

@@ -1,5 +1,6 @@
 """The core's Python-level helpers around the kernels (used by tools, docs and the
-Monte Carlo), each against its closed form; found untested by the mutation run."""
+Monte Carlo) and the field-damping kernels, each against its closed form; found
+untested by the mutation run."""
 import warnings
 
 import numpy as np
@@ -7,12 +8,11 @@ import pinocchio as pin
 import pytest
 
 from energy_aware_controller.core import EnergyAwareController, InputError
-from energy_aware_controller.core.field_damping import (joint_limit_damping_torque_nm,
-                                                        velocity_limit_damping_torque_nm, wall_damping_torque_nm)
+from energy_aware_controller.core.field_damping import (add_joint_limit_damping, add_velocity_limit_damping,
+                                                        wall_damping_torque_nm)
 from energy_aware_controller.core.joint_limit_field import JointLimitField
 from energy_aware_controller.core.saturation import all_finite, saturate_torque_nm
-from energy_aware_controller.core.spatial_spring import (SpatialStiffness, spring_energy_and_wrench,
-                                                         spring_energy_j, spring_wrench_in_ee)
+from energy_aware_controller.core.spatial_spring import SpatialStiffness, spring_energy_and_wrench
 from helpers import IIWA_CONFIG, random_spd
 
 pytestmark = pytest.mark.core
@@ -23,7 +23,9 @@ def test_joint_limit_damping_closed_form():
     mass = np.array([2.0, 0.5, 1.0, 4.0])
     dq = np.array([1.0, -0.3, 2.0, 0.5])
     expected = -2.0 * 0.7 * np.sqrt(stiffness * mass) * dq
-    np.testing.assert_allclose(joint_limit_damping_torque_nm(stiffness, mass, dq, 0.7), expected, rtol=1e-12)
+    torque = np.zeros(4)
+    add_joint_limit_damping(stiffness, mass, dq, 0.7, torque)
+    np.testing.assert_allclose(torque, expected, rtol=1e-12)
 
 
 def test_wall_damping_closed_form():
@@ -45,19 +47,20 @@ def test_wall_damping_closed_form():
 
 def test_velocity_limit_damping_only_beyond_the_soft_limit():
     soft = np.array([1.0, 2.0, 0.5])
-    assert velocity_limit_damping_torque_nm(np.array([0.9, -2.0, 0.1]), soft, 10.0) is None
-    torque = velocity_limit_damping_torque_nm(np.array([1.5, -2.25, 0.1]), soft, np.array([10.0, 4.0, 1.0]))
+    torque = np.zeros(3)
+    assert not add_velocity_limit_damping(np.array([0.9, -2.0, 0.1]), soft, np.full(3, 10.0), torque)
+    assert not torque.any()
+    assert add_velocity_limit_damping(np.array([1.5, -2.25, 0.1]), soft, np.array([10.0, 4.0, 1.0]), torque)
     np.testing.assert_allclose(torque, [-5.0, 1.0, 0.0], rtol=1e-12)
 
 
 def test_joint_limit_field_helpers():
     field = JointLimitField(np.array([-2.0, -1.0]), np.array([2.0, 1.0]), 0.2, 0.025)
-    assert field.active_torque_nm(np.array([0.0, 0.0])) is None
+    assert not field.torque_nm(np.array([0.0, 0.0])).any()
     q = np.array([-1.9, 0.95])
-    torque = field.active_torque_nm(q)
+    torque = field.torque_nm(q)
     expected = [0.025 / 0.1 ** 2 * (1 / 0.1 - 1 / 0.2), -0.025 / 0.05 ** 2 * (1 / 0.05 - 1 / 0.2)]
     np.testing.assert_allclose(torque, expected, rtol=1e-12)
-    np.testing.assert_allclose(field.distance_to_limits_rad(np.array([-1.9, 1.1])), [0.1, -0.1], atol=1e-12)
     # integer joint positions are read as radians, not truncated
     np.testing.assert_allclose(field.torque_nm(np.array([-2, 1])), field.torque_nm(np.array([-2.0, 1.0])))
 
@@ -68,8 +71,6 @@ def test_spring_helpers_and_scaling():
     g = SpatialStiffness(random_spd(rng, 300.0), random_spd(rng, 20.0), coupling + coupling.T).co_stiffnesses()
     r, p = pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.2
     energy, wrench = spring_energy_and_wrench(g, r, p)
-    assert spring_energy_j(g, r, p) == energy
-    np.testing.assert_array_equal(spring_wrench_in_ee(g, r, p), wrench)
     energy_half, wrench_half = spring_energy_and_wrench(g.scaled(0.5), r, p)  # eq. (12): linear in G
     assert energy_half == pytest.approx(0.5 * energy, rel=1e-12)
     np.testing.assert_allclose(wrench_half, 0.5 * wrench, rtol=1e-12, atol=1e-12)
