@@ -8,7 +8,7 @@ steady clock, how many steps a deadline takes, and the wait for it.
   most a tenth of a period per state.
 * **Steps per deadline.** A deadline publishes the state of at least one period, more
   steps only when a whole step more is overdue (counting steps by the wall clock alone
-  made a deadline that came a little early do nothing and the next one take two).
+  would make a deadline that comes a little early do nothing and the next one take two).
   Steps already taken ahead (on a command) count. Catching up, the steps taken at once
   are published as one state, the newest: an older one would be stale before anyone
   read it (and its answer late). More than :data:`MAX_LAG_S` behind, the pacer gives up
