@@ -117,7 +117,7 @@ def controller_ticks(ticks: int, listen: bool) -> dict:
     from ..description import config_path
     from ..nodes.controller_node import ControllerNode
     from ..nodes.serialized_messages import JointStateWriter
-    from ..sim.simulation import IIWA7_START_POSE_RAD
+    from ..core.iiwa7 import IIWA7_START_POSE_RAD
 
     rclpy.init(args=["--ros-args", "--params-file", str(config_path("iiwa7.yaml")), "-p", "watchdog_timeout_s:=10.0"])
     node = ControllerNode()

@@ -22,11 +22,11 @@ from typing import Any, Mapping
 import numpy as np
 
 from .errors import ConfigError
+from .iiwa7 import IIWA7_JOINT_NAMES
 from .yaml_file import read_yaml_mapping
 from .spatial_spring import SpatialStiffness
 from .virtual_walls import ConstrainedPoint, VirtualWall
 
-IIWA7_JOINTS = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,7 @@ _STATIC = [
                   runtime=False),
     ParameterSpec("ee_frame", "string", "link_ee", "end-effector (flange) frame the spring pulls, frame 7",
                   runtime=False),
-    ParameterSpec("joint_names", "string[]", list(IIWA7_JOINTS),
+    ParameterSpec("joint_names", "string[]", list(IIWA7_JOINT_NAMES),
                   "controlled joints, in the order of effort_commands", runtime=False),
     ParameterSpec("locked_joints.names", "string[]", [], "URDF joints fixed in the model (e.g. gripper fingers)",
                   runtime=False),

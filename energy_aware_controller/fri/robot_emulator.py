@@ -105,6 +105,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..core.errors import ConfigError, InputError
+from ..core.iiwa7 import IIWA7_FRI_EMULATOR_START_POSE_RAD
 from ..core.robot_model import RobotModel
 from ..description import iiwa7_urdf_path
 from ..sim.mujoco_plant import PlantOptions, build_plant
@@ -115,7 +116,6 @@ from .schema import schema_for
 from .wire import (MONITORING_MESSAGE_ID, NUMBER_OF_JOINTS, FramingError, decode_command, encode_monitoring,
                    encode_payload, next_counter)
 
-DEFAULT_INITIAL_POSITION_RAD = (0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0)
 QUALITY_THRESHOLDS = ((0.98, "EXCELLENT"), (0.80, "GOOD"), (0.50, "FAIR"))
 DEFAULT_ROBOT_PORT = 30201  # the emulator's own UDP port (the client keeps KUKA's 30200 on the same host)
 EMULATED_COMMAND_MODES = ("TORQUE", "POSITION", "JOINT_POSITION", "WRENCH")
@@ -137,7 +137,7 @@ class EmulatorConfig:
     client_command_mode: str = "TORQUE"
     stiffness_nm_per_rad: tuple[float, ...] = (0.0,) * NUMBER_OF_JOINTS
     damping_nms_per_rad: tuple[float, ...] = (0.0,) * NUMBER_OF_JOINTS
-    initial_position_rad: tuple[float, ...] = DEFAULT_INITIAL_POSITION_RAD
+    initial_position_rad: tuple[float, ...] = IIWA7_FRI_EMULATOR_START_POSE_RAD
     auto_start_commanding: bool = True
     commanding_delay_s: float = 0.1
     commanding_wait_cycles: int = 10

@@ -58,6 +58,7 @@ from std_msgs.msg import Float64MultiArray
 
 from .node_support import Throttle, declare_read_only_parameters, run_node
 from ..core.errors import ConfigError, InputError
+from ..core.iiwa7 import IIWA7_JOINT_NAMES
 from ..core.robot_model import RobotModel
 from ..description import resolve_urdf
 from ..fri.client import FriClientConfig, RobotSample
@@ -67,7 +68,6 @@ from ..fri.gravity import gravity_configuration_error
 from ..fri.schema import SUPPORTED_VERSIONS, normalize_version
 from ..fri.wire import NUMBER_OF_JOINTS
 
-IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 

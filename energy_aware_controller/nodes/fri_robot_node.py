@@ -39,7 +39,8 @@ from std_srvs.srv import Trigger
 
 from .node_support import Throttle, declare_read_only_parameters, run_node
 from ..core.errors import ConfigError, InputError
-from ..fri.robot_emulator import (DEFAULT_INITIAL_POSITION_RAD, DEFAULT_ROBOT_PORT, EMULATED_COMMAND_MODES,
+from ..core.iiwa7 import IIWA7_FRI_EMULATOR_START_POSE_RAD
+from ..fri.robot_emulator import (DEFAULT_ROBOT_PORT, EMULATED_COMMAND_MODES,
                                   EmulatorConfig)
 from ..fri.robot_emulator_process import FriRobotEmulatorProcess
 from .fri_bridge_node import declare_fri_version
@@ -55,7 +56,7 @@ PARAMETERS = {
                             f"{list(EMULATED_COMMAND_MODES)} (others are refused)", None),
     "stiffness_nm_per_rad": ([0.0] * 7, "joint impedance stiffness K per joint (N m/rad); 0 = pure torque", None),
     "damping_nms_per_rad": ([0.0] * 7, "joint impedance damping D per joint (N m s/rad)", None),
-    "initial_positions_rad": (list(DEFAULT_INITIAL_POSITION_RAD), "start configuration A1..A7 (rad)", None),
+    "initial_positions_rad": (list(IIWA7_FRI_EMULATOR_START_POSE_RAD), "start configuration A1..A7 (rad)", None),
     "auto_start_commanding": (True, "start the overlay (COMMANDING_WAIT) once MONITORING_READY", None),
     "commanding_delay_s": (0.1, "time in MONITORING_READY before the overlay starts (s)", (0.0, 60.0)),
     "commanding_wait_cycles": (10, "valid commands in COMMANDING_WAIT before COMMANDING_ACTIVE", (1, 10000)),

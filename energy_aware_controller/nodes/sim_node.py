@@ -83,18 +83,18 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ..core.errors import ConfigError, InputError
+from ..core.iiwa7 import IIWA7_JOINT_NAMES, IIWA7_START_POSE_RAD
 from ..description import resolve_urdf
 from ..sim.mujoco_plant import PlantOptions
 from ..sim.command_delay import MAX_DELAY_TICKS, CommandDelay
 from ..sim.encoder_model import EncoderModel
 from ..sim.input_schedule import InputSchedule
-from ..sim.simulation import IIWA7_START_POSE_RAD, Simulation
+from ..sim.simulation import Simulation
 from .node_support import Throttle, contained, declare_read_only_parameters, run_node
 from .serialized_messages import (ClockWriter, JointStateWriter, read_float64_array_with_label, serialize_diagnostic_array,
                                   stamp_from_label)
 
 CLOCK_MODES = ("realtime", "lockstep")
-IIWA7_JOINT_NAMES = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
 _REALTIME_MAX_LAG_S = 0.1
 # real time: how much earlier than a deadline the executor's timed wait ends (then the
 # rest is waited out on the clock); starts here, follows how late the waits return

@@ -77,7 +77,8 @@ from ..experiments.oscillation import OscillationLimits, joint_oscillations
 from ..sim.command_delay import MAX_DELAY_TICKS, CommandDelay
 from ..sim.encoder_model import EncoderModel
 from ..sim.mujoco_plant import PlantOptions
-from ..sim.simulation import IIWA7_START_POSE_RAD, Simulation
+from ..core.iiwa7 import IIWA7_START_POSE_RAD
+from ..sim.simulation import Simulation
 
 SHOVE_LINKS = ("link_3", "link_4", "link_5", "link_6", "link_7")
 SHOVE_MAX_FORCE_N = 150.0

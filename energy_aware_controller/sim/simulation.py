@@ -304,12 +304,3 @@ class Simulation:
             data.xfrc_applied[body_id, :3] = force
             data.xfrc_applied[body_id, 3:] = torque_at_origin + (
                 ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)
-
-
-IIWA7_START_POSE_RAD: tuple[float, ...] = (0.0, 0.1, 0.0, -1.5, 0.0, 1.7, 0.0)
-"""Default start pose of the iiwa 7: flange at about (0.42, 0, 0.60) m, its z axis
-tilted 9 deg from straight down, elbow bent 1.5 rad, shoulder A2 off zero (A1 and A3
-not aligned), wrist A6 0.39 rad from its limit (outside the 0.2 rad joint-limit
-field): away from singularities (smallest flange Jacobian singular value ~0.2). Every
-link origin is inside the paper's walls (x < 0.45, 0.1 < z < 0.9), so every
-experiment can start from it."""

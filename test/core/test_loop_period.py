@@ -5,12 +5,13 @@ import pytest
 
 from energy_aware_controller.core.control_loop import ControlLoop
 from energy_aware_controller.core.controller import EnergyAwareController
+from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.core.loop_period import WINDOW, AssumedLoopPeriod
 from helpers import IIWA_CONFIG
 
 pytestmark = pytest.mark.core
 
-Q0 = np.array([0.0, 0.1, 0.0, -1.5, 0.0, 1.7, 0.0])
+Q0 = np.array(IIWA7_START_POSE_RAD)
 
 
 def test_the_assumed_period_is_never_shorter_than_configured():

@@ -11,7 +11,8 @@ from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.sim.command_delay import CommandDelay
 from energy_aware_controller.sim.encoder_model import EncoderModel
 from energy_aware_controller.sim.mujoco_plant import PlantOptions
-from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD, Simulation
+from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.sim.simulation import Simulation
 from helpers import IIWA_CONFIG
 
 pytestmark = pytest.mark.integration

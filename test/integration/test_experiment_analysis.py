@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from energy_aware_controller.core.controller import ENERGY_LABELS
+from energy_aware_controller.core.iiwa7 import IIWA7_JOINT_NAMES
 from energy_aware_controller.experiments import criteria
 from energy_aware_controller.experiments.run_data import XYZ, RunData, TimeSeries
 from energy_aware_controller.experiments.scenario import (Criteria, Experiment, PushProfile, load_experiment,
@@ -14,7 +15,7 @@ from energy_aware_controller.experiments.scenario import (Criteria, Experiment, 
 pytestmark = pytest.mark.integration
 
 RATE_HZ = 1000.0
-JOINTS = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
+JOINTS = IIWA7_JOINT_NAMES
 
 
 def approach(t):
@@ -348,7 +349,8 @@ def _kicked_rest_run(delay_ticks: int, seconds: float = 2.0, overrides=None):
     from energy_aware_controller.core.controller import EnergyAwareController
     from energy_aware_controller.description import config_path, iiwa7_urdf_path
     from energy_aware_controller.sim.command_delay import CommandDelay
-    from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD, Simulation
+    from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+    from energy_aware_controller.sim.simulation import Simulation
     if overrides is None:
         overrides = {"stability_caps": False} if _config_knows("stability_caps") else {}
     controller = EnergyAwareController.from_yaml(config_path("iiwa7.yaml"), overrides=overrides)

@@ -7,7 +7,8 @@ from energy_aware_controller.core import EnergyAwareController
 from energy_aware_controller.core.control_loop import ControlLoop
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.sim.mujoco_plant import PlantOptions
-from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD, Simulation
+from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.sim.simulation import Simulation
 from helpers import IIWA_CONFIG
 
 pytestmark = pytest.mark.integration

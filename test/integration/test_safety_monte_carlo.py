@@ -184,7 +184,8 @@ def closest_approach_to_upper_limit_rad(joint, torque_nm, seconds=3.0):
     from energy_aware_controller.core.controller import EnergyAwareController
     from energy_aware_controller.description import config_path, iiwa7_urdf_path
     from energy_aware_controller.sim.mujoco_plant import PlantOptions
-    from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD, Simulation
+    from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+    from energy_aware_controller.sim.simulation import Simulation
 
     controller = EnergyAwareController.from_yaml(config_path("iiwa7.yaml"), overrides={
         "stiffness.translational_n_per_m": [1.0], "stiffness.rotational_nm_per_rad": [0.01]})

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from energy_aware_controller.core.config import load_controller_config
+from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.description import config_path, resolve_urdf
 from energy_aware_controller.experiments.video import ArmRenderer, Frame, write_gif
 
 pytestmark = pytest.mark.integration
 
-Q0 = np.array([0.0, 0.1, 0.0, -1.5, 0.0, 1.7, 0.0])
+Q0 = np.array(IIWA7_START_POSE_RAD)
 Q1 = np.array([0.8, 0.5, 0.0, -1.0, 0.0, 1.2, 0.0])
 
 

@@ -17,8 +17,9 @@ from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from energy_aware_controller.core.controller import ENERGY_LABELS
+from energy_aware_controller.core.iiwa7 import IIWA7_JOINT_NAMES
 
-JOINTS = ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]
+JOINTS = list(IIWA7_JOINT_NAMES)
 
 
 def ros_init() -> None:

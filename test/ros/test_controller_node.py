@@ -13,7 +13,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from energy_aware_controller.core.controller import ENERGY_LABELS
-from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD
+from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
 from helpers import WATCHDOG_LINE, assert_trip_within_bounds, wait_for_watchdog_trip
 from process_harness import running_node
 from ros_probe import JOINTS, Probe, ros_init

@@ -8,13 +8,15 @@ import time
 import numpy as np
 import pytest
 
+from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+
 from helpers import IIWA_CONFIG
 from process_harness import running_node
 from ros_probe import Probe, ros_init
 
 pytestmark = pytest.mark.ros
 
-Q0 = np.array([0.0, 0.1, 0.0, -1.5, 0.0, 1.7, 0.0])
+Q0 = np.array(IIWA7_START_POSE_RAD)
 GOAL = ([0.45, 0.05, 0.62], [0.0, 0.7071068, 0.0, 0.7071068])
 PERIOD_S = 0.002
 
