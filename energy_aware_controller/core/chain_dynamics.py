@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .forward_kinematics import REVOLUTE, FramePlacements, _compose, _joint_motion
+from .forward_kinematics import REVOLUTE, FramePlacements, compose_transforms, joint_motion
 from .jit import kernel
 
 # columns of the body table: mass (kg), centre of mass in the joint frame (m), rotational
@@ -84,10 +84,10 @@ def chain_dynamics(q, dq, parents, kinds, axes, q_index, joint_placements, bodie
     small = np.empty((4, 6))
     momentum, bias, com, rotated = small[0], small[1], small[2, :3], small[3, :3]
     for j in range(1, n_joints):
-        _joint_motion(kinds[j], axes[j], q[q_index[j]], motion)
-        _compose(joint_placements[j], motion, local)
+        joint_motion(kinds[j], axes[j], q[q_index[j]], motion)
+        compose_transforms(joint_placements[j], motion, local)
         pose = joints_out[j]
-        _compose(joints_out[parents[j]], local, pose)
+        compose_transforms(joints_out[parents[j]], local, pose)
         # the joint's axis in world axes: S_j
         s = axis_world[j]
         for r in range(3):

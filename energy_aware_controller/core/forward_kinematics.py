@@ -30,7 +30,7 @@ _PRISMATIC_TYPES = ("JointModelPX", "JointModelPY", "JointModelPZ", "JointModelP
 
 
 @kernel
-def _compose(a, b, out):
+def compose_transforms(a, b, out):
     """out = a · b for homogeneous 4×4 transforms (out may not alias a or b)."""
     for r in range(3):
         for c in range(3):
@@ -43,7 +43,7 @@ def _compose(a, b, out):
 
 
 @kernel
-def _joint_motion(kind, axis, value, out):
+def joint_motion(kind, axis, value, out):
     """X_j(q_j): Rodrigues' rotation by ``value`` about the unit ``axis``, or a translation."""
     for r in range(4):
         for c in range(4):
@@ -80,9 +80,9 @@ def frame_placements(q, parents, kinds, axes, q_index, joint_placements, frame_j
         for c in range(4):
             joints_out[0, r, c] = 1.0 if r == c else 0.0
     for j in range(1, parents.shape[0]):
-        _joint_motion(kinds[j], axes[j], q[q_index[j]], motion)
-        _compose(joint_placements[j], motion, local)
-        _compose(joints_out[parents[j]], local, joints_out[j])
+        joint_motion(kinds[j], axes[j], q[q_index[j]], motion)
+        compose_transforms(joint_placements[j], motion, local)
+        compose_transforms(joints_out[parents[j]], local, joints_out[j])
     frames_from_joints(joints_out, frame_joints, frame_placements_in_joint, frames_out)
 
 
@@ -90,7 +90,7 @@ def frame_placements(q, parents, kinds, axes, q_index, joint_placements, frame_j
 def frames_from_joints(joints, frame_joints, frame_placements_in_joint, frames_out):
     """``frames_out[k]`` = oMi[parentJoint(k)] · placement(k), from the joints' oMi."""
     for k in range(frame_joints.shape[0]):
-        _compose(joints[frame_joints[k]], frame_placements_in_joint[k], frames_out[k])
+        compose_transforms(joints[frame_joints[k]], frame_placements_in_joint[k], frames_out[k])
 
 
 class FramePlacements:
