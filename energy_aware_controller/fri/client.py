@@ -60,6 +60,7 @@ import numpy as np
 from ..core.errors import ConfigError, InputError
 from .command_slot import CommandSlot, SharedCommandSlot
 from .commands import POSITION_SOURCES, build_command, client_command_mode
+from .histogram import MicrosecondHistogram, MicrosecondSummary
 from .receive_timestamps import ANCILLARY_BYTES, arrival_ns, enable_receive_timestamps
 from .schema import FriSchema, schema_for
 from .torque_guard import TorqueGuard, TorqueGuardConfig, TorqueGuardCounters
@@ -166,58 +167,14 @@ class FriClientStatus:
     counters: FriClientCounters = field(default_factory=FriClientCounters)
 
 
-class TurnaroundHistogram:
-    """Times in 1 µs bins up to ``range_us`` (beyond: the last bin); exact to 1 µs
-    percentiles over the whole run, exact maximum. Percentiles cost one pass over
-    the bins: keep ``range_us`` small where they are computed often."""
-
-    def __init__(self, range_us: int = 20_000) -> None:
-        self.range_us = int(range_us)
-        self.bins = np.zeros(self.range_us + 1, dtype=np.int64)
-        self.count = 0
-        self.max_us = 0.0
-
-    def add(self, ns: int) -> None:
-        us = max(ns, 0) / 1000.0
-        self.bins[min(int(us), self.range_us)] += 1
-        self.count += 1
-        if us > self.max_us:
-            self.max_us = us
-
-    def percentile_us(self, p: float) -> float:
-        """Upper edge of the bin holding the p-th percentile (nan when empty)."""
-        return self.percentiles_us(p)[0]
-
-    def percentiles_us(self, *ps: float) -> list[float]:
-        """:meth:`percentile_us` for several p at the cost of one."""
-        if self.count == 0:
-            return [float("nan")] * len(ps)
-        cumulative = np.cumsum(self.bins)
-        return [float(np.searchsorted(cumulative, max(int(np.ceil(p / 100.0 * self.count)), 1)) + 1) for p in ps]
-
-    def summary(self) -> "TurnaroundSummary":
-        p50, p99 = self.percentiles_us(50, 99)
-        return TurnaroundSummary(p50_us=p50, p99_us=p99, max_us=round(self.max_us, 1), count=self.count)
-
-
-@dataclass(frozen=True)
-class TurnaroundSummary:
-    """Turnaround (recvfrom returned → sendto returned) over the whole run, µs."""
-
-    p50_us: float = float("nan")
-    p99_us: float = float("nan")
-    max_us: float = 0.0
-    count: int = 0
-
-
 @dataclass(frozen=True)
 class FriClientReport:
     """A snapshot of everything the diagnostics show (picklable: it crosses processes)."""
 
     status: FriClientStatus
-    turnaround: TurnaroundSummary
-    turnaround_cpu: TurnaroundSummary  # CPU time of the loop within the turnaround
-    delivery: TurnaroundSummary  # kernel receive time stamp -> the loop got the datagram
+    turnaround: MicrosecondSummary
+    turnaround_cpu: MicrosecondSummary  # CPU time of the loop within the turnaround
+    delivery: MicrosecondSummary  # kernel receive time stamp -> the loop got the datagram
     guard: TorqueGuardCounters
 
 
@@ -250,9 +207,9 @@ class FriClient:
         self.commands = CommandSlot() if commands is None else commands
         self.guard = TorqueGuard(TorqueGuardConfig(tuple(config.torque_limit_nm), config.max_torque_rate_nm_per_s))
         self.velocity_filter = VelocityFilter(NUMBER_OF_JOINTS, config.velocity_cutoff_hz)
-        self.turnaround = TurnaroundHistogram(TURNAROUND_HISTOGRAM_US)
-        self.turnaround_cpu = TurnaroundHistogram(TURNAROUND_HISTOGRAM_US)  # CPU time of this thread, same window
-        self.delivery = TurnaroundHistogram(TURNAROUND_HISTOGRAM_US)  # kernel arrival -> recvmsg returned
+        self.turnaround = MicrosecondHistogram(TURNAROUND_HISTOGRAM_US)
+        self.turnaround_cpu = MicrosecondHistogram(TURNAROUND_HISTOGRAM_US)  # CPU time of this thread, same window
+        self.delivery = MicrosecondHistogram(TURNAROUND_HISTOGRAM_US)  # kernel arrival -> recvmsg returned
         self._sent_ns = 0
         self.status = FriClientStatus()
         self._summaries: tuple | None = None  # (monotonic s, turnaround, turnaround_cpu, delivery)

@@ -56,7 +56,8 @@ from typing import Callable
 
 from ..core.errors import ConfigError
 from . import client_channel as channel_messages
-from .client import FriClientConfig, FriClientReport, FriClientStatus, RobotSample, TurnaroundSummary
+from .client import FriClientConfig, FriClientReport, FriClientStatus, RobotSample
+from .histogram import MicrosecondSummary
 from .client_channel import ProcessCounters
 from .command_slot import SharedCommandSlot
 from .torque_guard import TorqueGuard, TorqueGuardConfig, TorqueGuardCounters
@@ -219,8 +220,8 @@ class FriClientProcess:
 
     def report(self) -> FriClientReport:
         """The child's latest report with what only this side knows filled in."""
-        report = self._report or FriClientReport(FriClientStatus(), TurnaroundSummary(), TurnaroundSummary(),
-                                                 TurnaroundSummary(), TorqueGuardCounters())
+        report = self._report or FriClientReport(FriClientStatus(), MicrosecondSummary(), MicrosecondSummary(),
+                                                 MicrosecondSummary(), TorqueGuardCounters())
         mine = self.guard.counters  # validated here, on the node's side
         counters = dataclasses.replace(report.status.counters, commands_received=mine.accepted,
                                        commands_rejected=mine.rejected)

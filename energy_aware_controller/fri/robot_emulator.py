@@ -110,7 +110,7 @@ from ..core.robot_model import RobotModel
 from ..description import iiwa7_urdf_path
 from ..sim.mujoco_plant import PlantOptions, build_plant
 from .gravity import gravity_function
-from .client import TurnaroundHistogram
+from .histogram import MicrosecondHistogram
 from .receive_timestamps import enable_receive_timestamps, receive_with_timestamp
 from .schema import schema_for
 from .wire import (MONITORING_MESSAGE_ID, NUMBER_OF_JOINTS, FramingError, decode_command, encode_monitoring,
@@ -245,8 +245,8 @@ class Pacing:
 
     def __init__(self, period_s: float):
         self.period_ns = int(round(period_s * 1e9))
-        self.lateness = TurnaroundHistogram(20_000)  # beyond 20 ms: the last bin (max stays exact)
-        self.gaps = TurnaroundHistogram(20_000)
+        self.lateness = MicrosecondHistogram(20_000)  # beyond 20 ms: the last bin (max stays exact)
+        self.gaps = MicrosecondHistogram(20_000)
         self.on_time = self.late = self.skipped = 0
         self._last_send_ns = 0
 
@@ -312,7 +312,7 @@ class FriRobotEmulator:
         self._max_step_rad = (config.velocity_limit_factor * self.robot.limits.velocity_rad_per_s
                               * self._period_s * self._multiplier)
         self.status = EmulatorStatus()
-        self.latency = TurnaroundHistogram()
+        self.latency = MicrosecondHistogram()
         self.pacing = Pacing(self._period_s)
         self._send_monotonic_ns = 0
         self._prepared = None  # (datagram, expects a reply) of the cycle prepared for the next slot
