@@ -15,7 +15,8 @@ import numpy as np
 
 from .core.controller import ENERGY_LABELS, EnergyAwareController
 from .core.pose import Pose
-from .description import config_path, iiwa7_urdf_path
+from .core.config import load_controller_config
+from .description import config_path, iiwa7_urdf_path, resolve_urdf
 
 START_RAD = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])
 
@@ -32,7 +33,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seconds", type=float, default=6.0, help="closed-loop simulation time (s)")
     args = parser.parse_args(argv)
 
-    controller = EnergyAwareController.from_yaml(args.config)
+    config = load_controller_config(args.config)
+    controller = EnergyAwareController(config, urdf_path=resolve_urdf(config.robot_description_file))
     start = controller.ee_pose(START_RAD)
     goal = Pose(start.position_m + np.asarray(args.offset), start.rotation)
     tick = controller.compute(START_RAD, np.zeros(controller.n_joints), goal)

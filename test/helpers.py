@@ -9,6 +9,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 IIWA_CONFIG = REPO / "config" / "iiwa7.yaml"
+IIWA_URDF = REPO / "urdf" / "iiwa7.urdf"  # the controller's model of config/iiwa7.yaml (robot_description_file "")
 
 
 def panda_urdf() -> Path:

@@ -21,7 +21,7 @@ import pinocchio as pin
 from ..core.control_loop import ControlLoop
 from ..core.controller import EnergyAwareController
 from ..core.pose import Pose
-from ..description import config_path
+from ..description import config_path, resolve_urdf
 from .stats import machine_info, summarize_us, time_calls, write_json
 
 LINK_POINTS = ["link_2", "link_3", "link_4", "link_5", "link_6", "link_7"]
@@ -37,7 +37,7 @@ def build_controller() -> EnergyAwareController:
     values = {k: v for k, v in read_parameter_file(config_path("iiwa7.yaml")).items()
               if not k.startswith("points.")}
     values.update(overrides)
-    return EnergyAwareController.from_parameters(values)
+    return EnergyAwareController.from_parameters(values, urdf_path=resolve_urdf(values.get("robot_description_file", "")))
 
 
 def states(n: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -73,7 +73,8 @@ def run(repetitions: int) -> dict:
         clock[0] += 0.001
         loop.step(q, dq, clock[0])
 
-    oracle = EnergyAwareController(controller.config, dynamics="pinocchio")
+    oracle = EnergyAwareController(controller.config, dynamics="pinocchio",
+                                   urdf_path=resolve_urdf(controller.config.robot_description_file))
 
     def pinocchio_tick():
         q, dq = sweep[index[0] & 511]

@@ -3,7 +3,7 @@
 Public entry point::
 
     from energy_aware_controller.core import EnergyAwareController
-    controller = EnergyAwareController.from_yaml("config/iiwa7.yaml")
+    controller = EnergyAwareController.from_yaml("config/iiwa7.yaml", urdf_path="urdf/iiwa7.urdf")
     tick = controller.compute(q_rad, dq_rad_per_s, goal_position_m, goal_quaternion_xyzw)
     tick.torque_nm, tick.energy  # command and DESIGN §2.1 quantities
 """

@@ -30,7 +30,6 @@ from typing import Mapping
 import numpy as np
 import pinocchio as pin
 
-from ..description import resolve_urdf
 from .config import ControllerConfig, controller_config_from_parameters, load_controller_config, \
     square_from_values
 from . import tick_kernel as k
@@ -228,23 +227,44 @@ class ControllerTick:
                 f"beta={self.beta}, min_wall_distance_m={self.min_wall_distance_m})")
 
 
+def urdf_file(config: ControllerConfig, urdf_path: str | Path | None = None) -> Path:
+    """The URDF file the controller's model is built from: ``urdf_path`` when given, else
+    ``config.robot_description_file``.
+
+    Raises:
+        ConfigError: neither names a file (an empty ``robot_description_file`` means the
+            packaged iiwa 7, whose path the caller resolves), naming the path.
+    """
+    path = urdf_path if urdf_path is not None else config.robot_description_file
+    if str(path) == "":
+        raise ConfigError("no URDF given: robot_description_file is empty and no urdf_path was passed (the "
+                          "packaged iiwa 7: energy_aware_controller.description.resolve_urdf(''))")
+    resolved = Path(path).expanduser()
+    if not resolved.is_file():
+        raise ConfigError(f"robot description file not found: {str(path)!r}")
+    return resolved
+
+
 class EnergyAwareController:
     """The paper's controller for any URDF arm (see module docstring).
 
     Build with :meth:`from_yaml` (a ROS 2 parameter file) or :meth:`from_parameters`;
     call :meth:`compute` once per tick. ``dynamics``: "auto" (the compiled chain
     dynamics when the model's joints allow, else pinocchio) or "pinocchio".
+
+    The model is ``robot`` when given (it already carries the locked joints, payload and
+    rotor inertia), else built from the URDF file ``urdf_path``, or from
+    ``config.robot_description_file`` when no ``urdf_path`` is given. The core does not
+    locate packaged files: the caller passes the path (the packaged iiwa 7 is
+    ``energy_aware_controller.description.resolve_urdf("")``).
     """
 
-    def __init__(self, config: ControllerConfig, robot: RobotModel | None = None, dynamics: str = "auto"):
+    def __init__(self, config: ControllerConfig, robot: RobotModel | None = None, dynamics: str = "auto",
+                 urdf_path: str | Path | None = None):
         if dynamics not in DYNAMICS_SOURCES:
             raise ConfigError(f"dynamics must be one of {DYNAMICS_SOURCES}, got {dynamics!r}")
         if robot is None:
-            try:
-                urdf = resolve_urdf(config.robot_description_file)
-            except FileNotFoundError as exc:
-                raise ConfigError(str(exc)) from exc
-            robot = RobotModel.from_urdf(urdf, config.locked_joints)
+            robot = RobotModel.from_urdf(urdf_file(config, urdf_path), config.locked_joints)
             if config.payload_mass_kg > 0.0:
                 robot = robot.with_payload(config.ee_frame, config.payload_mass_kg, config.payload_com_in_ee_m)
             robot = robot.with_rotor_inertia(config.rotor_inertia_kgm2)
@@ -391,14 +411,15 @@ class EnergyAwareController:
 
     # -- construction helpers ----------------------------------------------------------------
     @classmethod
-    def from_yaml(cls, path: str | Path, node_name: str = "controller",
-                  overrides: Mapping | None = None) -> "EnergyAwareController":
-        """Build from a ROS 2 parameter file (``/**/controller: ros__parameters: ...``)."""
-        return cls(load_controller_config(path, node_name, overrides))
+    def from_yaml(cls, path: str | Path, node_name: str = "controller", overrides: Mapping | None = None,
+                  urdf_path: str | Path | None = None) -> "EnergyAwareController":
+        """Build from a ROS 2 parameter file (``/**/controller: ros__parameters: ...``);
+        ``urdf_path`` as for the constructor."""
+        return cls(load_controller_config(path, node_name, overrides), urdf_path=urdf_path)
 
     @classmethod
-    def from_parameters(cls, parameters: Mapping) -> "EnergyAwareController":
-        return cls(controller_config_from_parameters(parameters))
+    def from_parameters(cls, parameters: Mapping, urdf_path: str | Path | None = None) -> "EnergyAwareController":
+        return cls(controller_config_from_parameters(parameters), urdf_path=urdf_path)
 
     # -- queries ------------------------------------------------------------------------------
     def ee_pose(self, q_rad) -> Pose:

@@ -13,7 +13,7 @@ from ..core.config import load_controller_config
 from ..core.controller import ENERGY_LABELS, EnergyAwareController
 from ..core.control_loop import ControlLoop
 from ..core.pose import Pose
-from ..description import config_path, iiwa7_urdf_path
+from ..description import config_path, iiwa7_urdf_path, resolve_urdf
 from ..sim.simulation import Simulation
 from ..trajectory.pose_trajectory import PoseTrajectory, named_trajectory_path
 from .run_data import XYZ, RunData, TimeSeries
@@ -35,7 +35,7 @@ def simulate(experiment: Experiment, params_file: str | Path | None = None,
     """Run ``experiment`` closed loop in-process for its duration (1 ms steps)."""
     params_file = params_file or config_path("iiwa7.yaml")
     config = load_controller_config(params_file, overrides=experiment.controller_overrides)
-    controller = EnergyAwareController(config)
+    controller = EnergyAwareController(config, urdf_path=resolve_urdf(config.robot_description_file))
     loop = ControlLoop(controller)
     sim = Simulation.from_urdf(iiwa7_urdf_path())
     sim.reset(experiment.initial_positions_rad)

@@ -73,6 +73,7 @@ from ..core.control_loop import ControlLoop
 from ..core.controller import ENERGY_LABELS, EnergyAwareController
 from ..core.errors import ConfigError, InputError
 from ..core.so3 import matrix_to_quaternion_xyzw
+from ..description import resolve_urdf
 from .controller_parameters import NODE_PARAMETERS, declare_controller_parameters
 from .node_support import Throttle, contained, run_node
 from .ros_conversions import pose_from_message
@@ -114,7 +115,8 @@ class ControllerNode(Node):
         self._log = self.get_logger()
         self._throttle = Throttle()
         self._values, self._local = declare_controller_parameters(self)
-        controller = EnergyAwareController(controller_config_from_parameters(self._values))
+        config = controller_config_from_parameters(self._values)
+        controller = EnergyAwareController(config, urdf_path=resolve_urdf(config.robot_description_file))
         self._loop = ControlLoop(controller)
         self._joint_names = controller.joint_names
         self._base_frame = controller.config.base_frame

@@ -66,18 +66,18 @@ import numpy as np
 
 import mujoco
 
-from ..core.config import parameter_specs
+from ..core.config import load_controller_config, parameter_specs
 from ..core.control_loop import ControlLoop
 from ..core.controller import EnergyAwareController
 from ..core.errors import ConfigError, InputError
+from ..core.iiwa7 import IIWA7_START_POSE_RAD
 from ..core.pose import Pose
 from ..core.saturation import saturate_torque_nm
-from ..description import config_path, iiwa7_urdf_path
+from ..description import config_path, iiwa7_urdf_path, resolve_urdf
 from ..experiments.oscillation import OscillationLimits, joint_oscillations
 from ..sim.command_delay import MAX_DELAY_TICKS, CommandDelay
 from ..sim.encoder_model import EncoderModel
 from ..sim.mujoco_plant import PlantOptions
-from ..core.iiwa7 import IIWA7_START_POSE_RAD
 from ..sim.simulation import Simulation
 
 SHOVE_LINKS = ("link_3", "link_4", "link_5", "link_6", "link_7")
@@ -257,7 +257,8 @@ class CaseRunner:
         if self.controller_knows_delay:
             overrides[LOOP_DELAY_PARAMETER] = settings.told_delay_ticks
         overrides.update(settings.controller_overrides)
-        self.controller = EnergyAwareController.from_yaml(settings.resolved_config(), overrides=overrides)
+        config = load_controller_config(settings.resolved_config(), overrides=overrides)
+        self.controller = EnergyAwareController(config, urdf_path=resolve_urdf(config.robot_description_file))
         self.rate_limit_nm_per_s = self.controller.config.torque_rate_limit_nm_per_s
         if settings.shaping == "whole_sum":
             # the loop's own rate limit off; run() applies it to the whole sum
@@ -875,7 +876,7 @@ def run_report(seeds, settings: RunSettings, compare: bool = False, stream_path:
         path = Path(stream_path) if stream_path is not None else Path(scratch) / campaigns.STREAM_FILE
         done = campaigns.run_campaign(seeds, variants, path, **campaign)
     results = done.cases["as_configured"]
-    e_max = EnergyAwareController.from_yaml(settings.resolved_config()).config.energy_limit_j
+    e_max = load_controller_config(settings.resolved_config()).energy_limit_j
     report = {"settings": {**asdict(settings), "config_file": str(settings.resolved_config()), "seeds": seeds,
                            "shove_links": SHOVE_LINKS, "shove_max_force_n": SHOVE_MAX_FORCE_N,
                            "shove_duration_s": SHOVE_DURATION_S, "goal_boxes_m": GOAL_BOXES_M,

@@ -11,7 +11,7 @@ import pytest
 
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.field_damping import allowed_approach_speed_m_per_s
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 from test_loop_stability import flange_at, mass_matrix
 
 pytestmark = pytest.mark.core
@@ -55,9 +55,9 @@ def flange_row_and_mass(controller, q):
 @pytest.mark.parametrize("height_m", [0.08, 0.2])  # outside C3's zone (0.05 m): only the braking acts there
 def test_a_fast_approach_is_braked_along_the_push_with_the_stated_force(height_m):
     braked = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
-        **BASE, "wall_approach.deceleration_m_per_s2": DECELERATION})
+        **BASE, "wall_approach.deceleration_m_per_s2": DECELERATION}, urdf_path=IIWA_URDF)
     unbraked = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
-        **BASE, "wall_approach.deceleration_m_per_s2": 0.0})
+        **BASE, "wall_approach.deceleration_m_per_s2": 0.0}, urdf_path=IIWA_URDF)
     q = flange_above_c3(braked, height_m)
     row, mass = flange_row_and_mass(braked, q)
     allowed = np.sqrt(2.0 * DECELERATION * (height_m - SATURATION_M))
@@ -71,7 +71,7 @@ def test_a_fast_approach_is_braked_along_the_push_with_the_stated_force(height_m
     # the flange's own pair brakes with F = (m/τ)·0.5 N up; other points (link_7, link_6
     # just above it) add theirs, so compare the flange's share along its row
     flange_only = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
-        **BASE, "wall_approach.deceleration_m_per_s2": DECELERATION, "walls.C3.points": ["flange"]})
+        **BASE, "wall_approach.deceleration_m_per_s2": DECELERATION, "walls.C3.points": ["flange"]}, urdf_path=IIWA_URDF)
     flange_change = (flange_only.compute_checked(q, down, goal, 1.0, 0.001).torque_unsaturated_nm
                      - without.torque_unsaturated_nm)
     np.testing.assert_allclose(flange_change, row * (mass / TIME_CONSTANT) * 0.5, rtol=1e-6, atol=1e-9)
@@ -83,9 +83,9 @@ def test_a_fast_approach_is_braked_along_the_push_with_the_stated_force(height_m
 @pytest.mark.parametrize("speed_fraction", [-1.0, 0.0, 0.9])
 def test_nothing_when_moving_away_at_rest_or_slower_than_allowed(speed_fraction):
     braked = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
-        **BASE, "wall_approach.deceleration_m_per_s2": DECELERATION})
+        **BASE, "wall_approach.deceleration_m_per_s2": DECELERATION}, urdf_path=IIWA_URDF)
     unbraked = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
-        **BASE, "wall_approach.deceleration_m_per_s2": 0.0})
+        **BASE, "wall_approach.deceleration_m_per_s2": 0.0}, urdf_path=IIWA_URDF)
     q = flange_above_c3(braked, 0.15)
     row, _ = flange_row_and_mass(braked, q)
     allowed = np.sqrt(2.0 * DECELERATION * (0.15 - SATURATION_M))
@@ -100,9 +100,9 @@ def test_nothing_when_moving_away_at_rest_or_slower_than_allowed(speed_fraction)
 def test_off_is_the_papers_law():
     """Deceleration 0: no braking at a 5 m/s fall onto C3, the command that of an allowed
     speed no fall reaches."""
-    off = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**BASE, "wall_approach.deceleration_m_per_s2": 0.0})
+    off = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**BASE, "wall_approach.deceleration_m_per_s2": 0.0}, urdf_path=IIWA_URDF)
     never = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
-        **BASE, "wall_approach.deceleration_m_per_s2": 1e3})
+        **BASE, "wall_approach.deceleration_m_per_s2": 1e3}, urdf_path=IIWA_URDF)
     q = flange_above_c3(off, 0.1)
     row, _ = flange_row_and_mass(off, q)
     dq = -row / (row @ row) * 5.0

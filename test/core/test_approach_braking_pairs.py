@@ -13,7 +13,7 @@ import pytest
 
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.loop_stability import B_INIT_SHARE, velocity_feedback_bound
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 from test_approach_braking import C3_HEIGHT_M, SATURATION_M, flange_above_c3, flange_row_and_mass
 from test_loop_stability import mass_matrix
 
@@ -28,7 +28,7 @@ ONLY_C3 = {"compensate_gravity": False, "compensate_coriolis": False, "torque_ra
 def controller(deceleration_m_per_s2, time_constant_s, points, caps=False):
     return EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         **ONLY_C3, "stability_caps": caps, "wall_approach.deceleration_m_per_s2": deceleration_m_per_s2,
-        "wall_approach.time_constant_s": time_constant_s, "walls.C3.points": points})
+        "wall_approach.time_constant_s": time_constant_s, "walls.C3.points": points}, urdf_path=IIWA_URDF)
 
 
 def falling(height_m, deceleration_m_per_s2, too_fast_m_per_s):
@@ -141,7 +141,7 @@ def test_a_point_that_cannot_move_along_the_push_is_not_braked():
     is not counted as a braking pair."""
     q = np.array([0.3, 0.5, -0.2, -1.2, 0.4, 0.7, 0.1])
     offset = np.array([1e-7, 2e-7, 1e-7])
-    probe = EnergyAwareController.from_parameters({"walls.names": [], "points.names": []})
+    probe = EnergyAwareController.from_parameters({"walls.names": [], "points.names": []}, urdf_path=IIWA_URDF)
     model = probe.robot.model
     data = model.createData()
     pin.framesForwardKinematics(model, data, q)
@@ -157,7 +157,7 @@ def test_a_point_that_cannot_move_along_the_push_is_not_braked():
         "walls.names": ["floor"], "walls.floor.corners_m": [-1, -1, height, 1, -1, height, 1, 1, height, -1, 1, height],
         "walls.floor.allowed_direction": [0.0, 0.0, 1.0], "walls.floor.points": ["p"],
         "wall_approach.deceleration_m_per_s2": 4.0, "stability_caps": False, "joint_limits.enabled": False,
-        "compensate_gravity": False, "compensate_coriolis": False})
+        "compensate_gravity": False, "compensate_coriolis": False}, urdf_path=IIWA_URDF)
     dq = np.array([3.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     assert row @ np.linalg.solve(mass_matrix(ctrl, q), row) < 1e-12 and -row @ dq > 1e-7
     tick = ctrl.compute_checked(q, dq, ctrl.ee_pose(q), 1.0, 0.001)

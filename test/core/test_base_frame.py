@@ -8,6 +8,7 @@ import pytest
 
 from energy_aware_controller.core import EnergyAwareController
 from energy_aware_controller.core.pose import Pose
+from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -18,8 +19,8 @@ DQ = np.array([0.1, -0.2, 0.05, 0.1, -0.1, 0.2, 0.3])
 
 @pytest.mark.parametrize("base_frame", ["link_1", "link_3"])  # origin on the world's z axis, off it
 def test_the_tick_pose_and_pull_are_in_the_base_frame(base_frame):
-    on_base = EnergyAwareController.from_parameters({**COMMON, "base_frame": base_frame})
-    on_world = EnergyAwareController.from_parameters({**COMMON, "base_frame": "link_0"})
+    on_base = EnergyAwareController.from_parameters({**COMMON, "base_frame": base_frame}, urdf_path=IIWA_URDF)
+    on_world = EnergyAwareController.from_parameters({**COMMON, "base_frame": "link_0"}, urdf_path=IIWA_URDF)
     model = on_base.robot.model
     data = model.createData()
     pin.framesForwardKinematics(model, data, Q)

@@ -9,7 +9,7 @@ import pytest
 from energy_aware_controller.core import EnergyAwareController, InputError
 from energy_aware_controller.core.control_loop import ControlLoop
 from energy_aware_controller.core.pose import Pose
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -21,7 +21,7 @@ DT_S = 0.001
 
 @pytest.fixture(scope="module")
 def controller():
-    return EnergyAwareController.from_yaml(IIWA_CONFIG)
+    return EnergyAwareController.from_yaml(IIWA_CONFIG, urdf_path=IIWA_URDF)
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +31,7 @@ def bare_controller():
     and these tests are about the loop's shaping of whatever the law commands."""
     return EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         "compensate_gravity": False, "compensate_coriolis": False, "stiffness_ramp_s": 0.0,
-        "stability_caps": False, "goal_filter_time_constant_s": 0.0, "motion_torque_rise_nm_per_s": 0.0})
+        "stability_caps": False, "goal_filter_time_constant_s": 0.0, "motion_torque_rise_nm_per_s": 0.0}, urdf_path=IIWA_URDF)
 
 
 def shaped(bare_controller, rate_nm_per_s, limit_nm, **changes):
@@ -68,7 +68,7 @@ def test_activation_holds_the_current_pose_without_a_jump(controller):
 def test_stiffness_ramps_in_linearly():
     # the stability caps off: they bound the spring's absolute stiffness, so with them the
     # ramp is linear only up to where the cap binds
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"stability_caps": False})
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"stability_caps": False}, urdf_path=IIWA_URDF)
     ramp_s = controller.config.stiffness_ramp_s
     assert ramp_s == 0.5
     loop = ControlLoop(controller)

@@ -10,7 +10,7 @@ import pytest
 from energy_aware_controller.core import EnergyAwareController, InputError
 from energy_aware_controller.core.control_loop import ControlLoop
 from energy_aware_controller.core.pose import Pose
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -27,7 +27,7 @@ def controller():
     motion torque."""
     return EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         "compensate_gravity": False, "compensate_coriolis": False, "stiffness_ramp_s": 0.0,
-        "goal_filter_time_constant_s": 0.0, "motion_torque_rise_nm_per_s": 0.0})
+        "goal_filter_time_constant_s": 0.0, "motion_torque_rise_nm_per_s": 0.0}, urdf_path=IIWA_URDF)
 
 
 def offset_goal(controller, q, offset_m):
@@ -303,7 +303,7 @@ def test_replace_controller_keeps_the_loop_running_with_the_new_gains(controller
     softer = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         "compensate_gravity": False, "compensate_coriolis": False, "stiffness_ramp_s": 0.0,
         "goal_filter_time_constant_s": 0.0, "stiffness.translational_n_per_m": [500.0],
-        "torque_rate_limit_nm_per_s": 0.0})
+        "torque_rate_limit_nm_per_s": 0.0}, urdf_path=IIWA_URDF)
     loop.replace_controller(softer)
     assert loop.controller is softer
     step = loop.step(Q_CLEAR, REST, 1.002)

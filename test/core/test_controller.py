@@ -6,7 +6,7 @@ from energy_aware_controller.core import ConfigError, EnergyAwareController, Inp
 from energy_aware_controller.core.config import parameter_specs, read_parameter_file
 from energy_aware_controller.core.controller import ENERGY_LABELS
 from energy_aware_controller.core.pose import Pose
-from helpers import IIWA_CONFIG, panda_urdf
+from helpers import IIWA_CONFIG, IIWA_URDF, panda_urdf
 
 pytestmark = pytest.mark.core
 
@@ -16,7 +16,7 @@ Q_CLEAR = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])  # every point ≥ 0.1
 
 @pytest.fixture(scope="module")
 def controller():
-    return EnergyAwareController.from_yaml(IIWA_CONFIG)
+    return EnergyAwareController.from_yaml(IIWA_CONFIG, urdf_path=IIWA_URDF)
 
 
 def test_table_one_defaults_loaded(controller):
@@ -55,11 +55,11 @@ def test_at_rest_at_the_goal_only_gravity_remains(controller):
 
 def test_gravity_and_coriolis_switches():
     off = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"compensate_gravity": False,
-                                                                  "compensate_coriolis": False})
+                                                                  "compensate_coriolis": False}, urdf_path=IIWA_URDF)
     dq = np.full(7, 0.5)
     t = off.compute(Q_BENT, dq, off.ee_pose(Q_BENT))
     assert not t.gravity_torque_nm.any() and not t.coriolis_torque_nm.any()
-    on = EnergyAwareController.from_yaml(IIWA_CONFIG).compute(Q_BENT, dq, off.ee_pose(Q_BENT))
+    on = EnergyAwareController.from_yaml(IIWA_CONFIG, urdf_path=IIWA_URDF).compute(Q_BENT, dq, off.ee_pose(Q_BENT))
     np.testing.assert_allclose(on.torque_unsaturated_nm - t.torque_unsaturated_nm,
                                on.gravity_torque_nm + on.coriolis_torque_nm, atol=1e-9)
 
@@ -69,7 +69,7 @@ def test_saturation_to_data_sheet_limits(controller):
     np.testing.assert_allclose(controller.torque_limits_nm, limits)
     ee = controller.ee_pose(Q_BENT)
     stiff = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"energy_limit_j": 1e3,
-                                                                    "stiffness.translational_n_per_m": [1e5]})
+                                                                    "stiffness.translational_n_per_m": [1e5]}, urdf_path=IIWA_URDF)
     t = stiff.compute(Q_BENT, np.zeros(7), Pose(ee.position_m + [0.3, 0.3, 0.3], ee.rotation))
     assert t.saturated_joints.any()
     assert np.all(np.abs(t.torque_nm) <= limits)
@@ -125,7 +125,8 @@ def test_panda_with_locked_fingers_runs():
 ])
 def test_bad_configuration_rejected_naming_the_value(overrides, message):
     with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
-        EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=overrides)
+        EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=overrides,
+                                        urdf_path=overrides.get("robot_description_file", IIWA_URDF))
 
 
 @pytest.mark.parametrize("q, dq, message", [
@@ -184,7 +185,7 @@ def test_compiled_dynamics_tick_equals_the_pinocchio_tick(controller):
     """The one-call tick (chain dynamics, checked against pinocchio in
     test_chain_dynamics.py) gives every output of the tick that reads pinocchio, walls,
     joint-limit fields and the rate-limited shaping included."""
-    oracle = EnergyAwareController(controller.config, dynamics="pinocchio")
+    oracle = EnergyAwareController(controller.config, dynamics="pinocchio", urdf_path=IIWA_URDF)
     assert controller.dynamics_compiled and not oracle.dynamics_compiled
     rng = np.random.default_rng(21)
     lower, upper = controller.robot.limits.lower_rad, controller.robot.limits.upper_rad
@@ -212,7 +213,7 @@ def test_compiled_dynamics_tick_equals_the_pinocchio_tick(controller):
 
 def test_unknown_dynamics_source_rejected(controller):
     with pytest.raises(ConfigError, match="dynamics must be one of"):
-        EnergyAwareController(controller.config, dynamics="mujoco")
+        EnergyAwareController(controller.config, dynamics="mujoco", urdf_path=IIWA_URDF)
 
 
 def test_a_payload_reaches_the_compiled_dynamics():
@@ -220,8 +221,8 @@ def test_a_payload_reaches_the_compiled_dynamics():
     compiled tick's gravity holds the payload like pinocchio's does (and differs from
     the bare arm's by the payload's weight)."""
     loaded = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"payload.mass_kg": 2.0,
-                                                                     "payload.com_in_ee_m": [0.0, 0.05, 0.1]})
-    bare = EnergyAwareController.from_yaml(IIWA_CONFIG)
+                                                                     "payload.com_in_ee_m": [0.0, 0.05, 0.1]}, urdf_path=IIWA_URDF)
+    bare = EnergyAwareController.from_yaml(IIWA_CONFIG, urdf_path=IIWA_URDF)
     oracle = EnergyAwareController(loaded.config, robot=loaded.robot, dynamics="pinocchio")
     q = np.array([0.3, 0.7, -0.2, -1.2, 0.4, 0.8, 0.1])
     goal = loaded.ee_pose(q)

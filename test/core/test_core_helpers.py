@@ -13,7 +13,7 @@ from energy_aware_controller.core.joint_limit_field import JointLimitField
 from energy_aware_controller.core.saturation import all_finite, saturate_torque_nm
 from energy_aware_controller.core.spatial_spring import (SpatialStiffness, spring_energy_and_wrench,
                                                          spring_energy_j, spring_wrench_in_ee)
-from helpers import IIWA_CONFIG, random_spd
+from helpers import IIWA_CONFIG, IIWA_URDF, random_spd
 
 pytestmark = pytest.mark.core
 
@@ -82,7 +82,7 @@ def test_saturation_helper_and_finite_check():
     np.testing.assert_array_equal(clipped, [True, True, False])
     assert all_finite(np.array([1e200, -1e200, 0.0]))
     assert not all_finite(np.array([0.0, np.nan])) and not all_finite(np.array([np.inf]))
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG)
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, urdf_path=IIWA_URDF)
     # huge but finite values (their sum overflows) are finite: not refused, and no warning
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -7,7 +7,7 @@ import pytest
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.joint_limit_field import JointLimitField
 from energy_aware_controller.core.virtual_walls import push_stiffness_n_per_m, repulsive_potential
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -33,10 +33,10 @@ def test_joint_limit_stiffness_is_the_derivative_of_the_torque():
 def controllers():
     # the stability caps off: they share one budget between the damping terms, and here the
     # field damping alone is to differ
-    damped = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"stability_caps": False})
+    damped = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"stability_caps": False}, urdf_path=IIWA_URDF)
     paper = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         "stability_caps": False, "wall_approach.deceleration_m_per_s2": 0.0,
-        "joint_limits.damping_ratio": 0.0, **{f"walls.{w}.damping_ratio": 0.0 for w in ("C1", "C2", "C3")}})
+        "joint_limits.damping_ratio": 0.0, **{f"walls.{w}.damping_ratio": 0.0 for w in ("C1", "C2", "C3")}}, urdf_path=IIWA_URDF)
     return damped, paper
 
 
@@ -99,7 +99,7 @@ def test_wall_damping_resists_the_normal_velocity_only():
 
 
 def test_soft_velocity_limit_damps_only_the_excess():
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"velocity_limits.fraction": 0.8})
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"velocity_limits.fraction": 0.8}, urdf_path=IIWA_URDF)
     q = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])  # clear of every field
     soft = 0.8 * controller.robot.limits.velocity_rad_per_s
     dq = np.zeros(7)
@@ -120,5 +120,5 @@ def test_soft_velocity_limit_damps_only_the_excess():
     m33 = pin.crba(model, model.createData(), q)[2, 2]
     capped = controller.compute_checked(q, dq, controller.ee_pose(q), 1.0, control_period_s=0.001)
     assert capped.field_damping_torque_nm[2] == pytest.approx(-min(30.0, m33 / 0.001) * 0.5)
-    off = EnergyAwareController.from_yaml(IIWA_CONFIG)  # off by default
+    off = EnergyAwareController.from_yaml(IIWA_CONFIG, urdf_path=IIWA_URDF)  # off by default
     assert not off.compute(q, dq, off.ee_pose(q)).field_damping_torque_nm.any()

@@ -11,7 +11,7 @@ from energy_aware_controller.core import EnergyAwareController
 from energy_aware_controller.core.control_loop import ControlLoop
 from energy_aware_controller.core.goal_filter import filter_share, filtered_goal
 from energy_aware_controller.core.pose import Pose
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -60,7 +60,7 @@ def test_zero_time_constant_is_the_goal_itself_and_a_settled_filter_snaps_to_it(
 
 def _loop(tau_s):
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
-        "goal_filter_time_constant_s": tau_s, "stiffness_ramp_s": 0.0})
+        "goal_filter_time_constant_s": tau_s, "stiffness_ramp_s": 0.0}, urdf_path=IIWA_URDF)
     loop = ControlLoop(controller)
     loop.step(Q_CLEAR, np.zeros(7), START_S)
     return controller, loop

@@ -7,7 +7,7 @@ from energy_aware_controller.core.control_loop import ControlLoop
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.core.loop_period import WINDOW, AssumedLoopPeriod
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -45,7 +45,7 @@ def test_the_control_loop_caps_follow_states_that_come_twice_as_far_apart():
     halves the wrist's capped B_init (its velocity-feedback budget α m / Δt), and back at
     2 ms they are the configured ones again."""
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"loop_period_s": 0.002,
-                                                                         "loop_delay_ticks": 2})
+                                                                         "loop_delay_ticks": 2}, urdf_path=IIWA_URDF)
     loop = ControlLoop(controller)
     dq = np.zeros(7)
     dq[6] = 0.1
@@ -68,7 +68,7 @@ def test_the_control_loop_caps_follow_states_that_come_twice_as_far_apart():
 
 
 def test_a_restarted_source_starts_from_the_configured_period():
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"loop_period_s": 0.001})
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"loop_period_s": 0.001}, urdf_path=IIWA_URDF)
     loop = ControlLoop(controller)
     t = 0.0
     for _ in range(2 * WINDOW):

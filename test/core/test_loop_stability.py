@@ -14,7 +14,7 @@ from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.loop_stability import (spectral_radius, stiffness_bound, stiffness_bound_table,
                                                          velocity_feedback_bound)
 from energy_aware_controller.core.pose import Pose
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -50,7 +50,7 @@ def controller_for(d: int, **overrides) -> EnergyAwareController:
     # feedback studied here) and no rate limit (a nonlinearity the linearisation cannot see)
     return EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         "loop_delay_ticks": d, "compensate_gravity": False, "compensate_coriolis": False,
-        "torque_rate_limit_nm_per_s": 0.0, **overrides})
+        "torque_rate_limit_nm_per_s": 0.0, **overrides}, urdf_path=IIWA_URDF)
 
 
 def linearised_gains(controller, q, dq, goal, step=1e-6, without_motion=False):

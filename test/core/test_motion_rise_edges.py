@@ -9,6 +9,7 @@ import pytest
 from energy_aware_controller.core.control_loop import ControlLoop
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.pose import Pose
+from helpers import IIWA_URDF
 from test_motion_torque_rise import ONLY_THE_RISE_LIMIT, Q_CLEAR, REST, far_goal
 
 pytestmark = pytest.mark.core
@@ -16,7 +17,7 @@ pytestmark = pytest.mark.core
 
 def controller_with(rate_nm_per_s, free_nm):
     return EnergyAwareController.from_parameters({**ONLY_THE_RISE_LIMIT, "motion_torque_rise_nm_per_s": rate_nm_per_s,
-                                                  "motion_torque_rise_free_nm": free_nm})
+                                                  "motion_torque_rise_free_nm": free_nm}, urdf_path=IIWA_URDF)
 
 
 def first_steps_after(controller, goal, steps):

@@ -9,7 +9,7 @@ import pytest
 from energy_aware_controller.core.control_loop import ControlLoop
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.pose import Pose
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 from test_energy_and_power import _power_capped_state
 
 pytestmark = pytest.mark.core
@@ -26,7 +26,7 @@ ONLY_THE_RISE_LIMIT = {"stiffness_ramp_s": 0.0, "goal_filter_time_constant_s": 0
 
 def controller_with(rate_nm_per_s):
     return EnergyAwareController.from_parameters({**ONLY_THE_RISE_LIMIT,
-                                                  "motion_torque_rise_nm_per_s": rate_nm_per_s})
+                                                  "motion_torque_rise_nm_per_s": rate_nm_per_s}, urdf_path=IIWA_URDF)
 
 
 def far_goal(controller):
@@ -145,8 +145,8 @@ def test_only_the_spring_is_held_back():
     dq = np.array([0.1, -0.2, 0.1, 0.3, -0.2, 0.1, 0.2])
     overrides = {"stiffness_ramp_s": 0.0, "goal_filter_time_constant_s": 0.0, "torque_rate_limit_nm_per_s": 0.0}
     limited = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
-        **overrides, "motion_torque_rise_nm_per_s": RATE_NM_PER_S, "motion_torque_rise_free_nm": 0.0})
-    free = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**overrides, "motion_torque_rise_nm_per_s": 0.0})
+        **overrides, "motion_torque_rise_nm_per_s": RATE_NM_PER_S, "motion_torque_rise_free_nm": 0.0}, urdf_path=IIWA_URDF)
+    free = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**overrides, "motion_torque_rise_nm_per_s": 0.0}, urdf_path=IIWA_URDF)
     goal = far_goal(limited)
     last = np.array([1.0, 1.0, 1.0, 0.0])  # the last tick commanded no motion torque
     held = limited.compute_checked(q_behind_c1, dq, goal, 1.0, 0.001, last_scales=last)
@@ -170,7 +170,7 @@ def test_the_ramp_starts_from_the_torque_before_the_power_caps_scale():
     zero while the power is capped)."""
     controller = EnergyAwareController.from_parameters({
         "walls.names": [], "points.names": [], "joint_limits.enabled": False, "power_cap_rate_per_s": 0.0,
-        "motion_torque_rise_nm_per_s": RATE_NM_PER_S})
+        "motion_torque_rise_nm_per_s": RATE_NM_PER_S}, urdf_path=IIWA_URDF)
     q, dq, goal = _power_capped_state(controller)
     free = controller.compute_checked(q, dq, goal, 1.0)
     assert free.motion_scale < 0.9

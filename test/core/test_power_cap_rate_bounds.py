@@ -7,6 +7,7 @@ import pytest
 
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.pose import Pose
+from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -18,7 +19,7 @@ def test_the_motion_scale_stays_in_zero_one_and_beta_at_least_one(last_s, last_b
     """At rest (no power: eq. (15) gives s = 1, β = 1): from a last s above 1 the scale is 1
     at once, from one below 0 it is 0 (0.02 is one step at 20/s and 1 ms), β stays 1."""
     controller = EnergyAwareController.from_parameters({"walls.names": [], "points.names": [],
-                                                        "joint_limits.enabled": False})
+                                                        "joint_limits.enabled": False}, urdf_path=IIWA_URDF)
     ee = controller.ee_pose(Q)
     goal = Pose(ee.position_m + np.array([0.03, 0.0, -0.02]), ee.rotation)
     free = controller.compute_checked(Q, np.zeros(7), goal, 1.0, 0.001)  # at rest: no power, s = 1, β = 1

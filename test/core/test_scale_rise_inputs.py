@@ -8,6 +8,7 @@ import pytest
 
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.pose import Pose
+from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -19,7 +20,7 @@ RISE_PER_S = 10.0
 def test_lambda_and_the_motion_scale_rise_from_the_last_ticks(last):
     controller = EnergyAwareController.from_parameters({
         "walls.names": [], "points.names": [], "joint_limits.enabled": False, "scale_rise_per_s": RISE_PER_S,
-        "power_cap_rate_per_s": 0.0, "motion_torque_rise_nm_per_s": 0.0})
+        "power_cap_rate_per_s": 0.0, "motion_torque_rise_nm_per_s": 0.0}, urdf_path=IIWA_URDF)
     ee = controller.ee_pose(Q)
     goal = Pose(ee.position_m + np.array([0.15, 0.1, -0.1]), ee.rotation)   # U > E_max: λ < 1
     dq = np.full(7, 0.05)

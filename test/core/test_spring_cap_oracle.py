@@ -17,7 +17,7 @@ from energy_aware_controller.core import EnergyAwareController
 from energy_aware_controller.core.pose import Pose
 from energy_aware_controller.core.loop_stability import (B_INIT_SHARE, SPRING_SHARE, stiffness_bound,
                                                          stiffness_bound_table, velocity_feedback_bound)
-from helpers import panda_urdf
+from helpers import IIWA_URDF, panda_urdf
 
 pytestmark = pytest.mark.core
 
@@ -94,7 +94,7 @@ def test_the_stiffness_table_follows_the_closed_form_bound():
 @pytest.mark.parametrize("posture", range(len(POSTURES)))
 def test_the_spring_cap_scale_matches_the_flange_jacobian_oracle(spring, posture):
     parameters = SPRINGS[spring]
-    controller = EnergyAwareController.from_parameters({**parameters, "walls.names": [], "points.names": []})
+    controller = EnergyAwareController.from_parameters({**parameters, "walls.names": [], "points.names": []}, urdf_path=IIWA_URDF)
     q = POSTURES[posture]
     expected, binding = _expected_scale(controller, parameters, q)
     assert expected < 1.0  # the cap binds, so its value is visible
@@ -127,8 +127,8 @@ def test_the_ramps_scale_and_the_caps_multiply(stiffness_scale):
     s · min(1, c₁ / s) K = min(s, c₁) K, c₁ the cap of the full spring."""
     stiffness = {"stiffness.translational_n_per_m": [2000.0], "stiffness.rotational_nm_per_rad": [100.0],
                  "walls.names": [], "points.names": []}
-    capped = EnergyAwareController.from_parameters(stiffness)
-    paper = EnergyAwareController.from_parameters({**stiffness, "stability_caps": False})
+    capped = EnergyAwareController.from_parameters(stiffness, urdf_path=IIWA_URDF)
+    paper = EnergyAwareController.from_parameters({**stiffness, "stability_caps": False}, urdf_path=IIWA_URDF)
     q = POSTURES[0]
     ee = capped.ee_pose(q)
     goal = Pose(ee.position_m + np.array([0.004, -0.002, 0.003]), ee.rotation)   # U ≪ E_max: λ = 1

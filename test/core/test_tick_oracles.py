@@ -23,7 +23,7 @@ from energy_aware_controller.core.pose import Pose
 from energy_aware_controller.core.so3 import skew
 from energy_aware_controller.core.spatial_spring import co_stiffness
 from energy_aware_controller.core.virtual_walls import push_stiffness_n_per_m
-from helpers import IIWA_CONFIG, REPO, random_spd
+from helpers import IIWA_CONFIG, IIWA_URDF, REPO, random_spd
 
 pytestmark = pytest.mark.core
 
@@ -130,8 +130,8 @@ def test_tick_motion_torque_is_minus_the_gradient_of_the_ticks_energy(arm, dynam
     base = {**NO_FIELDS, **stiffness_overrides(k_t, k_r, k_c), "compensate_gravity": False,
             "compensate_coriolis": False}
     unscaled = EnergyAwareController(
-        EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**base, "energy_limit_j": 1000.0}).config,
-        dynamics=dynamics)
+        EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**base, "energy_limit_j": 1000.0}, urdf_path=IIWA_URDF).config,
+        dynamics=dynamics, urdf_path=IIWA_URDF)
     lower, upper = unscaled.robot.limits.lower_rad, unscaled.robot.limits.upper_rad
     q0 = rng.uniform(lower + 0.3, upper - 0.3)
     goal_se3 = random_goal(rng, arm, q0)
@@ -154,8 +154,8 @@ def test_tick_motion_torque_is_minus_the_gradient_of_the_ticks_energy(arm, dynam
 
     e_max = 0.25 * energy
     scaled = EnergyAwareController(
-        EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**base, "energy_limit_j": e_max}).config,
-        dynamics=dynamics).compute(q0, zero, goal)
+        EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**base, "energy_limit_j": e_max}, urdf_path=IIWA_URDF).config,
+        dynamics=dynamics, urdf_path=IIWA_URDF).compute(q0, zero, goal)
     assert scaled.lam == pytest.approx(e_max / energy, rel=1e-9)
     np.testing.assert_allclose(scaled.motion_torque_nm, -(e_max / energy) * gradient, rtol=1e-5,
                                atol=1e-5 * np.abs(gradient).max())
@@ -169,7 +169,7 @@ def test_control_loop_command_is_minus_the_energy_gradient(arm, seed):
     k_t, k_r, k_c = random_stiffness(rng)
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER,
         **NO_FIELDS, **stiffness_overrides(k_t, k_r, k_c), "compensate_gravity": False,
-        "compensate_coriolis": False, "energy_limit_j": 1000.0})
+        "compensate_coriolis": False, "energy_limit_j": 1000.0}, urdf_path=IIWA_URDF)
     lower, upper = controller.robot.limits.lower_rad, controller.robot.limits.upper_rad
     q0 = rng.uniform(lower + 0.3, upper - 0.3)
     goal_se3 = random_goal(rng, arm, q0)
@@ -189,7 +189,7 @@ def test_damping_coriolis_and_gravity_signs(arm, dynamics):
     moving along the spring's pull: the power of the command's controller part
     (command − C q̇ − g) is P_max exactly, with β > 1 (eqs. 13–15)."""
     controller = EnergyAwareController(EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER,
-        **NO_FIELDS, "energy_limit_j": 1000.0}).config, dynamics=dynamics)
+        **NO_FIELDS, "energy_limit_j": 1000.0}, urdf_path=IIWA_URDF).config, dynamics=dynamics, urdf_path=IIWA_URDF)
     damping = controller.damping_nms_per_rad
     rng = np.random.default_rng(5)
     lower, upper = controller.robot.limits.lower_rad, controller.robot.limits.upper_rad
@@ -284,7 +284,7 @@ def configurations_near(arm, wall, rng, lower, upper, band_m, count):
 def wall_cases(arm):
     """Per wall: configurations with one point 6–45 mm from it (the zone) and 1–4 mm
     (saturated)."""
-    model = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=PAPER).robot.limits
+    model = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=PAPER, urdf_path=IIWA_URDF).robot.limits
     rng = np.random.default_rng(17)
     return {wall: configurations_near(arm, wall, rng, model.lower_rad, model.upper_rad, (0.006, 0.045), 3)
             + configurations_near(arm, wall, rng, model.lower_rad, model.upper_rad, (0.001, 0.004), 1)
@@ -298,7 +298,7 @@ def test_command_near_each_wall_pushes_the_point_away(arm, wall_cases, wall, dyn
     minus g(q) is the wall field Σ J_pointᵀ σ(d) l d n (d, n, J from pinocchio), and it
     moves the point away from the wall: τ · ∂d/∂q > 0."""
     controller = EnergyAwareController(EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER,
-        "joint_limits.enabled": False, "torque_limits_nm": [1e6] * 7}).config, dynamics=dynamics)
+        "joint_limits.enabled": False, "torque_limits_nm": [1e6] * 7}, urdf_path=IIWA_URDF).config, dynamics=dynamics, urdf_path=IIWA_URDF)
     for q, (name, link, d) in wall_cases[wall]:
         ee = arm.ee_pose(q)
         tick = controller.compute(q, np.zeros(7), Pose(ee.translation, ee.rotation))
@@ -316,7 +316,7 @@ def test_control_loop_command_near_each_wall_pushes_away(arm, wall_cases, wall):
     """Through the control loop with the iiwa defaults (rate limit, ramp, field damping,
     joint limits on): a state that jumps into a wall's zone gets the full wall push on
     that tick (fields are never rate-limited), on top of the rate-limited task part."""
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER, "torque_limits_nm": [1e6] * 7})
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER, "torque_limits_nm": [1e6] * 7}, urdf_path=IIWA_URDF)
     for q, (name, link, d) in wall_cases[wall]:
         loop = ControlLoop(controller)
         loop.step(q, np.zeros(7), 0.0)
@@ -334,7 +334,7 @@ def test_wall_damping_has_the_stated_magnitude(arm, wall_cases, wall):
     """Moving in a wall's zone (joint limits off): the field damping is
     −2 ζ √(k m) (n·v) J_vᵀ n with k = |dF/dd| of the push, m = 1/(nᵀ J_v M⁻¹ J_vᵀ n) and
     v = J_v q̇ (core/field_damping.py), with J_v and M from pinocchio."""
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER, "joint_limits.enabled": False})
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER, "joint_limits.enabled": False}, urdf_path=IIWA_URDF)
     rng = np.random.default_rng(8)
     for q, (name, link, d) in wall_cases[wall][:3]:  # outside the saturation distance
         dq = rng.normal(scale=0.3, size=7)
@@ -363,7 +363,7 @@ def test_command_near_each_joint_limit_pushes_back(arm, through):
     (23) on that joint alone (positive near the lower limit, negative near the upper)."""
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER,
         "walls.C1.enabled": False, "walls.C2.enabled": False, "walls.C3.enabled": False,
-        "torque_limits_nm": [1e6] * 7})
+        "torque_limits_nm": [1e6] * 7}, urdf_path=IIWA_URDF)
     lower, upper = controller.robot.limits.lower_rad, controller.robot.limits.upper_rad
     gain, activation, saturation = 0.025, 0.2, 0.02
     middle = 0.5 * (lower + upper) + 0.1

@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 from energy_aware_controller.core.controller import EnergyAwareController
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -27,8 +27,8 @@ def controller(dynamics):
         _, offset, radius = POINTS[name]
         overrides.update({f"points.{name}.offset_m": offset, f"points.{name}.radius_m": radius})
     overrides.update({f"walls.{wall}.points": names for wall, names in ACTS.items()})
-    return EnergyAwareController(EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=overrides).config,
-                                 dynamics=dynamics)
+    return EnergyAwareController(EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=overrides, urdf_path=IIWA_URDF).config,
+                                 dynamics=dynamics, urdf_path=IIWA_URDF)
 
 
 @pytest.mark.parametrize("dynamics", ["auto", "pinocchio"])

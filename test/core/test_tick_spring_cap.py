@@ -9,7 +9,7 @@ import pytest
 from energy_aware_controller.core import EnergyAwareController
 from energy_aware_controller.core.loop_stability import B_INIT_SHARE, velocity_feedback_bound
 from energy_aware_controller.core.pose import Pose
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -19,8 +19,8 @@ Q = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])
 def _pair(translational_n_per_m):
     stiffness = {"stiffness.translational_n_per_m": [translational_n_per_m],
                  "stiffness.rotational_nm_per_rad": [translational_n_per_m / 20.0]}
-    return (EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=stiffness),
-            EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**stiffness, "stability_caps": False}))
+    return (EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=stiffness, urdf_path=IIWA_URDF),
+            EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**stiffness, "stability_caps": False}, urdf_path=IIWA_URDF))
 
 
 def _motion(controller):
@@ -52,7 +52,7 @@ def test_b_init_is_held_within_its_share_of_each_joints_damping_budget(damping_n
     controller = EnergyAwareController.from_parameters({
         "walls.names": [], "points.names": [], "joint_limits.enabled": False,
         "damping_nms_per_rad": [damping_nms_per_rad], "loop_period_s": 0.01,
-        "compensate_gravity": False, "compensate_coriolis": False})
+        "compensate_gravity": False, "compensate_coriolis": False}, urdf_path=IIWA_URDF)
     config = controller.config
     alpha_cap = velocity_feedback_bound(config.loop_delay_ticks) / config.stability_gain_margin
     q = np.array([0.3, 0.5, -0.2, -1.2, 0.4, 0.7, 0.1])

@@ -5,7 +5,7 @@ import pytest
 from energy_aware_controller.core.control_loop import ControlLoop
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.pose import Pose
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -16,7 +16,7 @@ Q_IN_C1 = np.array([0.2, 0.6, -0.1, -1.5, 0.2, 0.9, 0.1])   # links 6, 7, flange
 def loop(**overrides):
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"stiffness_ramp_s": 0.0,
                                                                              "motion_torque_rise_nm_per_s": 0.0,
-                                                                             **overrides})
+                                                                             **overrides}, urdf_path=IIWA_URDF)
     return ControlLoop(controller), controller
 
 

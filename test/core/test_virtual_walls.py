@@ -6,7 +6,7 @@ import pytest
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.errors import ConfigError
 from energy_aware_controller.core.virtual_walls import VirtualWall, WallField, repulsive_potential
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -112,7 +112,7 @@ def test_bad_wall_field_settings_rejected(kwargs, message):
 
 def test_several_links_and_walls_sum_to_individual_jacobian_transposes():
     """τ_CC = Σ_i Σ_j J_iᵀ w_ij (22): the controller's sum equals per-pair world-force Jacobians."""
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG)
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, urdf_path=IIWA_URDF)
     model = controller.robot.model
     data = model.createData()
     # a pose with links 6 and 7 close to C1 and C2 at once
@@ -142,7 +142,7 @@ def test_point_jacobian_transpose_matches_finite_differences():
     from energy_aware_controller.core.robot_state import (RobotState, add_wrench_torque,
                                                           directional_jacobian_row, support_mask)
 
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG)
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, urdf_path=IIWA_URDF)
     model = controller.robot.model
     data = model.createData()
     frame = model.getFrameId("link_4")
@@ -176,7 +176,7 @@ def test_controller_wall_field_with_offset_point_pushes_away():
         "points.names": ["tip"], "points.tip.link": "link_ee", "points.tip.offset_m": [0.0, 0.0, 0.05],
         "points.tip.radius_m": 0.01, "walls.names": ["C1"],
         "walls.C1.corners_m": C1_CORNERS.ravel().tolist(), "walls.C1.allowed_direction": [-1.0, 0, 0],
-        "walls.C1.points": ["tip"]})
+        "walls.C1.points": ["tip"]}, urdf_path=IIWA_URDF)
     q = np.array([0.0, 0.75, 0.0, -0.75, 0.0, 0.5, 0.0])
     tick = controller.compute(q, np.zeros(7), controller.ee_pose(q))
     assert tick.wall_contacts and tick.wall_contacts[0].point == "tip"

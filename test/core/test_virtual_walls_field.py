@@ -7,6 +7,7 @@ import pinocchio as pin
 
 from energy_aware_controller.core.virtual_walls import (VirtualWall, WallField, push_stiffness_n_per_m,
                                                         repulsive_potential)
+from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.core
 
@@ -191,7 +192,7 @@ def test_the_ticks_wall_contacts_carry_the_world_force_of_a_rotated_link():
     controller = EnergyAwareController.from_parameters({
         "points.names": ["tip"], "points.tip.link": "link_ee", "points.tip.offset_m": [0.02, -0.03, 0.05],
         "walls.names": ["C1"], "walls.C1.corners_m": C1_CORNERS.ravel().tolist(),
-        "walls.C1.allowed_direction": [-1.0, 0, 0], "walls.C1.points": ["tip"]})
+        "walls.C1.allowed_direction": [-1.0, 0, 0], "walls.C1.points": ["tip"]}, urdf_path=IIWA_URDF)
     q = np.array([0.3, -0.2, -0.4, -1.6, 0.6, 0.5, 0.8])  # the tip ≈ 26 mm in front of C1, within its sides
     tick = controller.compute(q, np.zeros(7), controller.ee_pose(q))
     assert len(tick.wall_contacts) == 1

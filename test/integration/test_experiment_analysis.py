@@ -11,6 +11,7 @@ from energy_aware_controller.experiments import criteria
 from energy_aware_controller.experiments.run_data import XYZ, RunData, TimeSeries
 from energy_aware_controller.experiments.scenario import (Criteria, Experiment, PushProfile, load_experiment,
                                                          packaged_experiments)
+from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.integration
 
@@ -353,7 +354,7 @@ def _kicked_rest_run(delay_ticks: int, seconds: float = 2.0, overrides=None):
     from energy_aware_controller.sim.simulation import Simulation
     if overrides is None:
         overrides = {"stability_caps": False} if _config_knows("stability_caps") else {}
-    controller = EnergyAwareController.from_yaml(config_path("iiwa7.yaml"), overrides=overrides)
+    controller = EnergyAwareController.from_yaml(config_path("iiwa7.yaml"), overrides=overrides, urdf_path=IIWA_URDF)
     sim = Simulation.from_urdf(iiwa7_urdf_path(), joint_names=controller.joint_names)
     sim.reset(IIWA7_START_POSE_RAD)
     loop, delay = ControlLoop(controller), CommandDelay(7, delay_ticks)

@@ -9,7 +9,7 @@ from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.sim.mujoco_plant import PlantOptions
 from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.sim.simulation import Simulation
-from helpers import IIWA_CONFIG
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.integration
 
@@ -27,7 +27,7 @@ def loaded_sim():
 
 def controller_with_payload(mass_kg):
     overrides = {"payload.mass_kg": mass_kg, "payload.com_in_ee_m": list(PAYLOAD_COM_IN_FLANGE_M)}
-    return EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=overrides)
+    return EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=overrides, urdf_path=IIWA_URDF)
 
 
 def hold(sim, controller, seconds=HOLD_S):
@@ -53,7 +53,7 @@ def test_controller_gravity_with_payload_matches_the_loaded_plant(loaded_sim):
     mujoco_gravity = loaded_sim.data.qfrc_bias[dofs]
     tick = controller.compute(Q0, np.zeros(7), controller.ee_pose(Q0))
     np.testing.assert_allclose(tick.gravity_torque_nm, mujoco_gravity, atol=1e-6)
-    bare = EnergyAwareController.from_yaml(IIWA_CONFIG)
+    bare = EnergyAwareController.from_yaml(IIWA_CONFIG, urdf_path=IIWA_URDF)
     difference = tick.gravity_torque_nm - bare.compute(Q0, np.zeros(7), bare.ee_pose(Q0)).gravity_torque_nm
     assert np.abs(difference).max() > 5.0  # 2 kg on a ~0.5 m arm: the payload is not negligible
 

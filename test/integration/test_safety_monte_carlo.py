@@ -11,6 +11,7 @@ from energy_aware_controller.core.pose import Pose
 from energy_aware_controller.safety.monte_carlo import (
     DEFAULT_SEED, SHOVE_DURATION_S, SHOVE_LINKS, SHOVE_MAX_FORCE_N, Case, CaseRunner, RunSettings, Shove,
     aggregate, make_case, run_cases)
+from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.integration
 
@@ -188,7 +189,7 @@ def closest_approach_to_upper_limit_rad(joint, torque_nm, seconds=3.0):
     from energy_aware_controller.sim.simulation import Simulation
 
     controller = EnergyAwareController.from_yaml(config_path("iiwa7.yaml"), overrides={
-        "stiffness.translational_n_per_m": [1.0], "stiffness.rotational_nm_per_rad": [0.01]})
+        "stiffness.translational_n_per_m": [1.0], "stiffness.rotational_nm_per_rad": [0.01]}, urdf_path=IIWA_URDF)
     sim = Simulation.from_urdf(iiwa7_urdf_path(), PlantOptions(), joint_names=controller.joint_names)
     sim.reset(np.array(IIWA7_START_POSE_RAD))
     loop = ControlLoop(controller)

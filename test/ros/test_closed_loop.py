@@ -11,6 +11,7 @@ from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.experiments.criteria import joint_oscillation_criteria
 from energy_aware_controller.experiments.mcap_input import read_run
 from energy_aware_controller.experiments.scenario import Criteria
+from helpers import IIWA_URDF
 from process_harness import running_node
 from ros_probe import Probe, ros_init
 
@@ -54,7 +55,7 @@ def assert_no_joint_oscillates(probe):
     # not repairs of old ones), so a recorder on a loaded machine misses some: enough remain
     assert len(run.joint_positions) > 3000 and len(run.effort_commands) > 1000, \
         (len(run.joint_positions), len(run.effort_commands))
-    field = EnergyAwareController.from_yaml(CONFIG).joint_limit_field
+    field = EnergyAwareController.from_yaml(CONFIG, urdf_path=IIWA_URDF).joint_limit_field
     names = run.joint_names
     judged = joint_oscillation_criteria(run, Criteria(), dict(zip(names, field.lower_rad)),
                                         dict(zip(names, field.upper_rad)),
