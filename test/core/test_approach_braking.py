@@ -71,7 +71,8 @@ def test_a_fast_approach_is_braked_along_the_push_with_the_stated_force(height_m
     # the flange's own pair brakes with F = (m/τ)·0.5 N up; other points (link_7, link_6
     # just above it) add theirs, so compare the flange's share along its row
     flange_only = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
-        **BASE, "wall_approach.deceleration_m_per_s2": DECELERATION, "walls.C3.points": ["flange"]}, urdf_path=IIWA_URDF)
+        **BASE, "wall_approach.deceleration_m_per_s2": DECELERATION, "walls.C3.points": ["flange"]},
+        urdf_path=IIWA_URDF)
     flange_change = (flange_only.compute_checked(q, down, goal, 1.0, 0.001).torque_unsaturated_nm
                      - without.torque_unsaturated_nm)
     np.testing.assert_allclose(flange_change, row * (mass / TIME_CONSTANT) * 0.5, rtol=1e-6, atol=1e-9)
@@ -100,7 +101,8 @@ def test_nothing_when_moving_away_at_rest_or_slower_than_allowed(speed_fraction)
 def test_off_is_the_papers_law():
     """Deceleration 0: no braking at a 5 m/s fall onto C3, the command that of an allowed
     speed no fall reaches."""
-    off = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**BASE, "wall_approach.deceleration_m_per_s2": 0.0}, urdf_path=IIWA_URDF)
+    off = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**BASE, "wall_approach.deceleration_m_per_s2": 0.0},
+                                          urdf_path=IIWA_URDF)
     never = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         **BASE, "wall_approach.deceleration_m_per_s2": 1e3}, urdf_path=IIWA_URDF)
     q = flange_above_c3(off, 0.1)

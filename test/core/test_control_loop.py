@@ -31,7 +31,8 @@ def bare_controller():
     and these tests are about the loop's shaping of whatever the law commands."""
     return EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         "compensate_gravity": False, "compensate_coriolis": False, "stiffness_ramp_s": 0.0,
-        "stability_caps": False, "goal_filter_time_constant_s": 0.0, "motion_torque_rise_nm_per_s": 0.0}, urdf_path=IIWA_URDF)
+        "stability_caps": False, "goal_filter_time_constant_s": 0.0, "motion_torque_rise_nm_per_s": 0.0},
+        urdf_path=IIWA_URDF)
 
 
 def shaped(bare_controller, rate_nm_per_s, limit_nm, **changes):

@@ -69,7 +69,8 @@ def test_saturation_to_data_sheet_limits(controller):
     np.testing.assert_allclose(controller.torque_limits_nm, limits)
     ee = controller.ee_pose(Q_BENT)
     stiff = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"energy_limit_j": 1e3,
-                                                                    "stiffness.translational_n_per_m": [1e5]}, urdf_path=IIWA_URDF)
+                                                                    "stiffness.translational_n_per_m": [1e5]},
+                                                                    urdf_path=IIWA_URDF)
     t = stiff.compute(Q_BENT, np.zeros(7), Pose(ee.position_m + [0.3, 0.3, 0.3], ee.rotation))
     assert t.saturated_joints.any()
     assert np.all(np.abs(t.torque_nm) <= limits)
@@ -221,7 +222,8 @@ def test_a_payload_reaches_the_compiled_dynamics():
     compiled tick's gravity holds the payload like pinocchio's does (and differs from
     the bare arm's by the payload's weight)."""
     loaded = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"payload.mass_kg": 2.0,
-                                                                     "payload.com_in_ee_m": [0.0, 0.05, 0.1]}, urdf_path=IIWA_URDF)
+                                                                     "payload.com_in_ee_m": [0.0, 0.05, 0.1]},
+                                                                     urdf_path=IIWA_URDF)
     bare = EnergyAwareController.from_yaml(IIWA_CONFIG, urdf_path=IIWA_URDF)
     oracle = EnergyAwareController(loaded.config, robot=loaded.robot, dynamics="pinocchio")
     q = np.array([0.3, 0.7, -0.2, -1.2, 0.4, 0.8, 0.1])

@@ -54,7 +54,8 @@ def test_lambda_scales_the_motion_torque(controller):
     q = np.array([0.0, 0.5, 0.0, -1.4, 0.0, 0.8, 0.0])
     ee = controller.ee_pose(q)
     far = Pose(ee.position_m + [0.0, 0.2, 0.0], ee.rotation)
-    full = EnergyAwareController.from_parameters({**NO_WALLS, "energy_limit_j": 1e3, "stability_caps": False}, urdf_path=IIWA_URDF) \
+    full = EnergyAwareController.from_parameters({**NO_WALLS, "energy_limit_j": 1e3, "stability_caps": False},
+                                                 urdf_path=IIWA_URDF) \
         .compute(q, np.zeros(7), far)
     scaled = controller.compute(q, np.zeros(7), far)
     # ½ 2000 0.2² = 40 J > 2 J: λ = 2/40
@@ -123,7 +124,8 @@ def test_beta_stays_within_each_joints_stability_budget(controller, damping):
     more, β is held and the motion torque gives way: the power is still P_max."""
     from energy_aware_controller.core.loop_stability import velocity_feedback_bound
 
-    capped_controller = EnergyAwareController.from_parameters({**NO_WALLS, "damping_nms_per_rad": [damping]}, urdf_path=IIWA_URDF)
+    capped_controller = EnergyAwareController.from_parameters({**NO_WALLS, "damping_nms_per_rad": [damping]},
+                                                              urdf_path=IIWA_URDF)
     config = capped_controller.config
     alpha_cap = velocity_feedback_bound(config.loop_delay_ticks) / config.stability_gain_margin
     model = capped_controller.robot.model
@@ -165,7 +167,8 @@ def _power_capped_state(controller):
 def test_beta_and_the_motion_scale_move_at_most_the_power_cap_rate_per_tick(rate_per_s):
     """power_cap_rate_per_s: from β = 1 and s = 1 the next tick moves each by at most
     rate · Δt towards eq. (15)'s values, and reaches them when they are within reach."""
-    controller = EnergyAwareController.from_parameters({**NO_WALLS, "power_cap_rate_per_s": rate_per_s}, urdf_path=IIWA_URDF)
+    controller = EnergyAwareController.from_parameters({**NO_WALLS, "power_cap_rate_per_s": rate_per_s},
+                                                       urdf_path=IIWA_URDF)
     q, dq, goal = _power_capped_state(controller)
     free = controller.compute_checked(q, dq, goal, 1.0)  # no last tick: eq. (15) and the cap at once
     assert free.beta > 1.0 + 0.05 and free.motion_scale < 1.0 - 0.05

@@ -36,7 +36,8 @@ def controllers():
     damped = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"stability_caps": False}, urdf_path=IIWA_URDF)
     paper = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         "stability_caps": False, "wall_approach.deceleration_m_per_s2": 0.0,
-        "joint_limits.damping_ratio": 0.0, **{f"walls.{w}.damping_ratio": 0.0 for w in ("C1", "C2", "C3")}}, urdf_path=IIWA_URDF)
+        "joint_limits.damping_ratio": 0.0, **{f"walls.{w}.damping_ratio": 0.0 for w in ("C1", "C2", "C3")}},
+        urdf_path=IIWA_URDF)
     return damped, paper
 
 
@@ -99,7 +100,8 @@ def test_wall_damping_resists_the_normal_velocity_only():
 
 
 def test_soft_velocity_limit_damps_only_the_excess():
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"velocity_limits.fraction": 0.8}, urdf_path=IIWA_URDF)
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"velocity_limits.fraction": 0.8},
+                                                 urdf_path=IIWA_URDF)
     q = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])  # clear of every field
     soft = 0.8 * controller.robot.limits.velocity_rad_per_s
     dq = np.zeros(7)

@@ -145,8 +145,10 @@ def test_only_the_spring_is_held_back():
     dq = np.array([0.1, -0.2, 0.1, 0.3, -0.2, 0.1, 0.2])
     overrides = {"stiffness_ramp_s": 0.0, "goal_filter_time_constant_s": 0.0, "torque_rate_limit_nm_per_s": 0.0}
     limited = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
-        **overrides, "motion_torque_rise_nm_per_s": RATE_NM_PER_S, "motion_torque_rise_free_nm": 0.0}, urdf_path=IIWA_URDF)
-    free = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**overrides, "motion_torque_rise_nm_per_s": 0.0}, urdf_path=IIWA_URDF)
+        **overrides, "motion_torque_rise_nm_per_s": RATE_NM_PER_S, "motion_torque_rise_free_nm": 0.0},
+        urdf_path=IIWA_URDF)
+    free = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**overrides, "motion_torque_rise_nm_per_s": 0.0},
+                                           urdf_path=IIWA_URDF)
     goal = far_goal(limited)
     last = np.array([1.0, 1.0, 1.0, 0.0])  # the last tick commanded no motion torque
     held = limited.compute_checked(q_behind_c1, dq, goal, 1.0, 0.001, last_scales=last)

@@ -94,7 +94,8 @@ def test_the_stiffness_table_follows_the_closed_form_bound():
 @pytest.mark.parametrize("posture", range(len(POSTURES)))
 def test_the_spring_cap_scale_matches_the_flange_jacobian_oracle(spring, posture):
     parameters = SPRINGS[spring]
-    controller = EnergyAwareController.from_parameters({**parameters, "walls.names": [], "points.names": []}, urdf_path=IIWA_URDF)
+    controller = EnergyAwareController.from_parameters({**parameters, "walls.names": [], "points.names": []},
+                                                       urdf_path=IIWA_URDF)
     q = POSTURES[posture]
     expected, binding = _expected_scale(controller, parameters, q)
     assert expected < 1.0  # the cap binds, so its value is visible

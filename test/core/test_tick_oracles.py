@@ -130,7 +130,8 @@ def test_tick_motion_torque_is_minus_the_gradient_of_the_ticks_energy(arm, dynam
     base = {**NO_FIELDS, **stiffness_overrides(k_t, k_r, k_c), "compensate_gravity": False,
             "compensate_coriolis": False}
     unscaled = EnergyAwareController(
-        EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**base, "energy_limit_j": 1000.0}, urdf_path=IIWA_URDF).config,
+        EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**base, "energy_limit_j": 1000.0},
+                                        urdf_path=IIWA_URDF).config,
         dynamics=dynamics, urdf_path=IIWA_URDF)
     lower, upper = unscaled.robot.limits.lower_rad, unscaled.robot.limits.upper_rad
     q0 = rng.uniform(lower + 0.3, upper - 0.3)
@@ -154,7 +155,8 @@ def test_tick_motion_torque_is_minus_the_gradient_of_the_ticks_energy(arm, dynam
 
     e_max = 0.25 * energy
     scaled = EnergyAwareController(
-        EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**base, "energy_limit_j": e_max}, urdf_path=IIWA_URDF).config,
+        EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**base, "energy_limit_j": e_max},
+                                        urdf_path=IIWA_URDF).config,
         dynamics=dynamics, urdf_path=IIWA_URDF).compute(q0, zero, goal)
     assert scaled.lam == pytest.approx(e_max / energy, rel=1e-9)
     np.testing.assert_allclose(scaled.motion_torque_nm, -(e_max / energy) * gradient, rtol=1e-5,
@@ -298,7 +300,8 @@ def test_command_near_each_wall_pushes_the_point_away(arm, wall_cases, wall, dyn
     minus g(q) is the wall field Σ J_pointᵀ σ(d) l d n (d, n, J from pinocchio), and it
     moves the point away from the wall: τ · ∂d/∂q > 0."""
     controller = EnergyAwareController(EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER,
-        "joint_limits.enabled": False, "torque_limits_nm": [1e6] * 7}, urdf_path=IIWA_URDF).config, dynamics=dynamics, urdf_path=IIWA_URDF)
+        "joint_limits.enabled": False, "torque_limits_nm": [1e6] * 7},
+        urdf_path=IIWA_URDF).config, dynamics=dynamics, urdf_path=IIWA_URDF)
     for q, (name, link, d) in wall_cases[wall]:
         ee = arm.ee_pose(q)
         tick = controller.compute(q, np.zeros(7), Pose(ee.translation, ee.rotation))
@@ -316,7 +319,8 @@ def test_control_loop_command_near_each_wall_pushes_away(arm, wall_cases, wall):
     """Through the control loop with the iiwa defaults (rate limit, ramp, field damping,
     joint limits on): a state that jumps into a wall's zone gets the full wall push on
     that tick (fields are never rate-limited), on top of the rate-limited task part."""
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER, "torque_limits_nm": [1e6] * 7}, urdf_path=IIWA_URDF)
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER, "torque_limits_nm": [1e6] * 7},
+                                                 urdf_path=IIWA_URDF)
     for q, (name, link, d) in wall_cases[wall]:
         loop = ControlLoop(controller)
         loop.step(q, np.zeros(7), 0.0)
@@ -334,7 +338,8 @@ def test_wall_damping_has_the_stated_magnitude(arm, wall_cases, wall):
     """Moving in a wall's zone (joint limits off): the field damping is
     −2 ζ √(k m) (n·v) J_vᵀ n with k = |dF/dd| of the push, m = 1/(nᵀ J_v M⁻¹ J_vᵀ n) and
     v = J_v q̇ (core/field_damping.py), with J_v and M from pinocchio."""
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER, "joint_limits.enabled": False}, urdf_path=IIWA_URDF)
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER, "joint_limits.enabled": False},
+                                                 urdf_path=IIWA_URDF)
     rng = np.random.default_rng(8)
     for q, (name, link, d) in wall_cases[wall][:3]:  # outside the saturation distance
         dq = rng.normal(scale=0.3, size=7)

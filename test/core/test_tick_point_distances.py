@@ -27,7 +27,8 @@ def controller(dynamics):
         _, offset, radius = POINTS[name]
         overrides.update({f"points.{name}.offset_m": offset, f"points.{name}.radius_m": radius})
     overrides.update({f"walls.{wall}.points": names for wall, names in ACTS.items()})
-    return EnergyAwareController(EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=overrides, urdf_path=IIWA_URDF).config,
+    return EnergyAwareController(EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=overrides,
+                                                                 urdf_path=IIWA_URDF).config,
                                  dynamics=dynamics, urdf_path=IIWA_URDF)
 
 

@@ -20,7 +20,8 @@ def _pair(translational_n_per_m):
     stiffness = {"stiffness.translational_n_per_m": [translational_n_per_m],
                  "stiffness.rotational_nm_per_rad": [translational_n_per_m / 20.0]}
     return (EnergyAwareController.from_yaml(IIWA_CONFIG, overrides=stiffness, urdf_path=IIWA_URDF),
-            EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**stiffness, "stability_caps": False}, urdf_path=IIWA_URDF))
+            EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**stiffness, "stability_caps": False},
+                                            urdf_path=IIWA_URDF))
 
 
 def _motion(controller):

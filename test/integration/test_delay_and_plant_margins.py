@@ -23,7 +23,8 @@ DEFAULT_ARMATURE = PlantOptions().armature_kgm2
 
 def kicked(delay: int, armature: float, encoder_rad: float = 0.0, seconds: float = 2.0, **overrides):
     """Joint velocities (T × 7) and commands after a kick on A7 at rest, 0.2 s in."""
-    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"loop_delay_ticks": delay, **overrides}, urdf_path=IIWA_URDF)
+    controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"loop_delay_ticks": delay, **overrides},
+                                                 urdf_path=IIWA_URDF)
     sim = Simulation.from_urdf(iiwa7_urdf_path(), PlantOptions(armature_kgm2=armature),
                                joint_names=controller.joint_names)
     sim.reset(IIWA7_START_POSE_RAD)
