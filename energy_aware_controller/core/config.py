@@ -4,8 +4,8 @@ One schema serves both users of the configuration: the YAML file (ROS 2 paramete
 file format, ``/**/controller: ros__parameters: ...``, nested keys = dotted
 parameter names) read by :func:`load_controller_config`, and the controller node's
 ROS parameters. :func:`parameter_specs` describes every parameter once — type,
-default, unit, range, description — and :func:`controller_config_from_parameters`
-turns a flat ``{name: value}`` mapping into frozen dataclasses, raising
+default, unit, range, description (:class:`.parameter_spec.ParameterSpec`) — and
+:func:`controller_config_from_parameters` turns a flat ``{name: value}`` mapping into frozen dataclasses, raising
 :class:`ConfigError` naming the parameter and value on anything invalid. Unknown
 parameters are rejected, so nothing declared is ever silently ignored.
 
@@ -14,7 +14,6 @@ Matrices are given row-major: a 3×3 stiffness as 1 value (isotropic), 3 values
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -23,33 +22,11 @@ import numpy as np
 
 from .errors import ConfigError
 from .iiwa7 import IIWA7_JOINT_NAMES
+from .parameter_spec import ParameterSpec, check_value
 from .yaml_file import read_yaml_mapping
 from .spatial_spring import SpatialStiffness
 from .virtual_walls import ConstrainedPoint, VirtualWall
 
-
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    """One parameter: name, type ('bool', 'int', 'double', 'string', 'double[]', 'string[]')."""
-
-    name: str
-    type: str
-    default: Any
-    description: str
-    unit: str = ""
-    minimum: float | None = None
-    maximum: float | None = None
-    runtime: bool = True  # may be changed while the controller runs
-
-    def describe(self) -> str:
-        text = self.description
-        if self.unit:
-            text += f" [{self.unit}]"
-        if self.minimum is not None or self.maximum is not None:
-            text += f" (range {self.minimum if self.minimum is not None else '-inf'}.." \
-                    f"{self.maximum if self.maximum is not None else 'inf'})"
-        return text
 
 
 _STATIC = [
@@ -299,54 +276,13 @@ def _finite_array(values, name: str) -> np.ndarray:
     return array
 
 
-def _checked_value(spec: ParameterSpec, value: Any) -> Any:
-    kind = spec.type
-    if kind == "bool":
-        if not isinstance(value, (bool, np.bool_)):
-            raise ConfigError(f"parameter {spec.name} must be true/false, got {value!r}")
-        return bool(value)
-    if kind == "string":
-        if not isinstance(value, str):
-            raise ConfigError(f"parameter {spec.name} must be a string, got {value!r}")
-        return value
-    if kind == "string[]":
-        if isinstance(value, str) or not all(isinstance(v, str) for v in value):
-            raise ConfigError(f"parameter {spec.name} must be a list of strings, got {value!r}")
-        return [str(v) for v in value]
-    if kind in ("double", "int"):
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise ConfigError(f"parameter {spec.name} must be a number, got {value!r}")
-        number = float(value)
-        if not math.isfinite(number):
-            raise ConfigError(f"parameter {spec.name} must be finite, got {value!r}")
-        if kind == "int" and not number.is_integer():
-            raise ConfigError(f"parameter {spec.name} must be a whole number, got {value!r}")
-        if spec.minimum is not None and number < spec.minimum:
-            raise ConfigError(f"parameter {spec.name} = {value!r} is below its minimum {spec.minimum}")
-        if spec.maximum is not None and number > spec.maximum:
-            raise ConfigError(f"parameter {spec.name} = {value!r} is above its maximum {spec.maximum}")
-        return int(number) if kind == "int" else number
-    if kind == "double[]":
-        if isinstance(value, (str, bytes)):
-            raise ConfigError(f"parameter {spec.name} must be a list of numbers, got {value!r}")
-        values = list(value) if not np.isscalar(value) else [value]
-        for v in values:
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-                raise ConfigError(f"parameter {spec.name} must be a list of numbers, got {value!r}")
-        array = [float(v) for v in values]
-        if not all(math.isfinite(v) for v in array):
-            raise ConfigError(f"parameter {spec.name} must be finite, got {array}")
-        return array
-    raise AssertionError(kind)  # pragma: no cover
-
-
 def complete_parameters(values: Mapping[str, Any]) -> dict:
     """Type-check ``values`` against the schema, reject unknown names, fill in defaults."""
     specs = {spec.name: spec for spec in parameter_specs(values)}
     unknown = sorted(set(values) - set(specs))
     if unknown:
         raise ConfigError(f"unknown parameter(s) {unknown}; see parameter_specs() for the valid names")
-    return {name: _checked_value(spec, values[name]) if name in values else spec.default
+    return {name: check_value(spec, values[name]) if name in values else spec.default
             for name, spec in specs.items()}
 
 
@@ -487,13 +423,3 @@ def load_controller_config(path: str | Path, node_name: str = "controller",
     flat = read_parameter_file(path, node_name)
     flat.update(overrides or {})
     return controller_config_from_parameters(flat)
-
-
-def parameter_table_markdown(values: Mapping[str, Any] | None = None) -> str:
-    """The parameter reference as a Markdown table (used to keep README.md in step)."""
-    rows = ["| parameter | type | default | unit | runtime | description |", "|---|---|---|---|---|---|"]
-    for spec in parameter_specs(values):
-        default = repr(spec.default) if isinstance(spec.default, str) else spec.default
-        rows.append(f"| `{spec.name}` | {spec.type} | `{default}` | {spec.unit} | "
-                    f"{'yes' if spec.runtime else 'no'} | {spec.describe().replace('|', '/')} |")
-    return "\n".join(rows)

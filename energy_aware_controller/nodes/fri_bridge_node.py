@@ -56,74 +56,33 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from .node_support import Throttle, declare_read_only_parameters, run_node
+from .node_support import Throttle, run_node
+from .parameters import declare_specs
+from ..node_parameters.fri_bridge import FRI_BRIDGE_PARAMETERS
 from ..core.errors import ConfigError, InputError
-from ..core.iiwa7 import IIWA7_JOINT_NAMES
 from ..core.robot_model import RobotModel
 from ..description import resolve_urdf
 from ..fri.client import FriClientConfig, RobotSample
 from ..fri.client_process import FriClientProcess
-from ..fri.commands import POSITION_SOURCES
 from ..fri.gravity import gravity_configuration_error
-from ..fri.schema import SUPPORTED_VERSIONS, normalize_version
+from ..fri.schema import normalize_version
 from ..fri.wire import NUMBER_OF_JOINTS
 
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
-def declare_fri_version(node: Node, description: str) -> str:
-    """Declare the read-only ``fri_version`` parameter and return its version string.
-
-    Declared with dynamic typing: ``-p fri_version:=1.15`` arrives as a double and
-    ``fri_version:=3.0`` as a double too; both are accepted and mean "1.15" / "3.0"
-    (:func:`~energy_aware_controller.fri.schema.normalize_version`).
+def fri_version_of(value) -> str:
+    """The version string of the ``fri_version`` parameter's value: a string, or a number
+    as the command line types it (``1.15``, ``3.0``; :func:`~energy_aware_controller.fri.schema.normalize_version`).
 
     Raises:
         ConfigError: an unsupported version or a value of another type, naming it.
     """
-    from rcl_interfaces.msg import ParameterDescriptor
-
-    descriptor = ParameterDescriptor(description=f"{description}, one of {list(SUPPORTED_VERSIONS)} "
-                                                 "(string or number)", read_only=True, dynamic_typing=True)
-    value = node.declare_parameter("fri_version", "1.15", descriptor).value
     try:
         return normalize_version(value)
     except ConfigError as exc:
         raise ConfigError(f"parameter fri_version: {exc}") from None
-
-
-# name: (default, description, (min, max) or None)
-PARAMETERS = {
-    "bind_host": ("0.0.0.0", "local address the UDP socket binds to", None),
-    "port": (30200, "local UDP port (KUKA's default 30200; 0 = any free port)", (0, 65535)),
-    "remote_host": ("", "robot controller address; '' = accept any sender and reply to it", None),
-    "remote_port": (0, "robot's UDP port; 0 = reply to the port the datagram came from", (0, 65535)),
-    "joint_names": (list(IIWA7_JOINT_NAMES), "names of the 7 FRI joints A1..A7, in FRI order; "
-                    "order of effort_commands and joint_states", None),
-    "robot_description_file": ("", "URDF for g(q) and the torque limits; '' = the packaged iiwa 7", None),
-    "remove_gravity": (True, "send τ_cmd − g(q) (the controller adds g(q), the robot compensates "
-                       "gravity itself); false = send τ_cmd unchanged", None),
-    "controller_node": ("controller", "node whose compensate_gravity parameter is checked "
-                        "(relative names resolve in this node's namespace)", None),
-    "gravity_check": (True, "refuse non-zero torques until the controller's compensate_gravity "
-                      "matches remove_gravity; false = skip the check (warning)", None),
-    "gravity_check_period_s": (2.0, "period of the gravity-configuration check (s)", (0.1, 60.0)),
-    "command_timeout_s": (0.05, "age of the latest effort command after which zero overlay torque "
-                          "is sent (s)", (0.002, 10.0)),
-    "max_torque_rate_nm_per_s": (5000.0, "slew limit of the sent torque per joint (N m/s)", (1.0, 1e6)),
-    "position_source": ("measured", f"jointPosition sent in COMMANDING_ACTIVE, one of {list(POSITION_SOURCES)}",
-                        None),
-    "velocity_filter_cutoff_hz": (200.0, "cut-off of the joint velocity low-pass (Hz)", (0.1, 1000.0)),
-    "connection_timeout_s": (0.5, "no monitoring message for this long = connection lost (s)", (0.01, 60.0)),
-    "external_torque_every_n": (10, "publish ~/external_torque with every N-th joint_states", (1, 1000)),
-    "busy_poll": (False, "poll the UDP socket without sleeping: lower turnaround, one CPU core "
-                  "busy (for a dedicated FRI PC; needs realtime_priority 0)", None),
-    "realtime_priority": (40, "SCHED_FIFO priority of the FRI client process (1-98; below the kernel's "
-                          "interrupt threads at 50); 0 = normal scheduling. Without the permission it "
-                          "runs normally and warns", (0, 98)),
-    "diagnostics_period_s": (0.1, "period of /diagnostics (s)", (0.02, 5.0)),
-}
 
 
 class FriBridgeNode(Node):
@@ -133,8 +92,8 @@ class FriBridgeNode(Node):
 
     def __init__(self):
         super().__init__("fri_bridge")
-        fri_version = declare_fri_version(self, "FRI wire schema of the robot's FRI version")
-        values = declare_read_only_parameters(self, PARAMETERS)
+        values = declare_specs(self, FRI_BRIDGE_PARAMETERS)
+        fri_version = fri_version_of(values["fri_version"])
         self._log = self.get_logger()
         self._throttle = Throttle()
         self._values = values

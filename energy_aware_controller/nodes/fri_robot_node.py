@@ -37,43 +37,13 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .node_support import Throttle, declare_read_only_parameters, run_node
+from .node_support import Throttle, run_node
+from .parameters import declare_specs
 from ..core.errors import ConfigError, InputError
-from ..core.iiwa7 import IIWA7_FRI_EMULATOR_START_POSE_RAD
-from ..fri.robot_emulator import (DEFAULT_ROBOT_PORT, EMULATED_COMMAND_MODES,
-                                  EmulatorConfig)
+from ..fri.robot_emulator import EmulatorConfig
 from ..fri.robot_emulator_process import FriRobotEmulatorProcess
-from .fri_bridge_node import declare_fri_version
-
-PARAMETERS = {
-    "send_period_ms": (1, "FRI send period: one monitoring message every this many ms", (1, 10)),
-    "receive_multiplier": (1, "the client answers every N-th message (0 or 1 = every one)", (0, 100)),
-    "client_host": ("127.0.0.1", "address of the FRI client (the bridge)", None),
-    "client_port": (30200, "UDP port of the FRI client", (1, 65535)),
-    "bind_host": ("127.0.0.1", "local address of the robot's UDP socket", None),
-    "bind_port": (DEFAULT_ROBOT_PORT, "local UDP port the robot sends from (0 = any free port)", (0, 65535)),
-    "client_command_mode": ("TORQUE", f"ClientCommandMode of the emulated application, one of "
-                            f"{list(EMULATED_COMMAND_MODES)} (others are refused)", None),
-    "stiffness_nm_per_rad": ([0.0] * 7, "joint impedance stiffness K per joint (N m/rad); 0 = pure torque", None),
-    "damping_nms_per_rad": ([0.0] * 7, "joint impedance damping D per joint (N m s/rad)", None),
-    "initial_positions_rad": (list(IIWA7_FRI_EMULATOR_START_POSE_RAD), "start configuration A1..A7 (rad)", None),
-    "auto_start_commanding": (True, "start the overlay (COMMANDING_WAIT) once MONITORING_READY", None),
-    "commanding_delay_s": (0.1, "time in MONITORING_READY before the overlay starts (s)", (0.0, 60.0)),
-    "commanding_wait_cycles": (10, "valid commands in COMMANDING_WAIT before COMMANDING_ACTIVE", (1, 10000)),
-    "quality_window": (200, "messages over which the share of timely replies sets the quality", (10, 100000)),
-    "reply_deadline_cycles": (1, "a reply is timely if it arrives within this many send periods "
-                              "(1 = before the next message, as the real robot)", (1, 1000)),
-    "velocity_limit_factor": (2.0, "safety stop when commanded positions move faster than this times "
-                              "the joint velocity limit", (0.1, 100.0)),
-    "loss_probability": (0.0, "probability of dropping each datagram, both directions", (0.0, 1.0)),
-    "duplicate_probability": (0.0, "probability of sending a monitoring message twice", (0.0, 1.0)),
-    "delay_s": (0.0, "extra latency of every received command (s)", (0.0, 1.0)),
-    "seed": (0, "random seed of the impairments", (0, 2**31 - 1)),
-    "robot_description_file": ("", "URDF of the simulated arm; '' = the packaged iiwa 7", None),
-    "diagnostics_period_s": (0.5, "period of /diagnostics (s)", (0.05, 5.0)),
-    "realtime_priority": (40, "SCHED_FIFO priority of the emulator process (1-98); 0 = normal scheduling. "
-                          "Without the permission it runs normally and warns", (0, 98)),
-}
+from ..node_parameters.fri_robot import FRI_ROBOT_PARAMETERS
+from .fri_bridge_node import fri_version_of
 
 
 class FriRobotNode(Node):
@@ -81,8 +51,8 @@ class FriRobotNode(Node):
 
     def __init__(self):
         super().__init__("fri_robot")
-        fri_version = declare_fri_version(self, "FRI wire schema spoken")
-        values = declare_read_only_parameters(self, PARAMETERS)
+        values = declare_specs(self, FRI_ROBOT_PARAMETERS)
+        fri_version = fri_version_of(values["fri_version"])
         self._log = self.get_logger()
         self._throttle = Throttle()
         try:

@@ -7,7 +7,6 @@ import os
 import time
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -251,40 +250,3 @@ def run_node(node_class, name: str, args=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
-
-
-def read_only_descriptor(description: str, value_range=None) -> ParameterDescriptor:
-    """A read-only parameter descriptor; ``value_range`` = (low, high), ints or floats."""
-    result = ParameterDescriptor(description=description, read_only=True)
-    if value_range is not None:
-        low, high = value_range
-        if isinstance(low, int) and isinstance(high, int):
-            result.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
-        else:
-            result.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
-    return result
-
-
-def declare_read_only_parameters(node: Node, table: dict) -> dict:
-    """Declare every ``name: (default, description, range or None)`` of ``table``.
-
-    Each is statically typed by its default, with its value; a float parameter takes an
-    int and an array an empty array of any type (``nodes/parameters.py``).
-    Returns ``{name: value}``.
-
-    Raises:
-        ConfigError: a value out of range or of the wrong type, naming the parameter.
-    """
-    from ..core.errors import ConfigError
-    from .parameters import declare_typed, type_of_default
-
-    values = {}
-    for name, (default, description, value_range) in table.items():
-        try:
-            values[name] = declare_typed(node, name, type_of_default(default), default,
-                                         read_only_descriptor(description, value_range))
-        except ConfigError:
-            raise
-        except Exception as exc:  # rclpy raises its own types for range/type violations
-            raise ConfigError(f"parameter {name}: {exc}") from exc
-    return values

@@ -1,4 +1,9 @@
-"""Statically typed ROS parameters that take what the ROS 2 tools send.
+"""The rclpy adapter of the parameter schemas: typed ROS parameters that take what the ROS 2 tools send.
+
+Every node lists its parameters once, ROS-free
+(:class:`~energy_aware_controller.core.parameter_spec.ParameterSpec`, in
+``energy_aware_controller/node_parameters``); :func:`declare_specs` declares them, each
+with a descriptor carrying its description, unit, range and read-only flag.
 
 rclpy infers a parameter's type from its default, and cannot declare a typed empty
 array (``[]`` infers as a byte array), so a parameter whose default is ``[]`` used to be
@@ -18,28 +23,24 @@ and the value given.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Iterable, Mapping
 
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from energy_aware_controller.core.errors import ConfigError
+from energy_aware_controller.core.parameter_spec import ParameterSpec
 
 Type = Parameter.Type
 
 ARRAY_TYPES = (Type.BYTE_ARRAY, Type.BOOL_ARRAY, Type.INTEGER_ARRAY, Type.DOUBLE_ARRAY, Type.STRING_ARRAY)
 
-
-def type_of_default(default: Any) -> Parameter.Type:
-    """The ROS type a table default stands for (a list of floats → DOUBLE_ARRAY, ...).
-
-    Raises:
-        ConfigError: an empty list (its element type is unknown: give the type).
-    """
-    if isinstance(default, (list, tuple)) and not default:
-        raise ConfigError("an empty default needs an explicit parameter type")
-    return Type.from_parameter_value(list(default) if isinstance(default, tuple) else default)
+ROS_TYPES = {
+    "bool": Type.BOOL, "int": Type.INTEGER, "double": Type.DOUBLE, "string": Type.STRING,
+    "double[]": Type.DOUBLE_ARRAY, "string[]": Type.STRING_ARRAY,
+}
+"""The schema's types (``ParameterSpec.type``) → ROS parameter types."""
 
 
 def coerce_value(value: Any, wanted: Parameter.Type) -> tuple[bool, Any]:
@@ -115,16 +116,74 @@ def coercing_callback(types: Mapping[str, Parameter.Type] | Callable[[], Mapping
     return convert
 
 
-def declare_parameters(node: Node, table: dict) -> dict:
-    """Declare ``table``'s read-only parameters ``name: (default, description)``; their values.
+def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
+    """``spec``'s descriptor: description (with unit, range and choices), read-only unless
+    ``runtime``, and the range of a ``double`` (both bounds) or of a read-only ``int``.
 
-    Types are the defaults' (floats accept ints).
+    A runtime ``int`` gets no IntegerRange: the node checks it when it validates the set
+    (the controller's configuration names the bound it broke).
+    """
+    descriptor = ParameterDescriptor(type=ROS_TYPES[spec.type].value, description=spec.describe(),
+                                     read_only=not spec.runtime)
+    if spec.minimum is not None and spec.maximum is not None:
+        if spec.type == "double":
+            descriptor.floating_point_range = [FloatingPointRange(from_value=float(spec.minimum),
+                                                                  to_value=float(spec.maximum), step=0.0)]
+        elif spec.type == "int" and not spec.runtime:
+            descriptor.integer_range = [IntegerRange(from_value=int(spec.minimum), to_value=int(spec.maximum),
+                                                     step=1)]
+    return descriptor
+
+
+def declare_spec(node: Node, spec: ParameterSpec, default: Any = None) -> Any:
+    """Declare one parameter with its value (the override given at start, else ``default``,
+    else the spec's default) and static type (an int is taken for a double and an empty
+    array of any type for an array, as the module docstring says). Returns the value.
+
+    A ``number_accepted`` string is declared with dynamic typing: its value is returned as
+    given (``1.15`` a double), for the node to convert.
 
     Raises:
-        ConfigError: a value of the wrong type, naming the parameter.
+        ConfigError: a value of the wrong type or out of range, naming the parameter.
     """
-    values = {}
-    for name, (default, description) in table.items():
-        values[name] = declare_typed(node, name, type_of_default(default), default,
-                                     ParameterDescriptor(description=description, read_only=True))
-    return values
+    default = spec.default if default is None else default
+    try:
+        if spec.number_accepted:
+            descriptor = ParameterDescriptor(description=spec.describe(), read_only=not spec.runtime,
+                                             dynamic_typing=True)
+            return node.declare_parameter(spec.name, default, descriptor).value
+        return declare_typed(node, spec.name, ROS_TYPES[spec.type], default, descriptor_for(spec))
+    except ConfigError:
+        raise
+    except Exception as exc:  # rclpy raises its own types for range/type violations
+        raise ConfigError(f"parameter {spec.name}: {exc}") from exc
+
+
+def declare_specs(node: Node, specs: Iterable[ParameterSpec], renamed: Mapping[str, str] | None = None) -> dict:
+    """Declare every one of ``specs`` (:func:`declare_spec`); ``{name: value}``.
+
+    ``renamed``: old name → new name. An old name given at start (``-p``, a parameter
+    file) is still taken, for the new one unless that is given too, with a WARN naming
+    the new name; the old one is then declared as well (read-only, same type), so
+    ``ros2 param get`` shows what was given.
+    """
+    specs = list(specs)
+    by_name = {spec.name: spec for spec in specs}
+    defaults = {}
+    # the overrides given at start (rclpy keeps them in the node; there is no public accessor)
+    overrides = getattr(node, "_parameter_overrides", {})
+    for old, new in (renamed or {}).items():
+        if old not in overrides:
+            continue
+        spec = by_name[new]
+        old_spec = ParameterSpec(old, spec.type, spec.default, f"deprecated name of {new}: use {new}", spec.unit,
+                                 spec.minimum, spec.maximum, runtime=False, choices=spec.choices)
+        value = declare_spec(node, old_spec)
+        if new in overrides:
+            node.get_logger().warning(f"parameter {old} is deprecated and ignored: {new} is given too (use {new} "
+                                      "only)")
+        else:
+            node.get_logger().warning(f"parameter {old} is deprecated: use {new} (taking {old} = {value!r} for "
+                                      f"{new})")
+            defaults[new] = value
+    return {spec.name: declare_spec(node, spec, defaults.get(spec.name)) for spec in specs}

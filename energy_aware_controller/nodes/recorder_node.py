@@ -36,34 +36,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.nodes.parameters import declare_parameters
+from energy_aware_controller.node_parameters.recorder import RECORDER_PARAMETERS
+from energy_aware_controller.nodes.parameters import declare_specs
 from energy_aware_controller.recording import (McapRecording, RecordingError,
                                                message_definition, resolve_output_path)
 from energy_aware_controller.recording.cdr import CdrLayout
 from energy_aware_controller.nodes.node_support import Throttle
-
-DEFAULT_TOPICS = ["joint_states", "effort_commands", "goal_pose", "controller/energy",
-                  "controller/current_pose", "/diagnostics", "external_wrench", "/clock"]
-
-PARAMETERS = {
-    # name: (default, description)
-    "topics": (DEFAULT_TOPICS, "Topics to record; relative names resolve in the node's "
-               "namespace. Topics that appear later are recorded from then on."),
-    "output_path": ("", "Recording file (.mcap appended if missing), or a directory "
-                    "(ending in '/' or existing) for a timestamped eac_YYYYmmdd_HHMMSS.mcap; "
-                    "empty: timestamped file in the current directory."),
-    "overwrite": (False, "Replace an existing output file instead of refusing to start."),
-    "chunk_size_kib": (256, "Close a chunk when its uncompressed size exceeds this (KiB, >= 1)."),
-    "chunk_interval_s": (0.5, "Close a chunk when it is this old (s, > 0): after SIGKILL at "
-                         "most this much recording is lost."),
-    "compression": ("zstd", "Chunk compression: zstd, lz4 or none."),
-    "queue_depth": (0, "Subscription queue: 0 = keep all (the default: a recorder that falls behind "
-                    "holds everything back-pressure allows, and whatever is still lost is reported "
-                    "lost); N >= 1 = keep the last N (a queue that overflows drops messages unreported)."),
-    "discovery_period_s": (0.5, "How often the ROS graph is checked for new publishers (s, > 0)."),
-    "diagnostics_period_s": (1.0, "Period of the recorder's /diagnostics status (wall clock, s, > 0)."),
-}
-
 
 def message_class(type_name: str):
     """``sensor_msgs/msg/JointState`` → the Python message class.
@@ -116,7 +94,7 @@ class RecorderNode(Node):
 
     def __init__(self):
         super().__init__("recorder")
-        p = declare_parameters(self, PARAMETERS)
+        p = declare_specs(self, RECORDER_PARAMETERS)
         if (p["queue_depth"] < 0 or p["discovery_period_s"] <= 0 or p["chunk_size_kib"] < 1
                 or p["diagnostics_period_s"] <= 0):
             raise ConfigError(f"queue_depth must be >= 0, chunk_size_kib >= 1, and discovery_period_s, "

@@ -71,7 +71,7 @@ from dataclasses import dataclass
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
@@ -83,18 +83,18 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ..core.errors import ConfigError, InputError
-from ..core.iiwa7 import IIWA7_JOINT_NAMES, IIWA7_START_POSE_RAD
 from ..description import resolve_urdf
 from ..sim.mujoco_plant import PlantOptions
-from ..sim.command_delay import MAX_DELAY_TICKS, CommandDelay
+from ..sim.command_delay import CommandDelay
 from ..sim.encoder_model import EncoderModel
 from ..sim.input_schedule import InputSchedule
 from ..sim.simulation import Simulation
-from .node_support import Throttle, contained, declare_read_only_parameters, run_node
+from ..node_parameters.sim import CLOCK_MODES, RENAMED_PARAMETERS, SIM_PARAMETERS
+from .node_support import Throttle, contained, run_node
+from .parameters import declare_specs
 from .serialized_messages import (ClockWriter, JointStateWriter, read_float64_array_with_label, serialize_diagnostic_array,
                                   stamp_from_label)
 
-CLOCK_MODES = ("realtime", "lockstep")
 _REALTIME_MAX_LAG_S = 0.1
 # real time: how much earlier than a deadline the executor's timed wait ends (then the
 # rest is waited out on the clock); starts here, follows how late the waits return
@@ -123,7 +123,7 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 
 @dataclass(frozen=True)
 class SimNodeConfig:
-    """The node's parameters, validated (see ``_PARAMETERS`` for units and ranges)."""
+    """The node's parameters, validated (``node_parameters/sim.py`` gives units and ranges)."""
 
     robot_description_file: str
     joint_names: tuple[str, ...]
@@ -171,50 +171,6 @@ class SimNodeConfig:
         )
 
 
-# name: (default, description, (min, max) or None)
-_PARAMETERS = {
-    "robot_description_file": (
-        "", "URDF of the arm; '' = the packaged KUKA LBR iiwa 7 R800", None),
-    "joint_names": (
-        list(IIWA7_JOINT_NAMES),
-        "every actuated joint once; order of effort_commands, external_joint_torques, "
-        "initial_positions_rad and joint_states", None),
-    "initial_positions_rad": (
-        list(IIWA7_START_POSE_RAD),
-        "start configuration (rad), one per joint; default: flange at ~(0.42, 0, 0.60) m, "
-        "elbow bent, away from singularities and joint limits", None),
-    "timestep_s": (0.001, "physics step (s)", (0.0001, 0.01)),
-    "publish_every_n_steps": (1, "publish joint_states every N physics steps", (1, 1000)),
-    "clock_period_s": (0.01, "sim time between /clock messages (s), each sent with the joint state that "
-                       "reaches it; 0 = with every joint state", (0.0, 1.0)),
-    "clock_mode": ("realtime", "'realtime' (paced by the wall clock) or 'lockstep' "
-                   "(each publish waits for the answering command)", None),
-    "lockstep_timeout_s": (0.1, "lockstep: wall time without an answer after which the state is "
-                           "published again (sim time does not advance without one) (s)", (0.001, 60.0)),
-    "command_timeout_s": (0.05, "sim time the states published since the last valid command may show "
-                          "unanswered (each at most one period) before the brakes engage and hold the "
-                          "position (s)", (0.001, 60.0)),
-    "joint_damping_nms_per_rad": (0.2, "viscous damping added to every joint (N m s/rad)", (0.0, 100.0)),
-    "armature_kgm2": (0.01, "reflected rotor inertia added to every joint (kg m^2)", (0.0, 10.0)),
-    "payload_mass_kg": (0.0, "tool payload: point mass on the flange (kg)", (0.0, 50.0)),
-    "payload_com_in_flange_m": ([0.0, 0.0, 0.0], "payload centre of mass in the flange frame (m)", None),
-    "viewer": (False, "open the MuJoCo viewer (needs a display: without one the node says so and runs "
-               "headless)", None),
-    "clock_topic": ("/clock", "topic of the sim's clock; a relative name (e.g. 'clock') is in the node's "
-                    "namespace, so two namespaced sims can share a domain (their use_sim_time nodes then "
-                    "need -r /clock:=<namespace>/clock)", None),
-    "diagnostics_period_s": (0.5, "wall-time period of /diagnostics (s)", (0.1, 1.0)),
-    "command_delay_steps": (0, "the plant applies each effort command this many physics steps late (a "
-                            "transport delay, to test the controller's delay margins; 0 = at once)",
-                            (0, MAX_DELAY_TICKS)),
-    "encoder_resolution_rad": (0.0, "joint_states positions rounded to this resolution and velocities "
-                               "differenced from them, like a drive's encoders (0 = the exact state)", (0.0, 0.01)),
-    "latency_log_file": ("", "benchmarks: at shutdown write the wall times (s, perf_counter) of every state published "
-                         "(when its publish returned) and every valid command received (when its callback "
-                         "began) to this JSON file; '' = off", None),
-}
-
-
 class SimNode(Node):
     """The simulated arm over ROS (see module docstring)."""
 
@@ -250,9 +206,6 @@ class SimNode(Node):
                          if self.config.encoder_resolution_rad > 0.0 else None)
         self._inputs = InputSchedule()
         self._answered = False  # lockstep: an answer to the state last published has come
-        self._paused = bool(self.declare_parameter(
-            "paused", False, ParameterDescriptor(description="lockstep: hold sim time (the state is published "
-                                                 "again every lockstep_timeout_s); set false to run")).value)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         # per step: serialized into preallocated buffers (serialized_messages.py)
@@ -300,7 +253,8 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ parameters
     def _read_parameters(self) -> SimNodeConfig:
-        values = declare_read_only_parameters(self, _PARAMETERS)
+        values = declare_specs(self, SIM_PARAMETERS, RENAMED_PARAMETERS)
+        self._paused = bool(values["paused"])  # lockstep: sim time held; the one runtime parameter
         try:
             return SimNodeConfig(
                 robot_description_file=str(values["robot_description_file"]),
@@ -313,8 +267,8 @@ class SimNode(Node):
                 command_timeout_s=float(values["command_timeout_s"]),
                 joint_damping_nms_per_rad=float(values["joint_damping_nms_per_rad"]),
                 armature_kgm2=float(values["armature_kgm2"]),
-                payload_mass_kg=float(values["payload_mass_kg"]),
-                payload_com_in_flange_m=tuple(float(v) for v in values["payload_com_in_flange_m"]),
+                payload_mass_kg=float(values["payload.mass_kg"]),
+                payload_com_in_flange_m=tuple(float(v) for v in values["payload.com_in_ee_m"]),
                 viewer=bool(values["viewer"]),
                 diagnostics_period_s=float(values["diagnostics_period_s"]),
                 clock_period_s=float(values["clock_period_s"]),

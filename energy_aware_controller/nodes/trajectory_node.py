@@ -23,25 +23,10 @@ from rosgraph_msgs.msg import Clock
 
 from energy_aware_controller.core.errors import ConfigError
 from energy_aware_controller.nodes.node_support import run_node
-from energy_aware_controller.nodes.parameters import declare_parameters
+from energy_aware_controller.node_parameters.trajectory import TRAJECTORY_PARAMETERS
+from energy_aware_controller.nodes.parameters import declare_specs
 from energy_aware_controller.trajectory import (PoseTrajectory, load_trajectory,
                                                 named_trajectory_path)
-
-PARAMETERS = {
-    # name: (default, description)
-    "trajectory": ("multi_cartesian_constraints",
-                   "Name of a packaged trajectory, config/trajectories/<name>.yaml."),
-    "trajectory_file": ("", "Path of a trajectory YAML file; when set, 'trajectory' is ignored."),
-    "rate_hz": (100.0, "Publication rate of goal_pose (Hz, > 0), on the node clock."),
-    "frame_id": ("link_0", "header.frame_id of the goals: the robot's base frame."),
-    "loop": (False, "Start over after the last waypoint instead of holding it."),
-    "lead_s": (0.0, "Send each goal this long ahead of its time (s, >= 0): its stamp is the time it is for, "
-                    "and the controller applies it at the tick that reaches the stamp, so goals act at the same "
-                    "ticks whenever their messages arrive (0 = publish each goal at its time)."),
-    "start_time_s": (-1.0, "Node-clock time (s) of the trajectory's time zero; < 0 = the first tick."),
-    "wait_for_subscribers": (0, "Start publishing once goal_pose has this many subscribers (e.g. 2: the "
-                                "controller and a recorder), so that goals sent ahead are not sent to nobody."),
-}
 
 ZERO_TIME_STAMP_NS = 1  # the stamp of a goal for time zero (see publish_goal)
 
@@ -51,7 +36,7 @@ class TrajectoryNode(Node):
 
     def __init__(self):
         super().__init__("trajectory")
-        p = declare_parameters(self, PARAMETERS)
+        p = declare_specs(self, TRAJECTORY_PARAMETERS)
         if not p["rate_hz"] > 0.0:
             raise ConfigError(f"rate_hz must be > 0, got {p['rate_hz']}")
         path = p["trajectory_file"] or named_trajectory_path(p["trajectory"])

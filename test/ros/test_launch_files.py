@@ -36,8 +36,7 @@ def installed(name: str) -> Path:
 def declared_parameters(executable_name: str) -> dict[str, object]:
     """Every parameter a node of this package declares: name → default."""
     if executable_name == "controller":
-        from energy_aware_controller.core.config import parameter_specs
-        from energy_aware_controller.nodes.controller_parameters import NODE_PARAMETERS
+        from energy_aware_controller.node_parameters.controller import controller_specs
 
         defaults = yaml.safe_load(Path(REPO / "config" / "iiwa7.yaml").read_text())["/**/controller"][
             "ros__parameters"]
@@ -50,17 +49,11 @@ def declared_parameters(executable_name: str) -> dict[str, object]:
             else:
                 flat[prefix[:-1]] = value
         walk("", defaults)
-        table = {s.name: s.default for s in parameter_specs(flat) + NODE_PARAMETERS}
+        table = {s.name: s.default for s in controller_specs(flat)}
     else:
-        module = {"sim": "sim_node", "recorder": "recorder_node", "trajectory": "trajectory_node",
-                  "fri_bridge": "fri_bridge_node", "fri_robot": "fri_robot_node"}[executable_name]
-        import importlib
+        from energy_aware_controller.node_parameters.readme import node_specs
 
-        nodes = importlib.import_module(f"energy_aware_controller.nodes.{module}")
-        source = getattr(nodes, "PARAMETERS", None) or getattr(nodes, "_PARAMETERS")
-        table = {name: entry[0] for name, entry in source.items()}
-        if executable_name in ("fri_bridge", "fri_robot"):  # declared on its own (typed as users type it)
-            table["fri_version"] = "1.15"
+        table = {s.name: s.default for s in node_specs(executable_name)}
     table["use_sim_time"] = False
     return table
 

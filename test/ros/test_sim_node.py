@@ -407,3 +407,24 @@ def test_realtime_pacing_steps_once_per_tick_and_catches_up_with_one_state(ros, 
         assert node._step_count == start + 44 and published[-1] == start + 44
     finally:
         node.destroy_node()
+
+
+def test_the_old_payload_names_are_taken_with_a_warning_naming_the_shared_ones(driver):
+    """The sim's payload has the controller's names (payload.mass_kg, payload.com_in_ee_m);
+    a launch file with the old ones still starts, the values taken, a WARN naming the new name."""
+    from rcl_interfaces.srv import GetParameters
+
+    with running_node("sim", sim_args(clock_mode="lockstep", payload_mass_kg=2.0,
+                                      payload_com_in_flange_m="[0.0, 0.0, 0.1]")) as sim:
+        assert sim.wait_for_output("simulating", timeout_s=30.0), sim.output()[-2000:]
+        output = sim.output()
+        assert "parameter payload_mass_kg is deprecated: use payload.mass_kg" in output, output[-2000:]
+        assert "parameter payload_com_in_flange_m is deprecated: use payload.com_in_ee_m" in output, output[-2000:]
+        client = driver.node.create_client(GetParameters, "/sim/get_parameters")
+        assert client.wait_for_service(timeout_sec=10.0)
+        future = client.call_async(GetParameters.Request(names=["payload.mass_kg", "payload.com_in_ee_m"]))
+        assert driver.spin_until(future.done, 10.0)
+        mass, com = future.result().values
+        assert mass.double_value == 2.0
+        assert list(com.double_array_value) == [0.0, 0.0, 0.1]
+        driver.node.destroy_client(client)
