@@ -46,17 +46,19 @@ without states, or a restart) it re-activates, holding the pose it finds and ram
 stiffness in (send the goal again).
 
 Parameters: every setting of the core (config/iiwa7.yaml; ``core/config.py`` lists
-type, unit, range and description) plus the node's own (``controller_parameters.py``).
+type, unit, range and description) plus the node's own (``node_parameters/controller.py``),
+declared by ``controller_parameters.py``.
 Runtime-changeable ones are validated in the on-set callback by building the new
-controller: a bad value is refused with its reason and the old one kept.
+controller (a bad value is refused with its reason and the old one kept) and applied in
+the post-set callback. The diagnostics' OK / WARN / ERROR decision is
+``core/controller_health.py``.
 """
 from __future__ import annotations
 
 import time
-from collections import deque
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -71,10 +73,12 @@ from visualization_msgs.msg import MarkerArray
 from ..core.config import controller_config_from_parameters
 from ..core.control_loop import ControlLoop
 from ..core.controller import ENERGY_LABELS, EnergyAwareController
+from ..core.controller_health import StatePeriodMonitor, health, late_states_warning, tick_warnings
 from ..core.errors import ConfigError, InputError
 from ..core.so3 import matrix_to_quaternion_xyzw
 from ..description import resolve_urdf
-from .controller_parameters import NODE_PARAMETERS, declare_controller_parameters
+from ..node_parameters.controller import NODE_PARAMETERS
+from .controller_parameters import declare_controller_parameters
 from .node_support import Throttle, contained, run_node
 from .ros_conversions import pose_from_message
 from .serialized_messages import (JointStateReader, LabelledStampedFloat64ArrayWriter, PoseStampedWriter,
@@ -95,9 +99,6 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-PERIOD_WINDOW = 200  # the state period is the median over this many ticks
-MIN_PERIOD_SAMPLES = 20  # state periods needed to judge loop_period_s
-PERIOD_TOLERANCE = 0.25  # median state period off loop_period_s by more than this share: WARN
 MAX_PENDING_GOALS = 10000  # goals stamped ahead of the state clock, waiting for their time
 
 
@@ -135,8 +136,7 @@ class ControllerNode(Node):
         self._tick_times_s: list[float] = []
         # state-stamp steps between the last ticks: a source that sends at another period than
         # loop_period_s is reported (the control loop's caps follow a longer one, loop_period.py)
-        self._state_periods_s: deque[float] = deque(maxlen=PERIOD_WINDOW)
-        self._period_mismatch = False
+        self._state_periods = StatePeriodMonitor()
         self._max_state_gap_s = 0.0  # largest wall-time gap between states this diagnostics period
 
         # per tick: serialized into preallocated buffers (serialized_messages.py); the optional
@@ -160,7 +160,10 @@ class ControllerNode(Node):
         self._constraints_writer = LabelledStampedFloat64ArrayWriter(len(labels), ",".join(labels))
         self._pose_writer = PoseStampedWriter(self._base_frame)
 
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        # a set is validated (the new controller built) before it is accepted, and applied after
+        self._validated_change = None  # (core values, node values, controller) of the set being made
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self.create_subscription(JointState, "joint_states", self._on_joint_states, qos_profile_sensor_data,
                                  raw=True)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, GOAL_QOS)
@@ -283,7 +286,7 @@ class ControllerNode(Node):
         self._energy_pub.publish(self._energy_writer.serialize(tick.energy, *answered))
         stalled, self._stalled = self._stalled, None
         if self._last_state is not None and not step.activated:
-            self._state_periods_s.append(stamp_s - self._last_state[0])
+            self._state_periods.add(stamp_s - self._last_state[0])
         self._last_state = (stamp_s, q)
         if self._last_state_arrival is not None and not was_stale:
             self._max_state_gap_s = max(self._max_state_gap_s, arrival - self._last_state_arrival)
@@ -425,9 +428,9 @@ class ControllerNode(Node):
         values["assumed_loop_period_ms"] = f"{1000 * self.controller.assumed_loop_period_s:.4g}"
         if period_warning:
             warnings.append(period_warning)
-        if gap_s > 0.5 * self._local["watchdog_timeout_s"]:
-            warnings.append(f"joint_states late: {1000 * gap_s:.0f} ms gap (watchdog "
-                            f"{1000 * self._local['watchdog_timeout_s']:.0f} ms)")
+        late = late_states_warning(gap_s, self._local["watchdog_timeout_s"])
+        if late:
+            warnings.append(late)
         if step is not None:
             tick = step.tick
             values.update({label: f"{value:.6g}" for label, value in zip(ENERGY_LABELS, tick.energy)})
@@ -435,25 +438,8 @@ class ControllerNode(Node):
             values["goal"] = "user" if self._loop.has_user_goal else "holding pose"
             values["pending_goals"] = str(self._loop.pending_goals)
             values["spring_stability_scale"] = f"{tick.spring_stability_scale:.4g}"
-            if tick.lam < 1.0:
-                warnings.append(f"energy limit active (lambda {tick.lam:.3f})")
-            if tick.beta > 1.0:
-                warnings.append(f"power limit active (beta {tick.beta:.2f}"
-                                + (", capped for digital stability)" if tick.beta_capped else ")"))
-            if tick.wall_contacts:
-                warnings.append("wall field active on " + ", ".join(sorted({c.point for c in tick.wall_contacts})))
-            if tick.max_jla_torque_nm > 0.0:
-                warnings.append(f"joint limit field active ({tick.max_jla_torque_nm:.2f} N m)")
-            if step.rate_limited_joints.any():
-                warnings.append("torque rate limited")
-            if step.saturated_joints.any():
-                warnings.append("torque saturated")
-        if self._stale:
-            level, message = DiagnosticStatus.ERROR, f"not commanding: {self._last_problem}"
-        elif warnings:
-            level, message = DiagnosticStatus.WARN, "; ".join(warnings)
-        else:
-            level, message = DiagnosticStatus.OK, "commanding"
+            warnings += tick_warnings(step)
+        level, message = health(self._stale, self._last_problem, warnings)  # core/controller_health.py
         # serialized directly: building ~20 KeyValues and having rclpy convert them took
         # ~0.5 ms, long enough to make the state that arrived meanwhile miss its period
         sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
@@ -461,36 +447,22 @@ class ControllerNode(Node):
             sec, nanosec, [(level, "controller: energy-aware impedance", message, self._hardware_id, values)]))
 
     def _period_check(self) -> tuple[float | None, str]:
-        """The median state period of the last ``PERIOD_WINDOW`` ticks against ``loop_period_s``.
+        """(median state period or None, warning or ""): the state period against
+        ``loop_period_s`` (core/controller_health.py); a mismatch is logged once when it
+        starts and once when it ends."""
+        verdict = self._state_periods.verdict(self.controller.config.loop_period_s,
+                                              self.controller.assumed_loop_period_s)
+        if verdict.started:
+            self._log.warning(verdict.warning)
+        elif verdict.ended:
+            self._log.info(f"joint_states period {1000 * verdict.median_s:.3g} ms matches loop_period_s again")
+        return verdict.median_s, verdict.warning
 
-        The stability caps (core/loop_stability.py) scale every feedback gain with the
-        period they assume: states that come at twice loop_period_s would double every
-        normalised gain, which with one tick of delay is the edge of stability. The control
-        loop makes the caps assume the longer period while it lasts (core/loop_period.py);
-        a mismatch is still reported (diagnostics WARN, one log line when it starts and when
-        it ends): the period is a setting of the deployment, and states slower than it cost
-        the stiffness and damping the caps then take away.
-        """
-        periods = np.asarray(self._state_periods_s)
-        if periods.size < MIN_PERIOD_SAMPLES:
-            return None, ""
-        median_s = float(np.median(periods))
-        configured_s = self.controller.config.loop_period_s
-        mismatch = abs(median_s / configured_s - 1.0) > PERIOD_TOLERANCE
-        message = ""
-        if mismatch:
-            message = (f"joint_states arrive every {1000 * median_s:.3g} ms (median) but loop_period_s is "
-                       f"{1000 * configured_s:.3g} ms: the stability caps assume "
-                       f"{1000 * self.controller.assumed_loop_period_s:.3g} ms meanwhile; set loop_period_s to "
-                       "the state period (FRI: the send period)")
-            if not self._period_mismatch:
-                self._log.warning(message)
-        elif self._period_mismatch:
-            self._log.info(f"joint_states period {1000 * median_s:.3g} ms matches loop_period_s again")
-        self._period_mismatch = mismatch
-        return median_s, message
-
-    def _on_set_parameters(self, parameters) -> SetParametersResult:
+    def _validate_parameters(self, parameters) -> SetParametersResult:
+        """On-set callback: accept a set only if the controller it gives can be built (a
+        bad value is refused naming it, the old one kept); the controller built is applied
+        by :meth:`_apply_parameters` once rclpy has set the values."""
+        self._validated_change = None
         candidate = dict(self._values)
         local = dict(self._local)
         for parameter in parameters:
@@ -512,16 +484,24 @@ class ControllerNode(Node):
             reason = f"refused, keeping the old value: {exc}"
             self._log.error(f"parameter change {[p.name for p in parameters]} {reason}")
             return SetParametersResult(successful=False, reason=reason)
-        self._values, self._local = candidate, local
+        self._validated_change = (candidate, local, controller)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters) -> None:
+        """Post-set callback: the validated controller replaces the running one, the
+        watchdog follows its timeout, the walls are republished when they changed."""
+        change, self._validated_change = self._validated_change, None
+        if change is None:
+            return
+        self._values, self._local, controller = change
         self._loop.replace_controller(controller)
-        period_ns = int(watchdog_period_s(local["watchdog_timeout_s"]) * 1e9)
+        period_ns = int(watchdog_period_s(self._local["watchdog_timeout_s"]) * 1e9)
         if period_ns != self._watchdog_timer.timer_period_ns:
             self._watchdog_timer.timer_period_ns = period_ns
         self._log.info("parameters changed: " + ", ".join(
             f"{p.name} = {p.value.tolist() if hasattr(p.value, 'tolist') else p.value!r}" for p in parameters))
         if any(p.name.startswith("walls.") for p in parameters):
             self._publish_walls()
-        return SetParametersResult(successful=True)
 
     def _publish_walls(self) -> None:
         self._walls_pub.publish(wall_markers(self.controller.walls, self._base_frame, self.get_clock().now().to_msg()))
