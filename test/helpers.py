@@ -66,7 +66,7 @@ def wait_for_watchdog_trip(process, probe, trips_before: int, timeout_s: float) 
 def assert_trip_within_bounds(age_s: float, timeout_s: float) -> None:
     """The watchdog trips no sooner than its timeout and no later than one check period
     (a quarter of the timeout) plus WATCHDOG_LATENESS_S after it."""
-    from energy_aware_controller.nodes.controller_node import watchdog_period_s
+    from energy_aware_controller.core.state_watchdog import watchdog_period_s
 
     latest_s = timeout_s + watchdog_period_s(timeout_s) + WATCHDOG_LATENESS_S
     assert timeout_s <= age_s <= latest_s, f"watchdog {timeout_s} s tripped {age_s} s after the last state"

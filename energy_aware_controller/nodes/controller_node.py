@@ -51,7 +51,7 @@ declared by ``controller_parameters.py``.
 Runtime-changeable ones are validated in the on-set callback by building the new
 controller (a bad value is refused with its reason and the old one kept) and applied in
 the post-set callback. The diagnostics' OK / WARN / ERROR decision is
-``core/controller_health.py``.
+``core/controller_health.py``, the watchdog's rules ``core/state_watchdog.py``.
 """
 from __future__ import annotations
 
@@ -76,6 +76,7 @@ from ..core.controller import ENERGY_LABELS, EnergyAwareController
 from ..core.controller_health import StatePeriodMonitor, health, late_states_warning, tick_warnings
 from ..core.errors import ConfigError, InputError
 from ..core.so3 import matrix_to_quaternion_xyzw
+from ..core.state_watchdog import goal_kept_after_stall, watchdog_period_s
 from ..description import resolve_urdf
 from ..node_parameters.controller import NODE_PARAMETERS
 from .controller_parameters import declare_controller_parameters
@@ -100,12 +101,6 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
 
 
 MAX_PENDING_GOALS = 10000  # goals stamped ahead of the state clock, waiting for their time
-
-
-def watchdog_period_s(timeout_s: float) -> float:
-    """How often the watchdog looks: a quarter of its timeout, within 1-100 ms (the check
-    costs an executor wake-up, ~90 us here: at 200 Hz that was 2 % of a core)."""
-    return min(max(timeout_s / 4.0, 0.001), 0.1)
 
 
 class ControllerNode(Node):
@@ -324,8 +319,8 @@ class ControllerNode(Node):
         stopped_s, stopped_q, goal = stalled
         gap_s = stamp_s - stopped_s
         moved_rad = float(np.max(np.abs(q - stopped_q)))
-        if goal is None or not (0.0 < gap_s <= self._local["goal_hold_timeout_s"]) \
-                or moved_rad > self._local["goal_hold_tolerance_rad"]:
+        if goal is None or not goal_kept_after_stall(gap_s, moved_rad, self._local["goal_hold_timeout_s"],
+                                                     self._local["goal_hold_tolerance_rad"]):
             return False
         self._loop.set_goal(goal)
         self._counts["goals_kept_after_stall"] += 1
