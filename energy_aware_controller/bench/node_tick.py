@@ -116,8 +116,8 @@ def controller_ticks(ticks: int, listen: bool) -> dict:
 
     from ..description import config_path
     from ..nodes.controller_node import ControllerNode
+    from ..core.iiwa7 import IIWA7_START_POSE_RAD
     from ..ros_wire.per_tick_messages import JointStateWriter
-    from ..sim.simulation import IIWA7_START_POSE_RAD
 
     rclpy.init(args=["--ros-args", "--params-file", str(config_path("iiwa7.yaml")), "-p", "watchdog_timeout_s:=10.0"])
     node = ControllerNode()

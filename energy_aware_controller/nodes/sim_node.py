@@ -72,7 +72,7 @@ from dataclasses import dataclass
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
@@ -95,7 +95,7 @@ from ..sim.viewer import SimViewer
 from .node_support import Throttle, contained, run_node
 from ..ros_wire.per_tick_messages import (ClockWriter, JointStateWriter, read_float64_array_with_label,
                                          serialize_diagnostic_array, stamp_from_label)
-from .sim_parameters import PARAMETERS, SimNodeConfig, read_sim_parameters  # noqa: F401 (the node's table)
+from .sim_parameters import SimNodeConfig, read_sim_parameters
 
 _NEVER_DONE = Future()
 
@@ -123,7 +123,8 @@ class SimNode(Node):
 
     def __init__(self):
         super().__init__("sim")
-        self.config: SimNodeConfig = read_sim_parameters(self)
+        self.config: SimNodeConfig
+        self.config, self._paused = read_sim_parameters(self)  # paused: the one runtime parameter
         urdf = resolve_urdf(self.config.robot_description_file)
         self.sim = Simulation.from_urdf(urdf, self.config.plant_options, self.config.joint_names)
         self.sim.reset(self.config.initial_positions_rad)
@@ -146,9 +147,6 @@ class SimNode(Node):
                                       self._steps_per_publish * self.config.timestep_s)
                          if self.config.encoder_resolution_rad > 0.0 else None)
         self._answered = False  # lockstep: an answer to the state last published has come
-        self._paused = bool(self.declare_parameter(
-            "paused", False, ParameterDescriptor(description="lockstep: hold sim time (the state is published "
-                                                 "again every lockstep_timeout_s); set false to run")).value)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         # per step: serialized into preallocated buffers (ros_wire/per_tick_messages.py)

@@ -11,8 +11,9 @@ from energy_aware_controller.sim.closed_loop import ClosedLoop
 from energy_aware_controller.sim.command_delay import CommandDelay
 from energy_aware_controller.sim.encoder_model import EncoderModel
 from energy_aware_controller.sim.plant_stepper import PlantStepper
-from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD, Simulation
-from helpers import IIWA_CONFIG
+from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.sim.simulation import Simulation
+from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.integration
 
@@ -21,7 +22,7 @@ STEPS = 300
 
 @pytest.fixture(scope="module")
 def controller():
-    return EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"loop_delay_ticks": 2})
+    return EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={"loop_delay_ticks": 2}, urdf_path=IIWA_URDF)
 
 
 def _sim(controller):
