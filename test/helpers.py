@@ -46,6 +46,49 @@ def random_spd(rng: np.random.Generator, scale: float, anisotropy: float = 3.0) 
     return q @ np.diag(rng.uniform(scale, anisotropy * scale, 3)) @ q.T
 
 
+def mixed_chain():
+    """A pinocchio model with unaligned revolute, prismatic (aligned and not) joints,
+    offsets and rotated placements, for the kernels' oracles beyond the iiwa's chain."""
+    import pinocchio as pin
+
+    model = pin.Model()
+    rng = np.random.default_rng(11)
+    parent = 0
+    joints = [pin.JointModelRevoluteUnaligned(np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])),
+              pin.JointModelPZ(), pin.JointModelRX(),
+              pin.JointModelPrismaticUnaligned(np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5])),
+              pin.JointModelRY()]
+    for i, joint in enumerate(joints):
+        placement = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.2)
+        parent = model.addJoint(parent, joint, placement, f"j{i}")
+        model.addJointFrame(parent)
+        model.appendBodyToJoint(parent, pin.Inertia.Random(), pin.SE3.Identity())
+        model.addBodyFrame(f"b{i}", parent, pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.1), -1)
+    return model
+
+
+def power_capped_state(controller):
+    """(q, dq, goal) of the iiwa whose motion power is far beyond P_max (β capped, s < 1)."""
+    from energy_aware_controller.core.pose import Pose
+
+    q = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])
+    ee = controller.ee_pose(q)
+    goal = Pose(ee.position_m + np.array([0.03, 0.0, -0.02]), ee.rotation)
+    motion = controller.compute(q, np.zeros(7), goal).motion_torque_nm
+    return q, motion / np.linalg.norm(motion) * 0.3, goal
+
+
+def crc32_bitwise(data: bytes) -> int:
+    """CRC-32 bit by bit: reflected polynomial 0xEDB88320, init and final XOR 0xFFFFFFFF
+    (independent of zlib's, the oracle of the FRI 2.7 framing)."""
+    crc = 0xFFFFFFFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = (crc >> 1) ^ (0xEDB88320 if crc & 1 else 0)
+    return crc ^ 0xFFFFFFFF
+
+
 # -- the controller node's watchdog, read from its log ---------------------------------------
 WATCHDOG_LINE = re.compile(r"joint_states stopped (\d+) ms ago \(watchdog (\d+) ms\): stopped commanding")
 # the watchdog looks every quarter of its timeout; a timer callback on a loaded machine may

@@ -5,7 +5,7 @@ import pytest
 
 from energy_aware_controller.core.chain_dynamics import ChainDynamics
 from energy_aware_controller.description import iiwa7_urdf_path
-from test_forward_kinematics import _mixed_chain
+from helpers import mixed_chain
 
 pytestmark = pytest.mark.core
 
@@ -41,7 +41,7 @@ def test_iiwa_dynamics_match_pinocchio():
 
 def test_mixed_chain_with_armature_and_other_gravity_matches_pinocchio():
     """Unaligned and prismatic joints, rotor armature, a tilted gravity vector."""
-    model = _mixed_chain()
+    model = mixed_chain()
     model.armature = np.array([0.1, 0.0, 0.3, 0.05, 0.2])
     model.gravity = pin.Motion(np.array([1.0, -2.0, -9.0]), np.zeros(3))
     rng = np.random.default_rng(9)

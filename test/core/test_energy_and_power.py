@@ -7,7 +7,7 @@ from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.damping_injection import damping_scaling_factor, motion_power_w
 from energy_aware_controller.core.energy_scaling import energy_scaling_factor, kinetic_energy_j
 from energy_aware_controller.core.pose import Pose
-from helpers import random_configuration
+from helpers import power_capped_state, random_configuration
 
 pytestmark = pytest.mark.core
 
@@ -152,21 +152,12 @@ def test_beta_stays_within_each_joints_stability_budget(controller, damping):
         assert above_one > 0
 
 
-def _power_capped_state(controller):
-    """A pose, goal and velocity whose motion power is far beyond P_max (β capped, s < 1)."""
-    q = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])
-    ee = controller.ee_pose(q)
-    goal = Pose(ee.position_m + np.array([0.03, 0.0, -0.02]), ee.rotation)
-    motion = controller.compute(q, np.zeros(7), goal).motion_torque_nm
-    return q, motion / np.linalg.norm(motion) * 0.3, goal
-
-
 @pytest.mark.parametrize("rate_per_s", [20.0, 100.0])
 def test_beta_and_the_motion_scale_move_at_most_the_power_cap_rate_per_tick(rate_per_s):
     """power_cap_rate_per_s: from β = 1 and s = 1 the next tick moves each by at most
     rate · Δt towards eq. (15)'s values, and reaches them when they are within reach."""
     controller = EnergyAwareController.from_parameters({**NO_WALLS, "power_cap_rate_per_s": rate_per_s})
-    q, dq, goal = _power_capped_state(controller)
+    q, dq, goal = power_capped_state(controller)
     free = controller.compute_checked(q, dq, goal, 1.0)  # no last tick: eq. (15) and the cap at once
     assert free.beta > 1.0 + 0.05 and free.motion_scale < 1.0 - 0.05
     step = rate_per_s * controller.config.loop_period_s
@@ -182,7 +173,7 @@ def test_beta_and_the_motion_scale_move_at_most_the_power_cap_rate_per_tick(rate
 def test_zero_power_cap_rate_is_the_papers_power_cap_at_once():
     controller = EnergyAwareController.from_parameters({**NO_WALLS, "power_cap_rate_per_s": 0.0,
                                                         "scale_rise_per_s": 0.0})
-    q, dq, goal = _power_capped_state(controller)
+    q, dq, goal = power_capped_state(controller)
     free = controller.compute_checked(q, dq, goal, 1.0)
     after = controller.compute_checked(q, dq, goal, 1.0, last_scales=np.array([1.0, 1.0, 1.0]))
     assert (after.beta, after.motion_scale) == (free.beta, free.motion_scale)

@@ -6,6 +6,7 @@ import pytest
 from energy_aware_controller.core.forward_kinematics import FramePlacements
 from energy_aware_controller.core.robot_state import RobotState
 from energy_aware_controller.description import iiwa7_urdf_path
+from helpers import mixed_chain
 
 pytestmark = pytest.mark.core
 
@@ -34,26 +35,8 @@ def test_every_iiwa_frame_matches_pinocchio():
         model, [rng.uniform(model.lowerPositionLimit, model.upperPositionLimit) for _ in range(100)])
 
 
-def _mixed_chain() -> pin.Model:
-    """Unaligned revolute, prismatic (aligned and not), offsets and rotated placements."""
-    model = pin.Model()
-    rng = np.random.default_rng(11)
-    parent = 0
-    joints = [pin.JointModelRevoluteUnaligned(np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])),
-              pin.JointModelPZ(), pin.JointModelRX(),
-              pin.JointModelPrismaticUnaligned(np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5])),
-              pin.JointModelRY()]
-    for i, joint in enumerate(joints):
-        placement = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.2)
-        parent = model.addJoint(parent, joint, placement, f"j{i}")
-        model.addJointFrame(parent)
-        model.appendBodyToJoint(parent, pin.Inertia.Random(), pin.SE3.Identity())
-        model.addBodyFrame(f"b{i}", parent, pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.1), -1)
-    return model
-
-
 def test_prismatic_and_unaligned_joints_match_pinocchio():
-    model = _mixed_chain()
+    model = mixed_chain()
     rng = np.random.default_rng(5)
     assert_every_frame_matches_pinocchio(model, [rng.uniform(-2.0, 2.0, model.nq) for _ in range(50)])
 

@@ -20,6 +20,7 @@ from energy_aware_controller.fri.velocity_filter import VelocityFilter
 from energy_aware_controller.fri.wire import (COMMAND_MESSAGE_ID, MONITORING_MESSAGE_ID, FramingError,
                                                decode_command, decode_monitoring, encode_command,
                                                encode_monitoring, next_counter, unframe)
+from helpers import crc32_bitwise
 
 pytestmark = pytest.mark.core
 
@@ -51,25 +52,15 @@ def _monitoring(schema, state="MONITORING_WAIT", seq=5):
     return message
 
 
-def _crc32(data: bytes) -> int:
-    """CRC-32 bit by bit: reflected polynomial 0xEDB88320, init and final XOR 0xFFFFFFFF."""
-    crc = 0xFFFFFFFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = (crc >> 1) ^ (0xEDB88320 if crc & 1 else 0)
-    return crc ^ 0xFFFFFFFF
-
-
 def _datagram(schema, message_bytes: bytes) -> bytes:
     """What goes on the wire for ``message_bytes``: bare for 1.x, framed for 2.7."""
     if schema.is_v1:
         return message_bytes
-    return struct.pack("<I", len(message_bytes)) + message_bytes + struct.pack("<I", _crc32(message_bytes))
+    return struct.pack("<I", len(message_bytes)) + message_bytes + struct.pack("<I", crc32_bitwise(message_bytes))
 
 
 def test_crc_oracle_gives_the_standard_check_value():
-    assert _crc32(b"123456789") == 0xCBF43926  # the CRC-32 check value of the standard
+    assert crc32_bitwise(b"123456789") == 0xCBF43926  # the CRC-32 check value of the standard
 
 
 def _doubles_unpacked(tag, values):
@@ -211,7 +202,7 @@ def test_2_7_datagram_is_length_message_crc():
     data = _framed_monitoring()
     body = _monitoring(FRI_2_7, "COMMANDING_ACTIVE").SerializeToString()
     assert data[:4] == struct.pack("<I", len(body)) and data[4:-4] == body
-    assert data[-4:] == struct.pack("<I", _crc32(body))
+    assert data[-4:] == struct.pack("<I", crc32_bitwise(body))
     assert decode_monitoring(FRI_2_7, data) == _monitoring(FRI_2_7, "COMMANDING_ACTIVE")
 
 

@@ -18,7 +18,7 @@ from energy_aware_controller.fri.wire import (COMMAND_MESSAGE_ID, MAX_DATAGRAM_B
                                                FramingError, check_joint_values, decode_command,
                                                decode_monitoring, encode_command, encode_monitoring,
                                                encode_payload, frame, parse_monitoring, unframe)
-from test_fri_wire import _crc32  # the independent bit-by-bit CRC-32
+from helpers import crc32_bitwise  # the independent bit-by-bit CRC-32
 
 pytestmark = pytest.mark.core
 
@@ -27,7 +27,7 @@ Q = [0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7]
 
 
 def _framed(message_bytes: bytes) -> bytes:
-    return struct.pack("<I", len(message_bytes)) + message_bytes + struct.pack("<I", _crc32(message_bytes))
+    return struct.pack("<I", len(message_bytes)) + message_bytes + struct.pack("<I", crc32_bitwise(message_bytes))
 
 
 def _datagram(schema, message_bytes: bytes) -> bytes:

@@ -9,8 +9,7 @@ import pytest
 from energy_aware_controller.core.control_loop import ControlLoop
 from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.core.pose import Pose
-from helpers import IIWA_CONFIG
-from test_energy_and_power import _power_capped_state
+from helpers import IIWA_CONFIG, power_capped_state
 
 pytestmark = pytest.mark.core
 
@@ -171,7 +170,7 @@ def test_the_ramp_starts_from_the_torque_before_the_power_caps_scale():
     controller = EnergyAwareController.from_parameters({
         "walls.names": [], "points.names": [], "joint_limits.enabled": False, "power_cap_rate_per_s": 0.0,
         "motion_torque_rise_nm_per_s": RATE_NM_PER_S})
-    q, dq, goal = _power_capped_state(controller)
+    q, dq, goal = power_capped_state(controller)
     free = controller.compute_checked(q, dq, goal, 1.0)
     assert free.motion_scale < 0.9
     last_peak = 0.5 * np.abs(free.motion_torque_nm).max() / free.motion_scale  # the ramp binds

@@ -6,98 +6,23 @@ interpreter and a loaded 2-core machine from ending sessions. Assertions are on
 states and counters, never on tight timings.
 """
 import socket
-import sys
-import time
 
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.robot_model import RobotModel
-from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.fri.client import FriClient, FriClientConfig
 from energy_aware_controller.fri.gravity import gravity_function
-from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
 from energy_aware_controller.fri.wire import COMMAND_MESSAGE_ID, encode_command
+from fri_pair import ROBOT, both_active, pair_factory, short_switch_interval  # noqa: F401
 from helpers import wait_until
 
 pytestmark = pytest.mark.integration
-
-ROBOT = RobotModel.from_urdf(iiwa7_urdf_path())
-
-
-@pytest.fixture(autouse=True)
-def short_switch_interval():
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(1e-4)  # the socket threads must not wait 5 ms for the GIL
-    yield
-    sys.setswitchinterval(old)
-
-
-class Pair:
-    """A started client and emulator; ``controller()`` plays a gravity-compensating controller."""
-
-    def __init__(self, client_kwargs=None, **emulator_kwargs):
-        self.events = []
-        self.samples = []  # (sequence counter, replied, session state) of every monitoring message with positions
-        self.gravity_nm = gravity_function(ROBOT)
-        self.client = FriClient(
-            FriClientConfig(torque_limit_nm=tuple(ROBOT.limits.effort_nm), bind_host="127.0.0.1",
-                            bind_port=0, **(client_kwargs or {})),
-            gravity_nm=gravity_function(ROBOT), on_event=lambda level, text: self.events.append((level, text)),
-            on_sample=lambda sample: self.samples.append((sample.sequence_counter, sample.replied,
-                                                          sample.session_state)))
-        port = self.client.start()[1]
-        self.client.set_torque_enabled(True)
-        emulator_kwargs.setdefault("send_period_ms", 5)
-        # a reply may be up to 10 periods late before it counts as missed: this process runs
-        # both ends and shares 2 cores with other work; the strict default (1) is tested
-        # on its own below
-        emulator_kwargs.setdefault("reply_deadline_cycles", 10)
-        emulator_kwargs.setdefault("bind_port", 0)  # any free port: test sessions run side by side
-        self.emulator = FriRobotEmulator(EmulatorConfig(client_port=port, **emulator_kwargs))
-        self.emulator.start()
-        self.extra_nm = np.zeros(7)
-
-    def controller(self, duration_s, until=None):
-        """Send g(q) + extra at ~500 Hz for ``duration_s`` or until ``until()`` holds."""
-        deadline = time.monotonic() + duration_s
-        while time.monotonic() < deadline:
-            q = self.emulator.joint_position_rad()
-            self.client.set_torque_command(self.gravity_nm(q) + self.extra_nm)
-            if until is not None and until():
-                return True
-            time.sleep(0.002)
-        return until is None
-
-    def close(self):
-        self.emulator.close()
-        self.client.stop()
-
-
-@pytest.fixture
-def pair_factory():
-    pairs = []
-
-    def make(*args, **kwargs):
-        pairs.append(Pair(*args, **kwargs))
-        return pairs[-1]
-
-    yield make
-    for pair in pairs:
-        pair.close()
-
-
-
-
-def _active(pair):
-    return (pair.emulator.status.session_state == "COMMANDING_ACTIVE"
-            and pair.client.status.session_state == "COMMANDING_ACTIVE")
 
 
 @pytest.mark.parametrize("version", ["1.15", "2.7"])
 def test_session_walks_to_commanding_active_and_holds(pair_factory, version):
     pair = pair_factory({"fri_version": version}, fri_version=version)
-    assert pair.controller(10.0, until=lambda: _active(pair)), pair.emulator.status
+    assert pair.controller(10.0, until=lambda: both_active(pair)), pair.emulator.status
     names = [name for _, name, _ in pair.emulator.status.state_history]
     walk = ["IDLE", "MONITORING_WAIT", "MONITORING_READY", "COMMANDING_WAIT", "COMMANDING_ACTIVE"]
     assert names[:2] == walk[:2] and names[-3:] == walk[2:], names  # a load hiccup may add a detour
@@ -112,7 +37,7 @@ def test_session_walks_to_commanding_active_and_holds(pair_factory, version):
 
 def test_overlay_torque_moves_the_arm_and_timeout_zeroes_it(pair_factory):
     pair = pair_factory({"command_timeout_s": 0.2})
-    assert pair.controller(10.0, until=lambda: _active(pair))
+    assert pair.controller(10.0, until=lambda: both_active(pair))
     q0 = pair.emulator.joint_position_rad()
     pair.extra_nm = np.array([0, 0, 0, 0, 0, 0, 1.0])  # +1 N m on A7 beyond gravity
     assert pair.controller(5.0, until=lambda: pair.emulator.joint_position_rad()[6] - q0[6] > 0.05)
@@ -131,7 +56,7 @@ def test_disabled_torque_sends_zero_overlay(pair_factory):
     pair = pair_factory()
     pair.client.set_torque_enabled(False, "gravity check failed")
     pair.extra_nm = np.full(7, 2.0)
-    assert pair.controller(10.0, until=lambda: _active(pair))
+    assert pair.controller(10.0, until=lambda: both_active(pair))
     pair.controller(0.3)
     np.testing.assert_allclose(pair.emulator.commanded_torque_nm(), np.zeros(7), atol=1e-12)
 
@@ -149,19 +74,19 @@ def test_late_replies_keep_quality_low(pair_factory):
 
 def test_loss_while_commanding_drops_quality_and_the_overlay(pair_factory):
     pair = pair_factory()
-    assert pair.controller(10.0, until=lambda: _active(pair))
+    assert pair.controller(10.0, until=lambda: both_active(pair))
     pair.emulator.set_impairments(loss_probability=0.5)
     assert pair.controller(5.0, until=lambda: pair.client.status.counters.session_drops >= 1)
     assert pair.client.status.counters.quality_drops >= 1
     assert pair.emulator.status.counters.overlay_aborts >= 1
     assert any("COMMANDING_ACTIVE -> MONITORING_WAIT" in text for _, text in pair.events)
     pair.emulator.set_impairments(loss_probability=0.0)  # recovers and restarts the overlay
-    assert pair.controller(10.0, until=lambda: _active(pair))
+    assert pair.controller(10.0, until=lambda: both_active(pair))
 
 
 def test_moderate_loss_and_duplicates_keep_commanding(pair_factory):
     pair = pair_factory(loss_probability=0.05, duplicate_probability=0.2, seed=3)
-    assert pair.controller(10.0, until=lambda: _active(pair))
+    assert pair.controller(10.0, until=lambda: both_active(pair))
     drops = pair.emulator.status.counters.overlay_aborts
     pair.controller(3.0)
     assert pair.emulator.status.counters.overlay_aborts == drops
@@ -171,7 +96,7 @@ def test_moderate_loss_and_duplicates_keep_commanding(pair_factory):
 
 def test_receive_multiplier_answers_every_second_message(pair_factory):
     pair = pair_factory(send_period_ms=1, receive_multiplier=2)
-    assert pair.controller(10.0, until=lambda: _active(pair))
+    assert pair.controller(10.0, until=lambda: both_active(pair))
     samples = list(pair.samples)
     replied = [counter for counter, answered, _ in samples if answered]
     # the messages answered are exactly those with an even counter the client handled
@@ -182,7 +107,7 @@ def test_receive_multiplier_answers_every_second_message(pair_factory):
 
 def test_a_jump_of_the_commanded_position_triggers_a_safety_stop(pair_factory):
     pair = pair_factory(send_period_ms=5)
-    assert pair.controller(15.0, until=lambda: _active(pair))
+    assert pair.controller(15.0, until=lambda: both_active(pair))
     rogue = pair.client.schema.command_message()
     rogue.header.messageIdentifier = COMMAND_MESSAGE_ID
     rogue.header.sequenceCounter = 2**31  # ahead of the client's own counter
@@ -205,7 +130,7 @@ def test_a_jump_of_the_commanded_position_triggers_a_safety_stop(pair_factory):
 def test_commanded_position_beyond_limits_triggers_a_safety_stop(pair_factory):
     q_near_limit = (0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 3.05)  # A7 limit ±3.0543 rad
     pair = pair_factory(send_period_ms=5, initial_position_rad=q_near_limit)
-    assert pair.controller(15.0, until=lambda: _active(pair))
+    assert pair.controller(15.0, until=lambda: both_active(pair))
     pair.extra_nm = np.array([0, 0, 0, 0, 0, 0, 3.0])  # the arm is pushed past the A7 limit
     assert pair.controller(5.0, until=lambda: pair.emulator.status.counters.safety_stops == 1)
     assert "outside" in pair.emulator.status.stop_reason
@@ -217,7 +142,7 @@ def test_bad_datagrams_are_counted_and_survived(pair_factory):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         for payload in (b"garbage", encode_command(_header_only(pair)), b"\x0a\x05\x08\xc2\xa2\x91\x01"):
             sock.sendto(payload, address)
-    assert pair.controller(10.0, until=lambda: _active(pair))
+    assert pair.controller(10.0, until=lambda: both_active(pair))
     assert pair.client.status.counters.bad_datagrams == 3
     assert pair.client.status.counters.internal_errors == 0
 

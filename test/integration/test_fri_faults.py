@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from energy_aware_controller.fri.wire import MONITORING_MESSAGE_ID, encode_monitoring
-from test_fri_emulator import ROBOT, _active, pair_factory, short_switch_interval  # noqa: F401
+from fri_pair import ROBOT, both_active, pair_factory, short_switch_interval  # noqa: F401
 
 pytestmark = pytest.mark.integration
 
@@ -33,19 +33,19 @@ def run_and_watch(pair, seconds):
 
 def test_twenty_percent_loss_is_survived_and_reported(pair_factory):
     pair = pair_factory(send_period_ms=2)
-    assert pair.controller(10.0, until=lambda: _active(pair))
+    assert pair.controller(10.0, until=lambda: both_active(pair))
     pair.emulator.set_impairments(loss_probability=0.2)
     run_and_watch(pair, 2.0)
     counters = pair.emulator.status.counters
     assert counters.monitoring_dropped + counters.missed_replies > 50
     pair.emulator.set_impairments(loss_probability=0.0)
-    assert pair.controller(10.0, until=lambda: _active(pair)), pair.emulator.status
+    assert pair.controller(10.0, until=lambda: both_active(pair)), pair.emulator.status
     assert pair.client.status.counters.internal_errors == 0
 
 
 def test_a_50_ms_silence_is_survived_and_the_session_recovers(pair_factory):
     pair = pair_factory(send_period_ms=2)
-    assert pair.controller(10.0, until=lambda: _active(pair))
+    assert pair.controller(10.0, until=lambda: both_active(pair))
     missed = pair.emulator.status.counters.missed_replies
     dropped = pair.emulator.status.counters.monitoring_dropped
     pair.emulator.set_impairments(loss_probability=1.0)   # nothing gets through for 25 messages (50 ms)
@@ -56,12 +56,12 @@ def test_a_50_ms_silence_is_survived_and_the_session_recovers(pair_factory):
     assert pair.emulator.status.counters.monitoring_dropped >= dropped + 25
     run_and_watch(pair, 1.0)
     assert pair.emulator.status.counters.missed_replies - missed >= 25
-    assert pair.controller(10.0, until=lambda: _active(pair)), pair.emulator.status
+    assert pair.controller(10.0, until=lambda: both_active(pair)), pair.emulator.status
 
 
 def test_reordered_old_message_is_not_answered(pair_factory):
     pair = pair_factory(send_period_ms=5)
-    assert pair.controller(10.0, until=lambda: _active(pair))
+    assert pair.controller(10.0, until=lambda: both_active(pair))
     emulator = pair.emulator
     old = emulator.schema.monitoring_message()
     old.header.messageIdentifier = MONITORING_MESSAGE_ID
@@ -80,12 +80,12 @@ def test_reordered_old_message_is_not_answered(pair_factory):
         sender.close()
     assert pair.client.status.counters.reordered >= 1
     run_and_watch(pair, 0.5)
-    assert _active(pair)
+    assert both_active(pair)
 
 
 def test_robot_leaving_commanding_active_mid_motion(pair_factory):
     pair = pair_factory(send_period_ms=2)
-    assert pair.controller(10.0, until=lambda: _active(pair))
+    assert pair.controller(10.0, until=lambda: both_active(pair))
     pair.extra_nm = np.array([0, 0, 0, 0, 0, 0, 0.5])  # the arm is moving (A7)
     run_and_watch(pair, 0.3)
     pair.emulator.set_commanding(False)  # the Sunrise application ends the overlay
@@ -94,4 +94,4 @@ def test_robot_leaving_commanding_active_mid_motion(pair_factory):
     np.testing.assert_allclose(pair.emulator.commanded_torque_nm(), 0.0, atol=1e-12)
     assert any("COMMANDING_ACTIVE ->" in text for _, text in pair.events), pair.events
     pair.emulator.set_commanding(True)
-    assert pair.controller(10.0, until=lambda: _active(pair)), pair.emulator.status
+    assert pair.controller(10.0, until=lambda: both_active(pair)), pair.emulator.status
