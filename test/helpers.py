@@ -1,6 +1,7 @@
 """Shared test fixtures: model paths and small builders (no ROS)."""
 from __future__ import annotations
 
+import os
 import re
 import time
 from pathlib import Path
@@ -114,11 +115,33 @@ def assert_trip_within_bounds(age_s: float, timeout_s: float) -> None:
     assert timeout_s <= age_s <= latest_s, f"watchdog {timeout_s} s tripped {age_s} s after the last state"
 
 
-def wait_until(condition, timeout_s: float, period_s: float = 0.005) -> bool:
-    """Poll ``condition`` until it holds or ``timeout_s`` (monotonic) has passed; its last value."""
+def wait_until(predicate, timeout_s: float, what, period_s: float = 0.005):
+    """Poll ``predicate`` until it returns a true value, and return that value; fail
+    (AssertionError) naming ``what`` (a string, or a callable giving one at the time of the
+    failure, for a diagnosis of the state) if it has not within ``timeout_s`` (monotonic).
+    The predicate is evaluated once more after the deadline, so a slow poll never fails a
+    condition that holds."""
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() >= deadline:
+            detail = what() if callable(what) else what
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {detail}")
         time.sleep(period_s)
-    return bool(condition())
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` still exists; a child of this process that has ended is
+    reaped (a zombie would otherwise still answer signal 0)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        if os.waitpid(pid, os.WNOHANG)[0] == pid:
+            return False
+    except ChildProcessError:  # not our child: its parent reaps it
+        pass
+    return True

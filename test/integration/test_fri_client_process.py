@@ -24,7 +24,7 @@ from energy_aware_controller.fri.client_process import FriClientProcess
 from energy_aware_controller.fri.command_slot import SharedCommandSlot
 from energy_aware_controller.fri.gravity import gravity_function
 from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
-from helpers import wait_until
+from helpers import pid_alive, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -35,24 +35,6 @@ URDF = str(iiwa7_urdf_path())
 def _config(**kwargs) -> FriClientConfig:
     kwargs.setdefault("bind_port", 0)
     return FriClientConfig(torque_limit_nm=tuple(ROBOT.limits.effort_nm), bind_host="127.0.0.1", **kwargs)
-
-
-def _gone(pid: int, timeout_s: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return True
-        try:  # our own child: reap it so that it does not linger as a zombie
-            if os.waitpid(pid, os.WNOHANG)[0] == pid:
-                return True
-        except ChildProcessError:
-            pass
-        time.sleep(0.02)
-    return False
-
-
 
 
 # --- shared command slot ---
@@ -141,7 +123,7 @@ class Bench:
             self.process.set_torque_command(self.gravity_nm(self.emulator.joint_position_rad()) + self.extra_nm)
             if until is not None and until():
                 return True
-            time.sleep(0.002)
+            time.sleep(0.002)  # the controller's own period: the stimulus, not a wait for a condition
         return until is None
 
     def active(self) -> bool:
@@ -176,22 +158,25 @@ def test_the_process_answers_with_the_latest_command(bench):
         rig.emulator.commanded_torque_nm()
     assert len(rig.samples) > 100 and rig.samples[-1].session_state == "COMMANDING_ACTIVE"
     np.testing.assert_allclose(rig.samples[-1].position_rad, rig.emulator.joint_position_rad(), atol=0.05)
-    assert wait_until(lambda: rig.process.report().turnaround.count > 0, 3.0)
+    wait_until(lambda: rig.process.report().turnaround.count > 0, 3.0, "a measured turnaround")
     report = rig.process.report()
     assert report.status.counters.commands_received > 100 and report.status.counters.replies_sent > 100
     assert report.status.torque_enabled and report.status.command_fresh
     assert report.status.counters.internal_errors == 0
     assert any("overlay enabled" in text for _, text in rig.events)
     rig.process.stop()
-    assert _gone(pid) and not rig.exits  # a stop is not an unexpected exit
+    wait_until(lambda: not pid_alive(pid), 5.0, f"the stopped child {pid} to end")
+    assert not rig.exits  # a stop is not an unexpected exit
 
 
 def test_zero_overlay_without_fresh_commands(bench):
     rig = bench()
     rig.extra_nm = np.full(7, 0.3)
     assert rig.control(15.0, until=lambda: rig.active() and rig.emulator.commanded_torque_nm()[6] > 0.2)
-    assert wait_until(lambda: not np.any(rig.emulator.commanded_torque_nm()), 3.0)  # no commands any more
-    assert wait_until(lambda: rig.process.report().status.counters.command_timeouts >= 1, 3.0)
+    wait_until(lambda: not np.any(rig.emulator.commanded_torque_nm()), 3.0,  # no commands any more
+               "the robot's applied torque to be zero")
+    wait_until(lambda: rig.process.report().status.counters.command_timeouts >= 1, 3.0,
+               "the child's command timeout")
     assert any("zero overlay torque" in text for _, text in rig.events)
 
 
@@ -211,7 +196,8 @@ def test_a_child_that_cannot_start_says_why():
         process = FriClientProcess(_config(bind_port=taken.getsockname()[1]), URDF)
         with pytest.raises(ConfigError, match="cannot bind UDP"):
             process.start()
-    assert process.pid is not None and _gone(process.pid)
+    assert process.pid is not None
+    wait_until(lambda: not pid_alive(process.pid), 5.0, f"the child {process.pid} that could not bind to end")
     with pytest.raises(ConfigError, match="no_such.urdf"):
         FriClientProcess(_config(), "/nonexistent/no_such.urdf").start()
 
@@ -220,7 +206,7 @@ def test_a_child_that_dies_is_reported_not_lost(bench):
     rig = bench()
     pid = rig.process.pid
     os.kill(pid, signal.SIGKILL)
-    assert wait_until(lambda: rig.exits, 5.0)
+    wait_until(lambda: rig.exits, 5.0, "the child's exit to be reported")
     assert "ended unexpectedly" in rig.exits[0] and "SIGKILL" in rig.exits[0] and str(pid) in rig.exits[0]
 
 
@@ -235,7 +221,7 @@ PARENT = textwrap.dedent("""
                                                bind_host="127.0.0.1", bind_port=0), str(iiwa7_urdf_path()))
     process.start()
     print(process.pid, flush=True)
-    time.sleep(60)
+    time.sleep(60)  # a parent that lives on until the test kills it
 """)
 
 
@@ -244,10 +230,11 @@ def test_the_child_dies_with_its_parent_even_on_sigkill():
                               start_new_session=True)
     try:
         child = int(parent.stdout.readline())
-        assert not _gone(child, 0.2)
+        time.sleep(0.2)  # an observation window: the child runs on beside its parent
+        assert pid_alive(child)
         os.kill(parent.pid, signal.SIGKILL)  # the parent only, not its group
         parent.wait(timeout=5)
-        assert _gone(child), f"FRI client process {child} outlived its parent"
+        wait_until(lambda: not pid_alive(child), 5.0, f"FRI client process {child} to end with its parent")
     finally:
         if parent.poll() is None:
             os.killpg(parent.pid, signal.SIGKILL)

@@ -44,10 +44,12 @@ def test_overlay_torque_moves_the_arm_and_timeout_zeroes_it(pair_factory):
     assert np.max(np.abs(pair.emulator.joint_position_rad()[:6] - q0[:6])) < 0.05
     sent = pair.emulator.status.counters.commands_received
     # no commands: zero overlay, the robot holds against gravity by itself
-    assert wait_until(lambda: pair.client.status.counters.command_timeouts >= 1, 5.0)
+    wait_until(lambda: pair.client.status.counters.command_timeouts >= 1, 5.0, "the client's command timeout")
     assert not pair.client.status.command_fresh
-    assert wait_until(lambda: not np.any(pair.emulator.commanded_torque_nm()), 5.0)  # after the rate-limited ramp
-    assert wait_until(lambda: pair.emulator.status.counters.commands_received > sent + 20, 5.0)  # it keeps answering
+    wait_until(lambda: not np.any(pair.emulator.commanded_torque_nm()), 5.0,  # after the rate-limited ramp
+               "the robot's applied torque to be zero")
+    wait_until(lambda: pair.emulator.status.counters.commands_received > sent + 20, 5.0,  # it keeps answering
+               "20 more commands at the robot")
     status = pair.client.status  # tripped at the first check after the timeout, on the client's clock
     assert status.timeout_last_fresh_age_s <= 0.2 < status.timeout_trip_age_s
 
@@ -123,7 +125,8 @@ def test_a_jump_of_the_commanded_position_triggers_a_safety_stop(pair_factory):
     assert pair.client.status.safety_state == "SAFETY_STOP_LEVEL_1"
     replies = pair.client.status.counters.replies_sent
     received = pair.client.status.counters.received
-    assert wait_until(lambda: pair.client.status.counters.received > received + 20, 5.0)
+    wait_until(lambda: pair.client.status.counters.received > received + 20, 5.0,
+               "20 more monitoring messages at the client")
     assert pair.client.status.counters.replies_sent == replies  # nothing is sent in IDLE
 
 

@@ -12,6 +12,7 @@ import pytest
 
 from energy_aware_controller.fri.wire import MONITORING_MESSAGE_ID, encode_monitoring
 from fri_pair import ROBOT, both_active, pair_factory, short_switch_interval  # noqa: F401
+from helpers import wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -49,11 +50,10 @@ def test_a_50_ms_silence_is_survived_and_the_session_recovers(pair_factory):
     missed = pair.emulator.status.counters.missed_replies
     dropped = pair.emulator.status.counters.monitoring_dropped
     pair.emulator.set_impairments(loss_probability=1.0)   # nothing gets through for 25 messages (50 ms)
-    deadline = time.monotonic() + 5.0
-    while pair.emulator.status.counters.monitoring_dropped < dropped + 25 and time.monotonic() < deadline:
-        time.sleep(0.001)
+    # polled every 1 ms: the silence ends within about a message of the 25th drop
+    wait_until(lambda: pair.emulator.status.counters.monitoring_dropped >= dropped + 25, 5.0,
+               "25 dropped monitoring messages", period_s=0.001)
     pair.emulator.set_impairments(loss_probability=0.0)
-    assert pair.emulator.status.counters.monitoring_dropped >= dropped + 25
     run_and_watch(pair, 1.0)
     assert pair.emulator.status.counters.missed_replies - missed >= 25
     assert pair.controller(10.0, until=lambda: both_active(pair)), pair.emulator.status

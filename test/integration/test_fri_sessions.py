@@ -176,8 +176,9 @@ class TorquePolicy:
 def test_a_torque_client_with_zero_stiffness_sending_the_ipo_position_stays_commanding(session, version):
     policy = TorquePolicy()
     client, emulator = session(version, policy)  # stiffness 0 (the default), TORQUE mode
-    assert wait_until(lambda: policy.max_travel_rad > 0.3, 20.0), (emulator.status, policy.max_travel_rad)
-    assert wait_until(lambda: len(policy.active_ipo) > 300, 10.0)
+    wait_until(lambda: policy.max_travel_rad > 0.3, 20.0,
+               lambda: f"0.3 rad of travel ({policy.max_travel_rad} rad; {emulator.status})")
+    wait_until(lambda: len(policy.active_ipo) > 300, 10.0, "300 COMMANDING_ACTIVE cycles")
     status = emulator.status
     assert status.counters.safety_stops == 0 and status.stop_reason == "", status.stop_reason
     assert _active(emulator) and status.counters.overlay_aborts == 0, status.state_history
@@ -229,7 +230,8 @@ def test_a_joint_position_client_sending_ipo_plus_a_sine_follows_it(session, ver
     mode = "POSITION" if version == "1.15" else "JOINT_POSITION"
     client, emulator = session(version, policy, client_command_mode=mode)
     # one and a half periods of the sine (3 s of robot time = 600 messages at 5 ms)
-    assert wait_until(lambda: len(policy.samples) > 600, 30.0), (emulator.status, len(policy.samples))
+    wait_until(lambda: len(policy.samples) > 600, 30.0,
+               lambda: f"600 samples ({len(policy.samples)}; {emulator.status})")
     samples = np.array(policy.samples)
     ipo, measured, sine = samples.T
     assert np.ptp(ipo) == 0.0  # the planned path holds still: ipo is not the client's command
@@ -285,10 +287,10 @@ def test_a_wrench_client_moves_the_flange_along_the_wrench(session, version):
     policy = WrenchPolicy()
     damping = (20.0, 20.0, 10.0, 10.0, 2.0, 2.0, 1.0)  # the arm must not fly off: joint damping
     client, emulator = session(version, policy, client_command_mode="WRENCH", damping_nms_per_rad=damping)
-    assert wait_until(lambda: _active(emulator), 20.0), emulator.status
+    wait_until(lambda: _active(emulator), 20.0, lambda: f"COMMANDING_ACTIVE ({emulator.status})")
     start, rotation = _flange_pose(emulator.joint_position_rad())
     direction = rotation[:, 0]  # the flange's x axis in the base frame
-    assert wait_until(lambda: policy.active_cycles > 60, 10.0)
+    wait_until(lambda: policy.active_cycles > 60, 10.0, "60 COMMANDING_ACTIVE cycles")
     moved = _flange_pose(emulator.joint_position_rad())[0] - start
     assert moved @ direction > 0.01, moved  # at least 1 cm along the force
     assert moved @ direction > 0.7 * np.linalg.norm(moved), moved  # and mostly along it
@@ -319,8 +321,8 @@ def test_a_late_reply_to_the_last_monitoring_ready_message_does_not_abort_the_ov
     # also runs the client, does not lower the quality)
     client, emulator = session(version, _torque_policy_header_only, send_period_ms=5, delay_s=0.0075,
                                reply_deadline_cycles=10)
-    assert wait_until(lambda: _active(emulator), 20.0), emulator.status.state_history
-    assert wait_until(lambda: emulator.status.counters.timely_replies > 400, 10.0)
+    wait_until(lambda: _active(emulator), 20.0, lambda: f"COMMANDING_ACTIVE ({emulator.status.state_history})")
+    wait_until(lambda: emulator.status.counters.timely_replies > 400, 10.0, "400 timely replies")
     counters = emulator.status.counters
     assert counters.overlay_aborts == 0, emulator.status.state_history
     assert counters.monitoring_replies_after_switch >= 1  # the case this test is about happened
@@ -332,7 +334,8 @@ def test_a_late_reply_to_the_last_monitoring_ready_message_does_not_abort_the_ov
 @VERSIONS
 def test_a_client_whose_counter_never_advances_is_reported_and_loses_quality(session, version):
     client, emulator = session(version, _torque_policy_header_only, client_kwargs={"counter_step": 0})
-    assert wait_until(lambda: emulator.status.counters.client_counter_stalls > 100, 10.0), emulator.status
+    wait_until(lambda: emulator.status.counters.client_counter_stalls > 100, 10.0,
+               lambda: f"100 client counter stalls ({emulator.status})")
     status = emulator.status
     assert "does not advance" in status.last_error
     assert status.quality in ("POOR", "FAIR") and status.session_state == "MONITORING_WAIT"
@@ -342,7 +345,8 @@ def test_a_client_whose_counter_never_advances_is_reported_and_loses_quality(ses
 @VERSIONS
 def test_a_client_reflecting_the_wrong_counter_is_reported_and_loses_quality(session, version):
     client, emulator = session(version, _torque_policy_header_only, client_kwargs={"reflect_offset": 100_000})
-    assert wait_until(lambda: emulator.status.counters.unknown_reflected > 100, 10.0), emulator.status
+    wait_until(lambda: emulator.status.counters.unknown_reflected > 100, 10.0,
+               lambda: f"100 replies reflecting an unknown counter ({emulator.status})")
     status = emulator.status
     assert "reflects sequence counter" in status.last_error
     assert status.quality in ("POOR", "FAIR") and status.counters.timely_replies == 0
@@ -353,7 +357,7 @@ def test_a_client_reflecting_the_wrong_counter_is_reported_and_loses_quality(ses
 def test_kuka_style_clients_complete_a_session_with_correct_headers(session, version):
     """The control case of the two above: the same client with KUKA's counters gets through."""
     client, emulator = session(version, _torque_policy_header_only)
-    assert wait_until(lambda: _active(emulator), 20.0), emulator.status.state_history
+    wait_until(lambda: _active(emulator), 20.0, lambda: f"COMMANDING_ACTIVE ({emulator.status.state_history})")
     counters = emulator.status.counters
     assert counters.client_counter_stalls == 0 and counters.unknown_reflected == 0
 
@@ -414,7 +418,7 @@ def test_the_command_timeout_trips_at_the_first_check_after_the_timeout():
             client.handle_datagram(encode_monitoring(message), robot)
             checks.append((before, time.monotonic(), client.status.command_fresh))
             counter += 1
-            time.sleep(0.001)
+            time.sleep(0.001)  # the robot's 1 ms send period: the stimulus, not a wait
         first_stale = next(i for i, check in enumerate(checks) if not check[2])
         assert first_stale > 0 and all(fresh for _, _, fresh in checks[:first_stale])
         assert all(not fresh for _, _, fresh in checks[first_stale:])  # and stays tripped

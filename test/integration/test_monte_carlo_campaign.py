@@ -22,6 +22,7 @@ from energy_aware_controller.safety import campaign
 from energy_aware_controller.safety.campaign import (
     MAIN_VARIANT, STREAM_FILE, CampaignError, CaseFailed, CaseStream, Progress, run_campaign)
 from energy_aware_controller.safety.monte_carlo import DEFAULT_SEED, RunSettings
+from helpers import wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -69,16 +70,6 @@ class Child:
                 self.popen.wait(timeout=10.0)
         self.kill_group(signal.SIGKILL)   # anything left in its group
         self.popen.wait(timeout=10.0)
-
-
-def wait_for(condition, what: str, timeout_s: float = CONDITION_TIMEOUT_S, period_s: float = 0.02):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(period_s)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
 class RemoteCluster:
@@ -202,12 +193,14 @@ def test_a_worker_killed_mid_run_loses_no_case_and_counts_none_twice(remote_clus
                  "--scheduler", remote_cluster.address, "--output", str(tmp_path)], tmp_path / "campaign.log")
     try:
         # cases stream to the report while the campaign runs
-        wait_for(lambda: stream.exists() and len(stream.read_text().splitlines()) >= 2, "the first streamed case")
+        wait_until(lambda: stream.exists() and len(stream.read_text().splitlines()) >= 2, CONDITION_TIMEOUT_S,
+                   "the first streamed case", period_s=0.02)
         pids = remote_cluster.worker_pids()
         victim_address, victim_pid = sorted(pids.items())[0]
         victim = next(w for w in remote_cluster.workers if w.popen.pid == victim_pid)
-        in_flight = wait_for(lambda: [k for k in remote_cluster.client.processing().get(victim_address, ())
-                                      if str(k).startswith("eac-case-")], "a case on the victim worker")
+        in_flight = wait_until(lambda: [k for k in remote_cluster.client.processing().get(victim_address, ())
+                                        if str(k).startswith("eac-case-")], CONDITION_TIMEOUT_S,
+                               "a case on the victim worker", period_s=0.02)
         killed_unix = time.time()
         victim.kill_group()
         victim.popen.wait(timeout=10.0)
@@ -258,7 +251,8 @@ def test_an_interrupted_campaign_keeps_its_finished_cases_and_resumes_to_the_ful
     args = [*seed_args(seeds), "--in-process", "--output", str(tmp_path)]
     run = Child([sys.executable, "-m", "energy_aware_controller.safety.monte_carlo", *args], tmp_path / "first.log")
     try:
-        wait_for(lambda: stream.exists() and len(stream.read_text().splitlines()) >= 2, "the first streamed case")
+        wait_until(lambda: stream.exists() and len(stream.read_text().splitlines()) >= 2, CONDITION_TIMEOUT_S,
+                   "the first streamed case", period_s=0.02)
         run.popen.send_signal(signal.SIGINT)   # Ctrl-C
         assert run.popen.wait(timeout=CONDITION_TIMEOUT_S) == 130, run.output()
     finally:
@@ -344,7 +338,8 @@ def test_a_scheduler_without_workers_is_a_clear_error_within_the_timeout(tmp_pat
     scheduler = Child([*DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
                       tmp_path / "scheduler.log")
     try:
-        wait_for(lambda: "Scheduler at:" in scheduler.output(), "the scheduler to listen")
+        wait_until(lambda: "Scheduler at:" in scheduler.output(), CONDITION_TIMEOUT_S, "the scheduler to listen",
+                   period_s=0.02)
         done = run_cli([*seed_args(SEEDS[:1]), "--scheduler", f"tcp://127.0.0.1:{port}", "--connect-timeout", "2",
                         "--output", str(tmp_path)], timeout_s=60.0)
     finally:

@@ -66,6 +66,14 @@ class DiagnosticsProbe:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.01)
 
+    def wait_for_more(self, prefix: str, count: int = 2, timeout_s: float = 10.0) -> None:
+        """Spin until ``count`` more statuses named ``prefix`` have arrived; fails naming
+        them if they do not within ``timeout_s``. Two more: the window in progress now has
+        been published and received (the first to arrive may have been in flight)."""
+        target = len(self.of(prefix)) + count
+        assert spin_until(self.executor, lambda: len(self.of(prefix)) >= target, timeout_s), \
+            f"timed out after {timeout_s} s waiting for {count} more {prefix!r} diagnostics"
+
     def close(self) -> None:
         self.executor.remove_node(self.node)
         self.node.destroy_node()

@@ -105,7 +105,7 @@ def run_loop_beside_participants(node_env: dict) -> tuple[float, ControllerDiagn
                 running_node("controller", controller_args, env=node_env) as controller:
             assert controller.wait_for_output("active: holding", 120.0), controller.output()
             assert spin_until(probe.executor, lambda: len(probe.values_of("controller")) >= 5, 30.0), controller.output()
-            probe.spin_for(1.0)
+            probe.spin_for(1.0)  # a settle time: start-up is not what this test measures
             since = time.monotonic()
             answered = 0
             for round_index in range(ROUNDS):
@@ -123,8 +123,8 @@ def run_loop_beside_participants(node_env: dict) -> tuple[float, ControllerDiagn
                 finally:
                     for participant in participants:
                         participant.close()
-                probe.spin_for(0.5)
-            probe.spin_for(0.5)  # the last window's diagnostics
+                probe.spin_for(0.5)  # the stimulus's spacing: a pause between rounds
+            probe.wait_for_more("controller")  # the last window's diagnostics
             assert sim.alive() and controller.alive()
             # the participants did reach the nodes: the controller answered them
             assert answered >= ROUNDS * PARTICIPANTS_PER_ROUND // 2, (answered, controller.output()[-2000:])
@@ -150,7 +150,7 @@ def test_the_running_nodes_use_no_shared_memory():
     try:
         with running_node("sim", ["--ros-args", "-p", "clock_mode:=lockstep"]) as sim:
             assert sim.wait_for_output("DDS transport:", 60.0), sim.output()
-            time.sleep(1.0)
+            time.sleep(1.0)  # an observation window: time to map a segment it should not map
             with open(f"/proc/{sim.pid}/maps") as maps:
                 shared = [line.split()[-1] for line in maps if "/dev/shm/fastrtps" in line]
             assert shared == [], shared

@@ -49,17 +49,28 @@ def controller_and_probe():
 
 
 def commands_during(probe, action) -> list[np.ndarray]:
-    probe.spin_for(0.2)
+    """The commands that ``action`` brings about: what arrives in an observation window
+    after it (a refused state must bring none, so there is no condition to wait on)."""
+    probe.spin_for(0.2)  # what earlier ticks brought about arrives first
     before = len(probe.efforts)
     action()
     probe.spin_for(0.3)
     return probe.efforts[before:]
 
 
+def assert_still_answering(process, probe) -> None:
+    """More states get finite commands: the node survived what came before."""
+    before = len(probe.efforts)
+    probe.tick(5)
+    assert probe.spin_until(lambda: len(probe.efforts) > before, 5.0), process.output()[-3000:]
+    assert process.alive() and np.isfinite(probe.efforts[-1]).all()
+
+
 def test_holds_pose_at_start_and_publishes_every_topic(controller_and_probe):
     process, probe = controller_and_probe
+    before = len(probe.efforts)
     probe.tick(50)
-    probe.spin_for(0.3)
+    assert probe.spin_until(lambda: len(probe.efforts) > before and probe.walls, 5.0), process.output()[-3000:]
     assert probe.energy_labels == ",".join(ENERGY_LABELS)
     assert all(len(e) == 10 for e in probe.energy)
     assert probe.constraint_labels[:2] == ["distance:link_2", "distance:link_3"]
@@ -84,9 +95,7 @@ def test_bad_joint_states_refused_with_a_clear_line(controller_and_probe, case, 
     sent = commands_during(probe, lambda: probe.tick(3, **kwargs))
     assert sent == [], f"{case}: a command was sent for a bad state"
     assert process.wait_for_output(log, 5.0), process.output()[-3000:]
-    probe.tick(5)
-    probe.spin_for(0.2)
-    assert process.alive() and np.isfinite(probe.efforts[-1]).all()
+    assert_still_answering(process, probe)
 
 
 def test_extra_joints_and_any_order_accepted(controller_and_probe):
@@ -130,17 +139,16 @@ def test_bad_goals_refused(controller_and_probe, goal, log):
     process, probe = controller_and_probe
     probe.send_goal(**goal)
     assert process.wait_for_output(log, 5.0), process.output()[-3000:]
-    probe.tick(5)
-    probe.spin_for(0.2)
-    assert process.alive() and np.isfinite(probe.efforts[-1]).all()
+    assert_still_answering(process, probe)
 
 
 def test_far_goal_accepted_and_energy_bounded(controller_and_probe):
     process, probe = controller_and_probe
     probe.send_goal([2.0, 2.0, 2.0], [0, 0, 0, 1])  # out of reach: the energy budget makes it safe
-    probe.spin_for(0.2)
+    probe.spin_for(0.2)  # the goal's way to the node (it is not echoed: nothing to wait on)
     probe.tick(600)  # past the stiffness ramp
-    probe.spin_for(0.3)
+    lam = ENERGY_LABELS.index("lambda")
+    assert probe.spin_until(lambda: probe.energy[-1][lam] < 0.01, 5.0), probe.energy[-1]
     energy = probe.energy[-1]
     assert energy[ENERGY_LABELS.index("lambda")] < 0.01
     assert probe.stored_energy()[-1] <= 2.0 * 1.0001
@@ -152,8 +160,8 @@ def test_parameters_change_at_runtime_and_bad_ones_are_refused(controller_and_pr
     result = probe.set_parameter("energy_limit_j", 1.0)
     assert result.successful, result.reason
     probe.tick(3)
-    probe.spin_for(0.2)
-    assert probe.energy[-1][ENERGY_LABELS.index("E_max")] == 1.0
+    e_max = ENERGY_LABELS.index("E_max")
+    assert probe.spin_until(lambda: probe.energy[-1][e_max] == 1.0, 5.0), probe.energy[-1]
     for name, value, reason in [("energy_limit_j", -1.0, "energy_limit_j out of range"),
                                 ("stiffness.translational_n_per_m", [2000.0, -5.0, 2000.0], "positive definite"),
                                 ("walls.C2.corners_m", [0.5, 1, 0.9, 0.5, 1, 0.9, -1, -1, 0.9, -1, 1, 0.9], "C2"),
@@ -161,8 +169,9 @@ def test_parameters_change_at_runtime_and_bad_ones_are_refused(controller_and_pr
         result = probe.set_parameter(name, value)
         assert not result.successful, name
         assert reason.lower() in result.reason.lower(), result.reason
+    before = len(probe.energy)
     probe.tick(3)
-    probe.spin_for(0.2)
+    assert probe.spin_until(lambda: len(probe.energy) > before, 5.0)
     assert probe.energy[-1][ENERGY_LABELS.index("E_max")] == 1.0  # the old value was kept
     walls_before = len(probe.walls)
     assert probe.set_parameter("walls.C3.enabled", False).successful
@@ -190,11 +199,10 @@ def test_watchdog_stops_and_resumes_commanding(controller_and_probe):
     assert probe.spin_until(lambda: probe.diagnostics and probe.diagnostics[-1].level == DiagnosticStatus.ERROR,
                             3.0)
     before = len(probe.efforts)
-    probe.spin_for(0.3)
+    probe.spin_for(0.3)  # an observation window: nothing may come in it
     assert len(probe.efforts) == before  # nothing sent while stale
     probe.tick(20)
-    probe.spin_for(0.3)
-    assert len(probe.efforts) > before
+    assert probe.spin_until(lambda: len(probe.efforts) > before, 5.0), process.output()[-2000:]
     assert process.wait_for_output("resuming", 5.0)
     for _ in range(300):  # keep the states flowing while diagnostics catch up
         probe.tick(5)

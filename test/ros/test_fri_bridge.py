@@ -23,6 +23,7 @@ from energy_aware_controller.core.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.fri.gravity import gravity_function
 from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
+from helpers import pid_alive, wait_until
 from ros_probe import ros_init
 from process_harness import running_node
 
@@ -201,23 +202,8 @@ def _client_pid(stack) -> int:
     assert stack.spin_until(lambda: "client_process_pid" in stack.controller.diagnostics, 20.0), \
         stack.bridge.output()
     pid = int(stack.controller.diagnostics["client_process_pid"])
-    assert pid != stack.bridge.pid and _alive(pid)
+    assert pid != stack.bridge.pid and pid_alive(pid)
     return pid
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
-def _ends(pid: int, timeout_s: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and _alive(pid):
-        time.sleep(0.05)
-    return not _alive(pid)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=lambda s: s.name)
@@ -225,7 +211,8 @@ def test_the_client_process_ends_with_the_node(stack_factory, sig):
     stack = stack_factory()
     child = _client_pid(stack)
     os.kill(stack.bridge.pid, sig)  # the node alone, not its process group
-    assert _ends(child), f"FRI client process {child} outlived the node ({sig.name})\n{stack.bridge.output()}"
+    wait_until(lambda: not pid_alive(child), 10.0,
+               lambda: f"FRI client process {child} to end with the node ({sig.name})\n{stack.bridge.output()}")
     if sig != signal.SIGKILL:
         assert stack.bridge.popen.wait(timeout=10) == 0, stack.bridge.output()
         assert "ended unexpectedly" not in stack.bridge.output()

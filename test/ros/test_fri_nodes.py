@@ -24,6 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
+from helpers import pid_alive, wait_until
 from process_harness import running_node
 
 pytestmark = pytest.mark.ros
@@ -115,19 +116,7 @@ def test_the_nodes_start_as_typed_talk_and_stop_cleanly(watcher, version_text, v
             assert process.popen.wait(timeout=15) == 0, process.output()
         for process in (robot, bridge):
             assert not _bad_lines(process.output()), process.output()
-        deadline = time.monotonic() + 10.0
-        while time.monotonic() < deadline and _alive(pid):
-            time.sleep(0.05)
-        assert not _alive(pid), f"emulator process {pid} outlived fri_robot"
-
-
-def _alive(pid: int) -> bool:
-    import os
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
+        wait_until(lambda: not pid_alive(pid), 10.0, f"emulator process {pid} to end with fri_robot")
 
 
 @pytest.mark.parametrize("name", ["fri_robot", "fri_bridge"])

@@ -170,7 +170,7 @@ def publish_for(publishers, seconds: float, counts: dict[str, int] | None = None
                 counts[topic] += 1
         delay = start + (tick + 1) * 1e-3 - time.monotonic()
         if delay > 0:
-            time.sleep(delay)
+            time.sleep(delay)  # the streams' pacing: the stimulus, not a wait for a condition
     return counts
 
 

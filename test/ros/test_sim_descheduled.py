@@ -63,17 +63,17 @@ def deschedule(pid: int, probe: DiagnosticsProbe) -> float:
     for _ in range(STOPS):
         os.kill(pid, signal.SIGSTOP)
         try:
-            time.sleep(STOP_S)
+            time.sleep(STOP_S)  # the stimulus: the process held up for STOP_S
         finally:
             os.kill(pid, signal.SIGCONT)
-        probe.spin_for(1.0)
+        probe.spin_for(1.0)  # the stimulus's spacing: the stops 1 s apart
     return start
 
 
 def test_a_descheduled_sim_catches_up_without_a_command_timeout(loop):
     sim, controller, probe = loop
     since = deschedule(sim.pid, probe)
-    probe.spin_for(0.5)  # the last window's diagnostics
+    probe.wait_for_more("sim")  # the last window's diagnostics
     # it did catch up: each stop left ~STOP_S / 2 ms states computed at once, only the newest published
     assert total(probe, "dropped_states", since) >= 10, (probe.values_of("sim")[-3:], sim.output()[-2000:])
     assert total(probe, "command_timeouts", since) == 0, sim.output()[-2000:]
@@ -84,7 +84,7 @@ def test_a_descheduled_sim_catches_up_without_a_command_timeout(loop):
 def test_a_descheduled_controller_still_trips_the_command_timeout(loop):
     sim, controller, probe = loop
     since = deschedule(controller.pid, probe)
-    probe.spin_for(0.5)
+    probe.wait_for_more("sim")  # the last window's diagnostics
     assert total(probe, "command_timeouts", since) >= 1, sim.output()[-2000:]
     assert "(command timeout): brakes engaged" in sim.output(), sim.output()[-2000:]
     assert sim.alive() and controller.alive()

@@ -70,9 +70,12 @@ def test_states_dropped_catching_up_are_counted(probe_node):
             # skips ahead), it then takes ~60 steps at once and publishes only the newest
             for _ in range(3):
                 sim.signal_group(signal.SIGSTOP)
-                time.sleep(0.06)
+                time.sleep(0.06)  # the stimulus: the sim held up for 60 ms
                 sim.signal_group(signal.SIGCONT)
-                spin_until(executor, lambda: False, 0.3)
+                # running again before the next stop: three more diagnostics windows (one
+                # of them may have been due while it was stopped)
+                resumed = len(dropped)
+                assert spin_until(executor, lambda: len(dropped) >= resumed + 3, 10.0), sim.output()
             count = len(dropped)
             assert spin_until(executor, lambda: len(dropped) >= count + 2, 10.0)
             assert sim.alive(), sim.output()

@@ -147,7 +147,7 @@ def test_lockstep_waits_for_each_command_and_checks_them(driver):
 
         # no command: the sim waits (no new state for a good while) ...
         count = len(driver.states)
-        driver.spin_for(0.5)
+        driver.spin_for(0.5)  # an observation window: no state may come in it
         waited = driver.states[count:]
         assert len(waited) <= 1, "lockstep stepped without a command before its timeout"
 
@@ -164,7 +164,7 @@ def test_lockstep_waits_for_each_command_and_checks_them(driver):
         assert sim.wait_for_output("effort_commands refused: 3 values, expected 7"), sim.output()
         driver.send([0.0, float("nan"), 0, 0, 0, 0, 0])
         assert sim.wait_for_output("effort_commands refused: non-finite value")
-        driver.spin_for(0.2)
+        driver.spin_for(0.2)  # an observation window: no state may come in it
         assert driver.states[-1] is before
 
         # a command beyond the limits is clamped, applied and reported
@@ -194,7 +194,7 @@ def test_lockstep_waits_for_each_command_and_checks_them(driver):
         # an answer stamped for another state is not taken; the answer to this one is
         stamp = before.header.stamp
         driver.send_stamped(driver.gravity(np.asarray(before.position)), stamp.sec, stamp.nanosec - 1000000)
-        driver.spin_for(0.3)
+        driver.spin_for(0.3)  # an observation window: the sim must not step in it
         assert driver.states[-1].header.stamp == stamp
         driver.send_stamped(driver.gravity(np.asarray(before.position)), stamp.sec, stamp.nanosec)
         assert driver.spin_until(lambda: driver.states[-1].header.stamp != stamp, 1.2), sim.output()
@@ -247,7 +247,10 @@ def test_command_timeout_brakes_and_commands_release(driver):
         driver.respond = None
         last_answer_s = answered[-1]
         assert sim.wait_for_output("command timeout): brakes engaged, holding position", 10.0)
-        driver.spin_for(0.3)
+        # states of the braked sim: 20 more than had arrived at its log line (the last ones
+        # judged below then come after any that were on their way before it braked)
+        braked = len(driver.states)
+        assert driver.spin_until(lambda: len(driver.states) >= braked + 20, 5.0), sim.output()
         held = [np.asarray(s.position) for s in driver.states[-5:]]
         assert all(np.array_equal(h, held[0]) for h in held)
         assert not np.any(driver.states[-1].velocity)
