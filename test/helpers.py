@@ -8,8 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
+# every repository path a test uses is built from here, so that the tests run from any
+# working directory
 REPO = Path(__file__).resolve().parents[1]
 IIWA_CONFIG = REPO / "config" / "iiwa7.yaml"
+FASTDDS_UDP_PROFILE = REPO / "config" / "fastdds_udp_localhost.xml"
 
 
 def panda_urdf() -> Path:

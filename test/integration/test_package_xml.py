@@ -5,13 +5,12 @@ from __future__ import annotations
 import ast
 import sys
 import xml.etree.ElementTree as ElementTree
-from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.integration
+from helpers import REPO
 
-REPO = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.integration
 
 # import name → rosdep key (checked against rosdistro: rosdep/base.yaml, rosdep/python.yaml
 # and the packages of jazzy/distribution.yaml)

@@ -17,6 +17,7 @@ from geometry_msgs.msg import WrenchStamped
 from std_msgs.msg import Float64MultiArray
 
 from energy_aware_controller.core.controller import ENERGY_LABELS
+from helpers import IIWA_CONFIG
 from process_harness import start_node
 from ros_probe import JOINTS, Probe, ros_init
 
@@ -31,7 +32,7 @@ def system(tmp_path_factory):
     ros_init()
     work = tmp_path_factory.mktemp("bad-inputs")
     sim = start_node("sim", ["--ros-args", "-p", "clock_mode:=lockstep", "-p", f"initial_positions_rad:={START}"])
-    controller = start_node("controller", ["--ros-args", "--params-file", "config/iiwa7.yaml",
+    controller = start_node("controller", ["--ros-args", "--params-file", str(IIWA_CONFIG),
                                            "-p", "use_sim_time:=true", "-p", "watchdog_timeout_s:=2.0"])
     recorder = start_node("recorder", ["--ros-args", "-p", f"output_path:={work / 'bad.mcap'}",
                                        "-p", "use_sim_time:=true"])

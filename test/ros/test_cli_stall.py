@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 
 from energy_aware_controller.core.errors import ConfigError
 from energy_aware_controller.nodes.node_support import DDS_TRANSPORT_VARIABLE, choose_dds_transport
-from helpers import IIWA_CONFIG
+from helpers import FASTDDS_UDP_PROFILE, IIWA_CONFIG
 from process_harness import running_node
 from ros_probe import DiagnosticsProbe, ros_init, spin_until
 
@@ -158,7 +158,7 @@ def test_the_running_nodes_use_no_shared_memory():
         rclpy.try_shutdown()
 
 
-PROFILE = os.path.join(os.path.dirname(__file__), "..", "..", "config", "fastdds_udp_localhost.xml")
+PROFILE = str(FASTDDS_UDP_PROFILE)
 
 
 @pytest.mark.parametrize("env, expected, changes", [

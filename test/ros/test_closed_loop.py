@@ -11,12 +11,13 @@ from energy_aware_controller.core.controller import EnergyAwareController
 from energy_aware_controller.experiments.criteria import joint_oscillation_criteria
 from energy_aware_controller.experiments.mcap_input import read_run
 from energy_aware_controller.experiments.scenario import Criteria
+from helpers import IIWA_CONFIG
 from process_harness import running_node
 from ros_probe import Probe, ros_init
 
 pytestmark = pytest.mark.ros
 
-CONFIG = "config/iiwa7.yaml"
+CONFIG = str(IIWA_CONFIG)
 # every constrained point >= 0.16 m from every wall here, so that a 0.2 m move keeps the
 # links out of the activation zones (a field there would, correctly, offset the goal)
 START = "[0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0]"

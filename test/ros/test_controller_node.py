@@ -14,13 +14,13 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from energy_aware_controller.core.controller import ENERGY_LABELS
 from energy_aware_controller.sim.simulation import IIWA7_START_POSE_RAD
-from helpers import WATCHDOG_LINE, assert_trip_within_bounds, wait_for_watchdog_trip
+from helpers import IIWA_CONFIG, WATCHDOG_LINE, assert_trip_within_bounds, wait_for_watchdog_trip
 from process_harness import running_node
 from ros_probe import JOINTS, Probe, ros_init
 
 pytestmark = pytest.mark.ros
 
-CONFIG = "config/iiwa7.yaml"
+CONFIG = str(IIWA_CONFIG)
 Q0 = np.array(IIWA7_START_POSE_RAD)
 
 

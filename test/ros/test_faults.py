@@ -17,13 +17,13 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from energy_aware_controller.core.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
-from helpers import WATCHDOG_LINE, assert_trip_within_bounds, wait_for_watchdog_trip
+from helpers import IIWA_CONFIG, WATCHDOG_LINE, assert_trip_within_bounds, wait_for_watchdog_trip
 from process_harness import running_node, start_node
 from ros_probe import Probe, ros_init
 
 pytestmark = pytest.mark.ros
 
-CONFIG = "config/iiwa7.yaml"
+CONFIG = str(IIWA_CONFIG)
 START = [0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0]
 SIM_ARGS = ["--ros-args", "-p", "clock_mode:=lockstep", "-p", f"initial_positions_rad:={START}"]
 CONTROLLER_ARGS = ["--ros-args", "--params-file", CONFIG, "-p", "use_sim_time:=true"]

@@ -35,12 +35,13 @@ import pytest
 import rclpy
 from rclpy.context import Context
 
+from helpers import IIWA_CONFIG
 from process_harness import running_node
 from ros_probe import Probe
 
 pytestmark = pytest.mark.ros
 
-CONFIG = "config/iiwa7.yaml"
+CONFIG = str(IIWA_CONFIG)
 START = "[0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0]"  # as test_closed_loop: clear of every wall
 
 

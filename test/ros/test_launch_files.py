@@ -18,10 +18,10 @@ import pytest
 import yaml
 
 from energy_aware_controller.launch_file import launch_arguments, read_launch_file
+from helpers import IIWA_CONFIG, REPO
 from process_harness import executable
 from energy_aware_controller.processes import Children
 
-REPO = Path(__file__).resolve().parents[2]
 LAUNCH_FILES = ("sim.launch.xml", "hardware.launch.xml")
 
 
@@ -39,7 +39,7 @@ def declared_parameters(executable_name: str) -> dict[str, object]:
         from energy_aware_controller.core.config import parameter_specs
         from energy_aware_controller.nodes.controller_parameters import NODE_PARAMETERS
 
-        defaults = yaml.safe_load(Path(REPO / "config" / "iiwa7.yaml").read_text())["/**/controller"][
+        defaults = yaml.safe_load(IIWA_CONFIG.read_text())["/**/controller"][
             "ros__parameters"]
         flat = {}
 
