@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
-<!-- KUKA LBR iiwa 7 R800. Kinematics, data-sheet limits and inertias from the
-     project notes (ROBOT.md: KUKA data sheet; inertial set of the public
-     lbr-stack description, 23.9 kg in total). Collision cylinders are simple
+<!-- KUKA LBR iiwa 7 R800. Kinematics and limits from KUKA's data sheet, inertias
+     from the inertial set of the public lbr-stack description, 23.9 kg in total
+     (docs/robot_description.md). Collision cylinders are simple
      primitives for the workspace constraints, not KUKA geometry.
      Joint damping, friction and rotor inertia are deliberately absent: the
      simulator adds its own (see energy_aware_controller/sim/mujoco_plant.py). -->

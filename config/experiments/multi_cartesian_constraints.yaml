@@ -5,7 +5,7 @@
 # and beyond C1 (x = 0.5 m) from 5.4 s to 14.0 s. As in the paper only the flange
 # (frame 7, the end effector) is constrained, by C1 and C2; C3 is off.
 #
-# Pass (DESIGN §5): the flange never crosses C1 or C2, no oscillation along or between
+# Pass (docs/design.md §3): the flange never crosses C1 or C2, no oscillation along or between
 # the walls, the stored energy T + lambda U never exceeds E_max.
 number: 1
 title: Multi Cartesian constraints

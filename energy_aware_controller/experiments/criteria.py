@@ -1,4 +1,4 @@
-"""Pass/fail criteria of the paper's claims (DESIGN §5), measured on a run.
+"""Pass/fail criteria of the paper's claims (docs/design.md §3), measured on a run.
 
 Pure functions of arrays, then :func:`evaluate` which applies the ones an
 :class:`~.scenario.Experiment` asks for to a :class:`~.run_data.RunData`:

@@ -59,7 +59,7 @@ class RunData:
     joint_names: tuple[str, ...]
     joint_positions: TimeSeries            # q (rad), labels = joint names
     joint_velocities: TimeSeries           # q̇ (rad/s)
-    energy: TimeSeries                     # the ~/energy layout (DESIGN §2.1)
+    energy: TimeSeries                     # the ~/energy layout (docs/design.md §1)
     flange: TimeSeries                     # ~/current_pose position: x, y, z (m)
     goal: TimeSeries                       # goal_pose position: x, y, z (m)
     constraints: TimeSeries                # ~/constraints: distance:P, sigma:P, tau_jla:J, tau_cc:J

@@ -121,7 +121,7 @@ class JointPush:
 
 @dataclass(frozen=True)
 class Criteria:
-    """Pass thresholds of one experiment (DESIGN §5); see :mod:`.criteria`."""
+    """Pass thresholds of one experiment (docs/design.md §3); see :mod:`.criteria`."""
 
     walls: tuple[str, ...] = ()                # walls whose distances are judged
     points: tuple[str, ...] = ()               # constrained points judged against those walls

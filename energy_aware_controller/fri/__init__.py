@@ -1,6 +1,6 @@
 """KUKA FRI (Fast Robot Interface) without ROS: wire schema, client core, robot emulator.
 
-* :mod:`.schema` — FRI 1.15 and 2.7 proto2 message classes built from FRI.md's tables;
+* :mod:`.schema` — FRI 1.15 and 2.7 proto2 message classes built from tables (docs/fri_protocol.md);
 * :mod:`.wire` — encode/decode with the required-field, identifier and 7-value checks;
 * :mod:`.commands` — what the client sends in each session state;
 * :mod:`.torque_guard` — validate, clip and rate-limit every torque before it is sent;

@@ -1,4 +1,4 @@
-"""What the client sends in each FRI session state (FRI.md, last table).
+"""What the client sends in each FRI session state (docs/fri_protocol.md §6).
 
 | state | command |
 |---|---|

@@ -24,7 +24,7 @@ def gravity_function(robot: RobotModel) -> Callable[[np.ndarray], np.ndarray]:
 def gravity_configuration_error(remove_gravity: bool, controller_compensates_gravity: bool) -> str:
     """'' when exactly one side handles gravity for an FRI TORQUE-mode robot, else the problem.
 
-    The robot adds g(q) itself (FRI.md). The controller's command includes g(q)
+    The robot adds g(q) itself (docs/fri_protocol.md §7). The controller's command includes g(q)
     when it compensates gravity; the bridge subtracts g(q) when ``remove_gravity``.
     Both or neither leave the arm with exactly one g(q); the other two
     combinations compensate gravity twice or not at all.

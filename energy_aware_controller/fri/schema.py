@@ -1,15 +1,15 @@
 """The FRI wire schemas (FRI 1.15 and FRI 2.7) as proto2 messages, built at import time.
 
-KUKA ships no ``.proto`` file; the tables below are transcribed from
-``/work/shared/FRI.md`` (itself taken from the SDK's nanopb descriptors). Each
-table row is ``(tag, name, type, label)`` exactly as in FRI.md. At import the
+KUKA ships no ``.proto`` file; the tables below are the schema of
+``docs/fri_protocol.md`` (§3–§5, taken from the SDK's nanopb descriptors). Each
+table row is ``(tag, name, type, label)``. At import the
 tables are turned into a ``FileDescriptorProto`` (the protobuf library's own
 description of a ``.proto`` file), added to a private ``DescriptorPool`` per
 version, and the message classes are created by ``message_factory`` — so all
 encoding and decoding is done by the protobuf runtime, nothing is hand-rolled
 and no generated ``_pb2`` file is committed.
 
-Encoding conventions (FRI.md, "Encoding notes"): proto2 defaults, i.e.
+Encoding conventions (docs/fri_protocol.md §4): proto2 defaults, i.e.
 ``JointValues.value`` and ``RobotInfo.driveState`` unpacked (one tag per
 element); ``CartesianVector.element`` and ``Transformation.matrix`` packed.
 
@@ -21,13 +21,13 @@ Versions:
   ``JOINT_POSITION``, ``CARTESIAN_POSE = 4`` added, no
   ``commandedJointPosition`` in monitor data, ``externalForce`` (monitor tag 6)
   added, no ``endOfMessageData`` / ``Checksum`` (2.7 frames each datagram
-  instead: :mod:`energy_aware_controller.fri.wire`). FRI.md gives neither the tags
+  instead: :mod:`energy_aware_controller.fri.wire`). The schema gives neither the tags
   of 2.x's Cartesian pose / redundancy fields nor the type of
   ``externalForce``; ``externalForce`` is modelled as a ``CartesianVector``
   (a 6-vector like the wrench) and the pose fields are left out: when a robot
   sends them the parser keeps them as unknown fields and ignores them.
 
-The nanopb bounds of FRI.md (strings <= 63 bytes, <= 5 transformations, ...)
+The nanopb bounds of KUKA's decoder (strings <= 63 bytes, <= 5 transformations, ...)
 are not protobuf concepts; :mod:`energy_aware_controller.fri.wire` checks the
 ones that matter on the client side (exactly 7 joint values).
 """
@@ -42,7 +42,7 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from ..core.errors import ConfigError
 
-# --- FRI 1.15 tables (FRI.md "Enums" and "Messages, FRI 1.14 / 1.15 / 1.16") ---
+# --- FRI 1.15 tables (docs/fri_protocol.md §3 and §4; FRI 1.14 / 1.15 / 1.16) ---
 
 ENUMS_1_15: dict[str, list[tuple[str, int]]] = {
     "FRISessionState": [("IDLE", 0), ("MONITORING_WAIT", 1), ("MONITORING_READY", 2),
@@ -60,7 +60,7 @@ ENUMS_1_15: dict[str, list[tuple[str, int]]] = {
     "FriIODirection": [("INPUT", 0), ("OUTPUT", 1)],
 }
 
-PACKED = "packed"  # a label suffix: repeated scalar written packed (FRI.md: the fixed arrays)
+PACKED = "packed"  # a label suffix: repeated scalar written packed (docs/fri_protocol.md §4: the fixed arrays)
 
 MESSAGES_1_15: dict[str, list[tuple[int, str, str, str]]] = {
     "MessageHeader": [
@@ -141,7 +141,7 @@ MESSAGES_1_15: dict[str, list[tuple[int, str, str, str]]] = {
 
 
 def _tables_2_7() -> tuple[dict, dict]:
-    """FRI 2.7 = FRI 1.15 with FRI.md's "FRI 2.x differences" applied."""
+    """FRI 2.7 = FRI 1.15 with the 2.x differences (docs/fri_protocol.md §5) applied."""
     enums = copy.deepcopy(ENUMS_1_15)
     enums["ClientCommandMode"] = [("NO_COMMAND_MODE", 0), ("JOINT_POSITION", 1), ("WRENCH", 2),
                                   ("TORQUE", 3), ("CARTESIAN_POSE", 4)]
@@ -241,7 +241,7 @@ FRI_2_7 = _build("2.7", "eac.fri.v2_7", *_tables_2_7())
 
 SCHEMAS_BY_PACKAGE = {schema.package: schema for schema in (FRI_1_15, FRI_2_7)}
 
-# 1.14 and 1.16 share 1.15's wire format (FRI.md); "3.0" is what KUKA calls 2.7.
+# 1.14 and 1.16 share 1.15's wire format (docs/fri_protocol.md §1); "3.0" is what KUKA calls 2.7.
 _VERSIONS = {"1.14": FRI_1_15, "1.15": FRI_1_15, "1.16": FRI_1_15, "2.7": FRI_2_7, "3.0": FRI_2_7}
 SUPPORTED_VERSIONS = tuple(_VERSIONS)
 

@@ -2,7 +2,7 @@
 
 * Python protobuf raises on *serialising* a message with a missing required field
   but not on *parsing* one: every decode checks ``IsInitialized()``.
-* The message identifier is checked both ways (FRI.md: a client must reject a
+* The message identifier is checked both ways (docs/fri_protocol.md §2: a client must reject a
   monitoring message with any other identifier).
 * Every ``JointValues`` present must hold exactly 7 values (fewer corrupt KUKA's
   decoder).

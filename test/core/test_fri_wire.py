@@ -1,10 +1,11 @@
 """FRI wire format at the byte level, the per-state command table, guard and velocity filter.
 
 Expected bytes are worked out by hand from the protobuf encoding rules
-(key = tag << 3 | wire type; varints little-endian base 128) and FRI.md's tables,
-so these tests are an oracle independent of the schema module. FRI 2.7 datagrams
-are framed ``length | message | crc`` (docs/real_robot.md, §4); the
-expected frames are built here with a bitwise CRC-32 of this file, not zlib's.
+(key = tag << 3 | wire type; varints little-endian base 128) and the schema's tables
+(docs/fri_protocol.md), so these tests are an oracle independent of the schema
+module. FRI 2.7 datagrams are framed ``length | message | crc``
+(docs/fri_protocol.md §2); the expected frames are built here with a bitwise CRC-32
+(helpers.crc32_bitwise), not zlib's.
 """
 import math
 import struct
@@ -276,7 +277,7 @@ def test_sequence_counter_wraps_as_uint32():
     assert next_counter(0) == 1 and next_counter(2**32 - 1) == 0
 
 
-# --- command per session state (FRI.md's table) ---
+# --- command per session state (docs/fri_protocol.md §6) ---
 
 def test_idle_sends_nothing():
     assert build_command(FRI_1_15, _monitoring(FRI_1_15, "IDLE"), 0, None) is None

@@ -80,9 +80,9 @@ def _field(message, path):
 @pytest.mark.parametrize("cache", ["fresh process", "warm cache"])
 @BOTH
 def test_every_joint_values_field_is_checked_naming_its_path(schema, cache, request):
-    """Each JointValues field FRI.md lists, alone with 6 values while every other one is
-    absent (the checks go on past absent fields): refused on decode and on encode, the
-    error naming the field's full path."""
+    """Each JointValues field the schema lists (docs/fri_protocol.md §4), alone with 6
+    values while every other one is absent (the checks go on past absent fields): refused
+    on decode and on encode, the error naming the field's full path."""
     if cache == "fresh process":
         request.getfixturevalue("fresh_process")
     for path in MONITORING_JOINT_VALUES[schema.version]:

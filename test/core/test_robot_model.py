@@ -1,4 +1,4 @@
-"""The iiwa 7 R800 description against the data sheet (ROBOT.md)."""
+"""The iiwa 7 R800 description against the data sheet (docs/robot_description.md)."""
 import numpy as np
 import pinocchio as pin
 import pytest

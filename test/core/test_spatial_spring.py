@@ -25,7 +25,7 @@ def reference_wrench(g: CoStiffness, r, p):
 
 
 def reference_energy(g: CoStiffness, r, p):
-    """Eq. (11) in matrix form plus the constant tr(G_r) (DESIGN §3)."""
+    """Eq. (11) in matrix form plus the constant tr(G_r) (docs/design.md §2)."""
     p_hat = skew(p)
     return (np.trace(g.rotational) - np.trace(g.rotational @ r) - 0.25 * np.trace(p_hat @ g.translational @ p_hat)
             - 0.25 * np.trace(p_hat @ r @ g.translational @ r.T @ p_hat) + np.trace(g.coupling @ r.T @ p_hat))

@@ -97,7 +97,7 @@ def arm():
 
 
 def reference_energy(k_t, k_r, k_c, relative: pin.SE3) -> float:
-    """Eq. (11) in matrix form, plus tr(G_r) so that U = 0 at the goal (DESIGN §3)."""
+    """Eq. (11) in matrix form, plus tr(G_r) so that U = 0 at the goal (docs/design.md §2)."""
     g_t, g_r, g_c = co_stiffness(k_t), co_stiffness(k_r), co_stiffness(k_c)
     r, p_hat = relative.rotation, skew(relative.translation)
     return (np.trace(g_r) - np.trace(g_r @ r) - 0.25 * np.trace(p_hat @ g_t @ p_hat)

@@ -1,4 +1,4 @@
-"""One description, two engines: pinocchio and the MuJoCo plant agree (ROBOT.md, DESIGN §6).
+"""One description, two engines: pinocchio and the MuJoCo plant agree (docs/robot_description.md §2).
 
 The plant deliberately adds rotor inertia (armature) and joint damping; they are
 removed before comparing.
