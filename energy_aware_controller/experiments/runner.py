@@ -45,8 +45,8 @@ QUEUE_STALL_S = 30.0
 GOAL_READERS = 3
 """goal_pose's readers the trajectory waits for: the controller, the recorder and this runner."""
 # real time: the sim publishes a state every this many 1 ms physics steps and the controller
-# is told that period; at 1 kHz this 2-core machine's controller answered about every other
-# state (median tick period 2 ms), so the caps assumed half the period the loop ran at
+# is told that period: at 1 kHz a controller on a loaded machine with few cores may answer
+# only about every other state, and the caps would assume half the period the loop runs at
 REALTIME_STEPS_PER_STATE = 2
 SIM_TIMESTEP_S = 0.001  # the sim's default physics step
 LOCKSTEP_T0_S = 0.5           # lockstep: the experiment's time zero (the controller's first tick is at 0)

@@ -301,7 +301,7 @@ class FriClient:
     def report(self, turnaround_age_s: float = 0.0, copy: bool = True) -> FriClientReport:
         """A copy of the status, the turnaround summaries and the guard's counters.
 
-        The summaries (a pass over each histogram, ~0.1 ms on a cold CPU) are
+        The summaries (a pass over each histogram, too slow for every cycle) are
         recomputed only when the last ones are older than ``turnaround_age_s``.
         ``copy=False`` refers to the live status and counters instead (for a caller
         in the loop's thread that serialises the report at once).

@@ -3,7 +3,7 @@
 Why: the reply to a monitoring message must leave within a fraction of the send
 period (≤ 300 µs at 1 ms). In the node's own interpreter the socket thread waits
 for the GIL whenever rclpy's executor thread holds it (a publish, a callback, a
-timer), which made p99 several hundred µs and cost replies. In a child process
+timer), which delays replies by up to several hundred µs and costs some. In a child process
 the loop is the only Python thread of its interpreter.
 
 ::

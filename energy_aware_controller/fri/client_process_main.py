@@ -18,9 +18,9 @@ priority, so that no ordinary process preempts it between ``recvfrom`` and
 ``sendto`` (e.g. the peer its own ``sendto`` wakes up); without the permission
 (``CAP_SYS_NICE`` or an ``rtprio`` limit) it runs normally and says so. Python's
 cyclic garbage collector is taken off the reply path: everything built during
-start-up is frozen (``gc.freeze``: a full collection of the start-up heap takes
-~30 ms here), automatic collection is off, and the few young objects are
-collected after a reply, once a second (~0.1 ms).
+start-up is frozen (``gc.freeze``: a full collection of the start-up heap would take
+tens of milliseconds), automatic collection is off, and the few young objects are
+collected after a reply, once a second (a short collection: there are few of them).
 
 Lifetime: it dies with the node. SIGINT is ignored (a Ctrl-C or a test's SIGINT
 to the process group reaches the node, which then ends this process); SIGTERM ends

@@ -166,7 +166,7 @@ class SharedCommandSlot:
             if stored != number or zlib.crc32(record[_CHECKED_FROM:]) != crc:
                 continue  # the writer lapped this copy, or it is torn
             torque = np.frombuffer(record, dtype=float, count=NUMBER_OF_JOINTS, offset=_TORQUE_OFFSET)
-            # tuple.__new__: a NamedTuple's own constructor is Python code, ~8 µs on a cold CPU
+            # tuple.__new__: a NamedTuple's own constructor is Python code, slow on the reply path
             self._last_good = tuple.__new__(LatestCommand, (torque if flags & _HAS_COMMAND else None, received_s,
                                                             bool(flags & _ENABLED)))
             self._last_number = number

@@ -2,9 +2,9 @@
 
 Why: a real robot keeps its send period. In the node's interpreter the emulator's
 send loop waits for the GIL whenever rclpy's executor thread holds it, and on a
-busy machine it is preempted by any ordinary process: at 1 ms it sent 480–850
-messages a second with gaps up to 110 ms. The bridge's reply loop was given the
-same treatment for the same reason (:mod:`.client_process`).
+busy machine it is preempted by any ordinary process: at 1 ms it falls well short of
+1000 messages a second, with gaps of tens of milliseconds. The bridge's reply loop runs
+in a process of its own for the same reason (:mod:`.client_process`).
 
 ::
 

@@ -221,7 +221,7 @@ def flange_at(controller, x_m, z_m):
 def test_a_point_close_to_a_wall_is_stable(d):
     """The flange 5-30 mm above wall C3 (z = 0.1): its push and its damping active, and the
     walls' stiffness cap (core/loop_stability.py, cap 6) binding where the push is steep
-    (without it, with 3 ticks of delay the loop was stable down to ~1.5 cm, not at 8 mm)."""
+    (without it, with 3 ticks of delay the loop is stable only down to ~1.5 cm, not at 8 mm)."""
     controller = controller_for(d)
     tested = []
     for height in (0.03, 0.015, 0.008, 0.005):

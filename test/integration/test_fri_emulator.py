@@ -2,7 +2,7 @@
 
 Both run in this process (each in its own thread); send periods of 2–5 ms (5 ms
 unless a test needs faster) and a lenient reply deadline keep the shared
-interpreter and a loaded 2-core machine from ending sessions. Assertions are on
+interpreter and a loaded machine from ending sessions. Assertions are on
 states and counters, never on tight timings.
 """
 import socket

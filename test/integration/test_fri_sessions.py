@@ -5,7 +5,7 @@ written the way KUKA's SDK examples behave (docs/real_robot.md, §1): in the com
 torque client sends the *unchanged* ipo position plus torques of its own; a
 joint-position client sends ``ipo + offset``; a wrench client sends the ipo
 position plus a wrench. Both FRI versions (2.7 framed). Send period 5 ms with a
-lenient reply deadline: this process runs both ends on a shared 2-core machine.
+lenient reply deadline: this process runs both ends on a machine shared with other work.
 Every wait is on a condition with a bounded timeout.
 """
 import math

@@ -39,9 +39,9 @@ PARTICIPANTS_PER_ROUND = 8
 # waits for discovery), spread over 0.8 s (the port check sleeps only in part of its cycle)
 AGE_S = (1.2, 2.0)
 # the largest state gap allowed: just below the 333 ms the shared-memory port check sleeps
-# (with EAC_DDS_TRANSPORT=default this test's gaps are 470-510 ms), far above the usual gap
-# (~10 ms); a machine busy with other work stalls the real-time loop now and then for up
-# to a few hundred ms (266 ms seen once in a CI run)
+# (with EAC_DDS_TRANSPORT=default this test's gaps exceed it), far above the usual gap of a
+# few ms; a machine busy with other work may stall the real-time loop for up to a few
+# hundred ms now and then
 MAX_GAP_MS = 320.0
 
 

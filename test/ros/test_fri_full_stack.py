@@ -6,25 +6,25 @@ plus what the bridge sends) and an in-test probe. Each case sends a goal 0.2 m
 away, which must be reached, then a goal 0.2 m beyond wall C1 (x = 0.5), which
 must not be crossed.
 
-The robot emulator here accepts a reply up to 20 send periods late before counting
-it as missed, and judges the quality over 1000 messages: four Python processes share
-two cores with other work on this machine, and the real robot's strictness (reply
-before the next message) would test the machine's scheduler rather than the
-protocol path (scripts/bench_fri measures that); for the same reason the
-controller's joint_states watchdog is 0.5 s instead of 50 ms. The wire, the session walk, the
-1 and 2 ms send periods and the packet loss (5 % of every datagram, both ways) are
-the real ones. The emulator runs at normal priority here (``realtime_priority:=0``):
-at SCHED_FIFO, with the bridge's client process also real-time, both preempt the
-controller and the bridge node on this 2-core machine, and the extra delay of the
-torque loop through ROS excited the light A1/A3 mode (4 safety stops in 8 runs at
-1 ms, e.g. "A1 jumped 0.0035 rad in 1 cycle"; none in 5 runs at normal priority); the emulator's pacing at
-real-time priority is measured by ``scripts/bench_fri --pacing``. Otherwise both FRI versions (2.7 framed), the version given on the command line
-as a user types it (``fri_version:=2.7`` reaches the nodes as a double). The robot
-sends from a fixed port and the bridge accepts datagrams only from that address and
-port (``remote_host`` / ``remote_port``), as KUKA's client does with a configured
-controller address. The controller is given the send period as ``loop_period_s``, as
-docs/real_robot.md says: with the 1 ms default at a 2 ms send period its stability caps
-allowed twice the gains, and under load the A1/A3 mode swung up to a safety stop.
+The robot emulator accepts a reply up to 20 send periods late before counting it as
+missed, and judges the quality over 1000 messages: four Python processes share the
+machine's cores with other work, and the real robot's strictness (reply before the next
+message) would test the machine's scheduler rather than the protocol path
+(scripts/bench_fri measures that); for the same reason the controller's joint_states
+watchdog is 0.5 s instead of 50 ms. The wire, the session walk, the 1 and 2 ms send
+periods and the packet loss (5 % of every datagram, both ways) are the real ones. The
+emulator runs at normal priority (``realtime_priority:=0``): at SCHED_FIFO, with the
+bridge's client process also real-time, both can preempt the controller and the bridge
+node on a machine with few cores, and the extra delay of the torque loop through ROS
+excites the light A1/A3 mode (below); the emulator's pacing at real-time priority is
+measured by ``scripts/bench_fri --pacing``. Otherwise both FRI versions (2.7 framed), the
+version given on the command line as a user types it (``fri_version:=2.7`` reaches the
+nodes as a double). The robot sends from a fixed port and the bridge accepts datagrams
+only from that address and port (``remote_host`` / ``remote_port``), as KUKA's client
+does with a configured controller address. The controller is given the send period as
+``loop_period_s``, as docs/real_robot.md says: with the 1 ms default at a 2 ms send
+period its stability caps would allow twice the gains, and under load the A1/A3 mode can
+swing up to a safety stop.
 """
 from __future__ import annotations
 
@@ -94,7 +94,7 @@ def _stack(period_ms, context, robot_args, bridge_args, controller_args):
             lambda: len(probe.poses) > 200
             and fri.get("fri_robot", {}).get("session_state") == "COMMANDING_ACTIVE"
             and fri.get("fri_bridge", {}).get("torque_enabled") == "True",
-            120.0)  # the controller may first compile its kernels (after an edit of core/: ~25 s, more when loaded)
+            120.0)  # the controller may first compile its kernels (after an edit of core/)
         logs = lambda: "\n".join(p.output()[-3000:] for p in (robot, bridge, controller))  # noqa: E731
         assert ready, f"{fri}\n{logs()}"
         try:
@@ -103,20 +103,15 @@ def _stack(period_ms, context, robot_args, bridge_args, controller_args):
             probe.close()
 
 
-# Once flaky (about 1 run in 3 at 1 ms): A1 and A3 swung in opposite directions faster and
-# faster until one exceeded twice its data-sheet velocity and the emulator's safety check
-# stopped the session ("commanded position of A3 jumped ..."). With A2 near 0 the axes of
-# A1, A3 and A5 line up, and turning them against each other barely moves the flange:
-# a light mode that only the controller's joint damping holds, and delayed damping pumps
-# energy into it. The delay came from the FRI side: the bridge's socket thread waited for
-# the GIL behind the ROS executor (late and skipped replies, stale commands), and the
-# emulator caught up after its own stalls with bursts of cycles that advanced the arm
-# several periods on one old torque. Both are gone (the bridge answers from a process of
-# its own; the emulator's simulated time falls behind instead of bursting). On this
-# machine under two to four CPU hogs the old code stopped 2 of 14 traced runs and took A1
-# or A3 above 1.3x its limit in 5; the new one stopped none of 63 (A1/A3 at most 0.44x
-# in the 15 traced ones). The 2 ms cases, marked as expected to fail for the same kind of
-# oscillation (then on the wrist), passed 24 of 24 runs here as well.
+# The light mode these cases watch: with A2 near 0 the axes of A1, A3 and A5 line up, and
+# turning A1 and A3 against each other barely moves the flange. Only the controller's joint
+# damping holds that mode, and delayed damping pumps energy into it, until a joint exceeds
+# twice its data-sheet velocity and the emulator's safety check stops the session
+# ("commanded position of A3 jumped ..."). Delay on the FRI side is what excites it: late
+# or skipped replies and stale commands, or an emulator catching up after a stall with a
+# burst of cycles on one old torque. Hence the bridge answers from a process of its own (no
+# wait for the GIL behind the ROS executor) and the emulator's simulated time falls behind
+# instead of bursting.
 @pytest.mark.parametrize("stack", [
     pytest.param((1, 0.0, "1.15"), id="1ms"),
     pytest.param((1, 0.05, "1.15"), id="1ms-5%loss"),
