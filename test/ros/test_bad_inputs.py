@@ -177,7 +177,7 @@ def test_bad_input_is_refused_and_everything_keeps_running(system, case):
         process = system[target]
         assert probe.spin_until(lambda: expected in process.output()[marker[target]:], 5.0), \
             f"{case}: no line with {expected!r} in:\n{process.output()[marker[target]:][-2000:]}"
-    probe.spin_for(0.3)
+    probe.spin_for(0.3)  # an observation window: the nodes must survive the input in it
     for name in ("sim", "controller", "recorder"):
         assert system[name].alive(), f"{name} died on {case}:\n{system[name].output()[-3000:]}"
     commands = controller_commands(probe)
@@ -188,7 +188,7 @@ def test_bad_input_is_refused_and_everything_keeps_running(system, case):
 def test_zz_recording_made_meanwhile_is_complete(system):
     """Runs last (module order): nothing recorded was lost to the bad inputs."""
     probe = system["probe"]
-    probe.spin_for(1.0)
+    probe.spin_for(1.0)  # the stimulus: a last second of traffic to record after the bad inputs
     assert system["recorder"].stop() == 0
     from rosbags.highlevel import AnyReader
 

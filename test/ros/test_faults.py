@@ -85,7 +85,7 @@ def test_controller_restarted_while_the_sim_runs(ros):
             held = probe.poses[-1][1]
         finally:
             controller.stop()
-        probe.spin_for(0.5)
+        probe.spin_for(0.5)  # drain what was in flight
         efforts_before = len(probe.efforts)
         with running_node("controller", CONTROLLER_ARGS) as second:
             wait_for_poses(probe, 500, 60.0)
@@ -129,7 +129,7 @@ def test_cpu_starvation_degrades_and_says_so(ros):
                                      "while time.time() < end: pass"], start_new_session=True)
                    for _ in range(4)]
         try:
-            probe.spin_for(6.0)
+            probe.spin_for(6.0)  # the stimulus: the loop runs beside the burners for 6 s
         finally:
             for burner in burners:
                 os.killpg(burner.pid, signal.SIGKILL)
