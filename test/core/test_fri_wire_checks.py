@@ -18,7 +18,7 @@ from energy_aware_controller.fri.wire import (COMMAND_MESSAGE_ID, MAX_DATAGRAM_B
                                                FramingError, check_joint_values, decode_command,
                                                decode_monitoring, encode_command, encode_monitoring,
                                                encode_payload, frame, parse_monitoring, unframe)
-from test_fri_wire import _crc32  # the independent bit-by-bit CRC-32
+from helpers import crc32_bitwise  # the independent bit-by-bit CRC-32
 
 pytestmark = pytest.mark.core
 
@@ -27,7 +27,7 @@ Q = [0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7]
 
 
 def _framed(message_bytes: bytes) -> bytes:
-    return struct.pack("<I", len(message_bytes)) + message_bytes + struct.pack("<I", _crc32(message_bytes))
+    return struct.pack("<I", len(message_bytes)) + message_bytes + struct.pack("<I", crc32_bitwise(message_bytes))
 
 
 def _datagram(schema, message_bytes: bytes) -> bytes:
@@ -80,9 +80,9 @@ def _field(message, path):
 @pytest.mark.parametrize("cache", ["fresh process", "warm cache"])
 @BOTH
 def test_every_joint_values_field_is_checked_naming_its_path(schema, cache, request):
-    """Each JointValues field FRI.md lists, alone with 6 values while every other one is
-    absent (the checks go on past absent fields): refused on decode and on encode, the
-    error naming the field's full path."""
+    """Each JointValues field the schema lists (docs/fri_protocol.md §4), alone with 6
+    values while every other one is absent (the checks go on past absent fields): refused
+    on decode and on encode, the error naming the field's full path."""
     if cache == "fresh process":
         request.getfixturevalue("fresh_process")
     for path in MONITORING_JOINT_VALUES[schema.version]:

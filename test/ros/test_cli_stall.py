@@ -27,8 +27,8 @@ from sensor_msgs.msg import JointState
 
 from energy_aware_controller.core.errors import ConfigError
 from energy_aware_controller.nodes.node_support import DDS_TRANSPORT_VARIABLE, choose_dds_transport
-from helpers import IIWA_CONFIG
 from energy_aware_controller.processes import running_node
+from helpers import FASTDDS_UDP_PROFILE, IIWA_CONFIG
 from ros_probe import DiagnosticsProbe, ros_init, spin_until
 
 pytestmark = pytest.mark.ros
@@ -39,9 +39,9 @@ PARTICIPANTS_PER_ROUND = 8
 # waits for discovery), spread over 0.8 s (the port check sleeps only in part of its cycle)
 AGE_S = (1.2, 2.0)
 # the largest state gap allowed: just below the 333 ms the shared-memory port check sleeps
-# (with EAC_DDS_TRANSPORT=default this test's gaps are 470-510 ms), far above the usual gap
-# (~10 ms); a machine busy with other work stalls the real-time loop now and then for up
-# to a few hundred ms (266 ms seen once in a CI run)
+# (with EAC_DDS_TRANSPORT=default this test's gaps exceed it), far above the usual gap of a
+# few ms; a machine busy with other work may stall the real-time loop for up to a few
+# hundred ms now and then
 MAX_GAP_MS = 320.0
 
 
@@ -105,7 +105,7 @@ def run_loop_beside_participants(node_env: dict) -> tuple[float, ControllerDiagn
                 running_node("controller", controller_args, env=node_env) as controller:
             assert controller.wait_for_output("active: holding", 120.0), controller.output()
             assert spin_until(probe.executor, lambda: len(probe.values_of("controller")) >= 5, 30.0), controller.output()
-            probe.spin_for(1.0)
+            probe.spin_for(1.0)  # a settle time: start-up is not what this test measures
             since = time.monotonic()
             answered = 0
             for round_index in range(ROUNDS):
@@ -123,8 +123,8 @@ def run_loop_beside_participants(node_env: dict) -> tuple[float, ControllerDiagn
                 finally:
                     for participant in participants:
                         participant.close()
-                probe.spin_for(0.5)
-            probe.spin_for(0.5)  # the last window's diagnostics
+                probe.spin_for(0.5)  # the stimulus's spacing: a pause between rounds
+            probe.wait_for_more("controller")  # the last window's diagnostics
             assert sim.alive() and controller.alive()
             # the participants did reach the nodes: the controller answered them
             assert answered >= ROUNDS * PARTICIPANTS_PER_ROUND // 2, (answered, controller.output()[-2000:])
@@ -150,7 +150,7 @@ def test_the_running_nodes_use_no_shared_memory():
     try:
         with running_node("sim", ["--ros-args", "-p", "clock_mode:=lockstep"]) as sim:
             assert sim.wait_for_output("DDS transport:", 60.0), sim.output()
-            time.sleep(1.0)
+            time.sleep(1.0)  # an observation window: time to map a segment it should not map
             with open(f"/proc/{sim.pid}/maps") as maps:
                 shared = [line.split()[-1] for line in maps if "/dev/shm/fastrtps" in line]
             assert shared == [], shared
@@ -158,7 +158,7 @@ def test_the_running_nodes_use_no_shared_memory():
         rclpy.try_shutdown()
 
 
-PROFILE = os.path.join(os.path.dirname(__file__), "..", "..", "config", "fastdds_udp_localhost.xml")
+PROFILE = str(FASTDDS_UDP_PROFILE)
 
 
 @pytest.mark.parametrize("env, expected, changes", [

@@ -17,13 +17,13 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from energy_aware_controller.core.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
-from helpers import WATCHDOG_LINE, assert_trip_within_bounds, wait_for_watchdog_trip
 from energy_aware_controller.processes import running_node, start_node
+from helpers import IIWA_CONFIG, WATCHDOG_LINE, assert_trip_within_bounds, wait_for_watchdog_trip
 from ros_probe import Probe, ros_init
 
 pytestmark = pytest.mark.ros
 
-CONFIG = "config/iiwa7.yaml"
+CONFIG = str(IIWA_CONFIG)
 START = [0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0]
 SIM_ARGS = ["--ros-args", "-p", "clock_mode:=lockstep", "-p", f"initial_positions_rad:={START}"]
 CONTROLLER_ARGS = ["--ros-args", "--params-file", CONFIG, "-p", "use_sim_time:=true"]
@@ -85,7 +85,7 @@ def test_controller_restarted_while_the_sim_runs(ros):
             held = probe.poses[-1][1]
         finally:
             controller.stop()
-        probe.spin_for(0.5)
+        probe.spin_for(0.5)  # drain what was in flight
         efforts_before = len(probe.efforts)
         with running_node("controller", CONTROLLER_ARGS) as second:
             wait_for_poses(probe, 500, 60.0)
@@ -129,7 +129,7 @@ def test_cpu_starvation_degrades_and_says_so(ros):
                                      "while time.time() < end: pass"], start_new_session=True)
                    for _ in range(4)]
         try:
-            probe.spin_for(6.0)
+            probe.spin_for(6.0)  # the stimulus: the loop runs beside the burners for 6 s
         finally:
             for burner in burners:
                 os.killpg(burner.pid, signal.SIGKILL)

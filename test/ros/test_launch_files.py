@@ -19,9 +19,9 @@ import yaml
 
 from energy_aware_controller.launch_file import launch_arguments, read_launch_file
 from energy_aware_controller.processes import executable
+from helpers import IIWA_CONFIG, REPO
 from energy_aware_controller.processes import Children
 
-REPO = Path(__file__).resolve().parents[2]
 LAUNCH_FILES = ("sim.launch.xml", "hardware.launch.xml")
 
 
@@ -38,7 +38,7 @@ def declared_parameters(executable_name: str) -> dict[str, object]:
     if executable_name == "controller":
         from energy_aware_controller.node_parameters.controller import controller_specs
 
-        defaults = yaml.safe_load(Path(REPO / "config" / "iiwa7.yaml").read_text())["/**/controller"][
+        defaults = yaml.safe_load(IIWA_CONFIG.read_text())["/**/controller"][
             "ros__parameters"]
         flat = {}
 
