@@ -2,7 +2,7 @@
 
 Loads the Table I configuration, places the arm in a bent pose, asks for a goal 0.2 m
 to the side and prints the torque of every term and the energy quantities of
-DESIGN §2.1; then closes the loop for a few simulated seconds in MuJoCo and prints how
+docs/design.md §1; then closes the loop for a few simulated seconds in MuJoCo and prints how
 the flange approached the goal while the stored energy stayed at or below E_max.
 
     ros2 run energy_aware_controller demo      (or: python -m energy_aware_controller.demo)

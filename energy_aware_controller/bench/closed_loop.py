@@ -1,6 +1,6 @@
 """sim ⇄ controller over DDS: real-time answer rate, command round trip, CPU, lockstep speed.
 
-Targets (on a 2-core machine): ≥ 99 % of states answered before the next
+Targets (2 cores are enough): ≥ 99 % of states answered before the next
 state, round-trip p99 ≤ 1 ms at 1 kHz real time, lockstep ≥ 2× real time.
 
 1. **Real time**: ``sim`` (clock_mode realtime, 1 kHz) and ``controller`` as separate

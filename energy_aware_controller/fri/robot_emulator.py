@@ -456,7 +456,7 @@ class FriRobotEmulator:
         arrives less than the margin before the slot acts from the next cycle on
         (as one arriving after the slot did), and still counts as in time if it
         met its deadline. Why: the cycle's work (~0.1–0.5 ms in Python, more when
-        caches went cold during the wait) then no longer delays the send.
+        caches went cold during the wait) then does not delay the send.
 
         A slot's message leaves as soon as its time has come; one that leaves more
         than half a period after its slot is late (``pacing.late``). When the loop
@@ -890,7 +890,7 @@ class FriRobotEmulator:
         if self._state in self._commanding_states:
             ipo.jointPosition.value[:] = self._q_hold.tolist()  # the planned path, not the client's command
         else:
-            ipo.ClearField("jointPosition")  # only in the commanding states (FRI.md)
+            ipo.ClearField("jointPosition")  # only in the commanding states (docs/fri_protocol.md)
         if self._monitoring_checked:
             payload = encode_payload(schema, message.SerializeToString())
         else:  # the wire checks once, on the first message (the rest differ only in values)

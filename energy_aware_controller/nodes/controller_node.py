@@ -1,57 +1,17 @@
-"""``controller``: the energy-aware impedance controller as a ROS 2 node (a thin adapter).
+"""``controller``: the energy-aware impedance controller as a ROS 2 node, an adapter.
 
-One control tick per ``joint_states`` message (event-driven, lowest latency):
-messages → plain arrays → :class:`~energy_aware_controller.core.control_loop.ControlLoop`
-→ ``effort_commands``. Topics (relative, so namespaces and remapping work):
+One control tick per ``joint_states`` message: the message is read as CDR bytes into
+plain arrays (:mod:`..ros_wire.per_tick_messages`), stepped through
+:class:`~energy_aware_controller.core.control_loop.ControlLoop`, and the torque goes
+out on ``effort_commands`` first, before anything else in the tick. The policies live
+in ROS-free modules: the diagnostics' OK / WARN / ERROR decision in
+:mod:`..core.controller_health`, the watchdog's rules in :mod:`..core.state_watchdog`,
+the parameters' schema in :mod:`..node_parameters.controller` (declared by
+:mod:`.controller_parameters`). A parameter set is validated in the on-set callback
+(by building the new controller) and applied in the post-set callback.
 
-* subscribes ``joint_states`` (sensor_msgs/JointState, sensor-data QoS: best effort, so
-  reliable and best-effort publishers both connect; taken as CDR bytes and read without
-  building a Python message, ros_wire/per_tick_messages.py). Names in any order, extra joints
-  ignored; missing joints, duplicate names, mismatched lengths, missing velocities,
-  NaN/inf or a stamp that does not advance: a throttled error naming the problem and
-  no command. The stamp is the tick time (``use_sim_time`` honoured; a zero stamp
-  falls back to the node clock).
-* subscribes ``goal_pose`` (geometry_msgs/PoseStamped, reliable, keep all): frame_id
-  must be the base frame (or empty); quaternion normalised; NaN position or zero/NaN
-  quaternion refused. A far goal is accepted: the energy budget makes the jump safe. The
-  stamp says when the goal takes effect: at the first tick whose state stamp reaches it
-  (a stamp already passed: the next tick; a zero stamp: at once), so goals sent ahead of
-  time act at the same ticks in every run. Until the first goal, and
-  after every re-activation, the controller holds the flange pose it found.
-* publishes ``effort_commands`` (std_msgs/Float64MultiArray; reliable, keep last 1, so
-  ros2_control's forward effort controller, ``ros2 topic echo`` and best-effort
-  subscribers all connect): one torque (N m) per joint in ``joint_names`` order,
-  ``layout.dim[0].label`` = ``stamp:<sec>.<nanosec>`` of the state it answers (a
-  lockstep sim steps only with the answer to the state it published); shaped:
-  task torques → rate limit → + constraint fields (never delayed) → saturation
-  (core/control_loop.py). Published first in a tick, before anything else is done.
-* publishes ``~/energy`` (Float64MultiArray, every tick, DESIGN §2.1 layout; the labels
-  are in ``layout.dim[0].label``), ``~/current_pose`` (PoseStamped of ``ee_frame`` in
-  ``base_frame``) and ``~/constraints`` (Float64MultiArray: ``distance:<point>`` and
-  ``sigma:<point>`` per constrained point, ``tau_jla:<joint>`` and ``tau_cc:<joint>``
-  per joint), these two every tick while anyone subscribes (nothing is computed for
-  them otherwise); the per-tick messages are written into preallocated CDR buffers.
-* publishes ``/diagnostics`` (~10 Hz: OK; WARN while λ < 1, β > 1, a wall or joint-limit
-  field is active, torques are rate-limited/saturated, states came late (a gap over
-  half the watchdog time) or the median state period is off ``loop_period_s``; ERROR while ``joint_states`` are stale) and ``~/walls``
-  (visualization_msgs/MarkerArray, transient local, republished when wall parameters
-  change).
-
-Watchdog: when ``joint_states`` stop for longer than ``watchdog_timeout_s`` (wall time,
-so it also fires when a simulator's clock stops; checked every quarter of it, within
-1-100 ms) the node stops commanding and reports ERROR. When states return: if their
-stamps continue the state clock (advanced by at most ``watchdog_timeout_s``: a lockstep
-simulator that stalled) it carries on with the same goal; otherwise (robot time passed
-without states, or a restart) it re-activates, holding the pose it finds and ramping the
-stiffness in (send the goal again).
-
-Parameters: every setting of the core (config/iiwa7.yaml; ``core/config.py`` lists
-type, unit, range and description) plus the node's own (``node_parameters/controller.py``),
-declared by ``controller_parameters.py``.
-Runtime-changeable ones are validated in the on-set callback by building the new
-controller (a bad value is refused with its reason and the old one kept) and applied in
-the post-set callback. The diagnostics' OK / WARN / ERROR decision is
-``core/controller_health.py``, the watchdog's rules ``core/state_watchdog.py``.
+Topics, parameters and behaviour (inputs refused, the watchdog, ``~/energy``'s
+layout): README.md, section "`controller`".
 """
 from __future__ import annotations
 

@@ -1,47 +1,15 @@
-"""``fri_bridge``: the KUKA iiwa over FRI (UDP) as a ROS 2 node.
+"""``fri_bridge``: the KUKA iiwa over FRI (UDP) as a ROS 2 node, an adapter.
 
 A thin wrapper around :class:`energy_aware_controller.fri.client.FriClient`, which
-runs in a **process of its own** (:class:`~energy_aware_controller.fri.client_process.FriClientProcess`):
+runs in a process of its own (:class:`~energy_aware_controller.fri.client_process.FriClientProcess`):
 its loop answers every monitoring message itself from the most recent
 ``effort_commands`` (it never waits for the controller, nor for this node's
 interpreter); this node feeds it commands through shared memory, publishes what it
 reports and checks the gravity configuration. The client process dies with the node
 (also on SIGKILL); if it dies first, the node logs why and exits with code 1.
 
-Topics (relative, so namespaces and remapping work):
-
-* subscribes ``effort_commands`` (std_msgs/Float64MultiArray, best effort): total
-  joint torque per joint in ``joint_names`` order (= FRI joint order A1..A7).
-  Wrong length / non-finite values are refused (logged, counted, the previous
-  command stays); values beyond the URDF effort limits are clipped.
-* publishes ``joint_states`` (sensor_msgs/JointState, reliable, depth 10) for every
-  monitoring message with measured positions (after a stall of this node, only the
-  newest of those waiting: ``states_coalesced``): name = ``joint_names``, position =
-  measured, velocity = :class:`~energy_aware_controller.fri.velocity_filter.VelocityFilter`
-  (backward difference over the robot's time stamps + first-order low-pass at
-  ``velocity_filter_cutoff_hz``), effort = measured torque; stamp = this host's clock.
-* publishes ``~/external_torque`` (sensor_msgs/JointState, effort = the robot's
-  external torque estimate, N m) with every ``external_torque_every_n``-th
-  ``joint_states`` (default 10: 100 Hz at 1 ms).
-* publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
-  ``diagnostics_period_s``: session state, quality, safety state, command mode,
-  gravity check, command freshness (and, for the last command timeout, the newest
-  command's age at the check that tripped it and at the check before, on the
-  reply loop's clock), counters (framing errors and robot counter gaps among them), turnaround p50/p99/max and the loop's CPU
-  time in it (µs, whole run), the delivery latency (kernel receive time stamp → the
-  loop got the datagram: this host's scheduling) and ``replies_over_period`` (sent more than
-  a send period after the datagram arrived; ``delivered_late``: of those, the
-  datagram waited over half a period for the loop), the client process's id.
-
-Gravity: in TORQUE mode the robot compensates gravity itself, so with
-``remove_gravity`` (default) the bridge sends ``τ_cmd − g(q)``. At start-up and every
-``gravity_check_period_s`` it reads the controller's ``compensate_gravity`` parameter
-through ``<controller_node>/get_parameters``; until a read shows that exactly one
-side handles gravity (remove_gravity == compensate_gravity), it sends zero overlay
-torque (the robot holds itself) and reports ERROR. A read unanswered for
-max(1 s, 2 · gravity_check_period_s) is given up (a service reply can be lost under
-load) and asked again. ``gravity_check:=false`` skips the check (for a controller that
-is not this package's node) with a warning.
+Topics, parameters, diagnostics and the gravity check: README.md, section
+"`fri_bridge` and `fri_robot`", and docs/real_robot.md.
 """
 from __future__ import annotations
 

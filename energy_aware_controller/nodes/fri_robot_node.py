@@ -1,34 +1,15 @@
-"""``fri_robot``: a KUKA controller on the FRI wire, backed by MuJoCo (for tests and demos).
+"""``fri_robot``: a KUKA controller on the FRI wire, backed by MuJoCo (for tests and demos), an adapter.
 
 A thin ROS wrapper around :class:`energy_aware_controller.fri.robot_emulator.FriRobotEmulator`
-(see there for the session state machine, the command modes' laws, e.g. TORQUE's
-``τ = g(q) + K (q_cmd − q) − D q̇ + τ_FRI``, safety stops and impairments). The
-emulator runs in a process of its own
+(the session state machine, the command modes' laws, safety stops and impairments are
+documented there). The emulator runs in a process of its own
 (:mod:`energy_aware_controller.fri.robot_emulator_process`: SCHED_FIFO
-``realtime_priority`` when allowed, send slots on the monotonic clock), so that
-its send period does not depend on this node's interpreter; this node only
-forwards commands and reports.
+``realtime_priority`` when allowed, send slots on the monotonic clock), so that its
+send period does not depend on this node's interpreter; this node only forwards
+commands and reports.
 
-Ports: the emulator sends from ``bind_host:bind_port`` (default 127.0.0.1:30201, a
-fixed port, so that a client filtering on the robot's address and port can be
-tested) to ``client_host:client_port`` (default 127.0.0.1:30200, KUKA's client
-port). On one host run the bridge with ``remote_host:=127.0.0.1
-remote_port:=30201``.
-
-Topics:
-
-* publishes ``/diagnostics`` every ``diagnostics_period_s``: session state,
-  quality, safety state, stop reason, counters (timely / late / missed replies,
-  drops, duplicates, header errors, safety stops, overlay aborts), client round
-  trip p50/p99 (µs), the send loop's pacing (share of slots sent on time,
-  lateness and gaps p99/max, µs).
-* subscribes ``~/external_torque`` (std_msgs/Float64MultiArray, 7 values, N m):
-  joint torques applied to the simulated arm by "the environment" until replaced.
-
-Services:
-
-* ``~/reset_safety_stop`` (std_srvs/Trigger): acknowledge a safety stop; the session
-  reopens.
+Ports, topics, services and parameters: README.md, section "`fri_bridge` and
+`fri_robot`", and docs/real_robot.md.
 """
 from __future__ import annotations
 

@@ -14,7 +14,7 @@ from rclpy.task import Future
 def spin(node: Node, stop: Future | None = None) -> None:
     """Run ``node`` on rclpy's EventsExecutor until shutdown or until ``stop`` is done.
 
-    EventsExecutor is about twice as fast as the default executor here. In this wheel
+    EventsExecutor is about twice as fast as the default executor. In this wheel
     its ``spin()`` / ``spin_once()`` without a timeout never run callbacks, so spin in
     bounded slices (``spin_until_future_complete`` on a future nothing completes, with
     a timeout) and check ``rclpy.ok()`` and ``stop`` between them. A node with a

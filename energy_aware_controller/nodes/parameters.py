@@ -6,9 +6,9 @@ Every node lists its parameters once, ROS-free
 with a descriptor carrying its description, unit, range and read-only flag.
 
 rclpy infers a parameter's type from its default, and cannot declare a typed empty
-array (``[]`` infers as a byte array), so a parameter whose default is ``[]`` used to be
-declared without a value: ``ros2 param get`` said "Parameter not set" and
-``ros2 param dump`` printed nothing for the whole node (the get-parameters service
+array (``[]`` infers as a byte array), so a parameter whose default is ``[]``, declared
+without a value, would have none: ``ros2 param get`` says "Parameter not set" and
+``ros2 param dump`` prints nothing for the whole node (the get-parameters service
 answers nothing when one requested name has no value). The command-line tools also
 send values in the narrowest type that parses: ``2`` is an integer, ``[]`` a bool
 array. Here every parameter is declared with its value and its static type, and a

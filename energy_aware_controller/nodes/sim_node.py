@@ -1,67 +1,15 @@
-"""``sim``: the MuJoCo plant of the arm as a ROS 2 node (headless, optional viewer).
+"""``sim``: the MuJoCo plant of the arm as a ROS 2 node (headless, optional viewer), an adapter.
 
-Topics (relative names, so namespaces and remapping work):
+The node turns messages into plain values and back; the plant and its policies are
+ROS-free: the plant's side of each step (inputs due by their stamps, the command delay,
+the physics step) is :class:`..sim.plant_stepper.PlantStepper`, the one the in-process
+closed loop steps; the encoder model :class:`..sim.encoder_model.EncoderModel`;
+real-time pacing :mod:`..sim.realtime_pacer`; the command timeout and brakes
+:mod:`..sim.command_timeout`; the diagnostics' levels :mod:`..sim.sim_diagnostics`; the
+parameters :mod:`..node_parameters.sim` (validated by :mod:`.sim_parameters`).
 
-* publishes ``joint_states`` (sensor_msgs/JointState; reliable, keep last 10, so both
-  reliable and sensor-data (best-effort) subscribers connect): name, position,
-  velocity, effort = applied joint torque (motor torque; while braked the torque the
-  brakes hold); stamp = sim time. Every ``publish_every_n_steps`` steps, written into a
-  preallocated CDR buffer.
-* publishes ``/clock`` (rosgraph_msgs/Clock) right after a joint state, with its time,
-  once every ``clock_period_s`` of sim time (default 0.01 s: 100 Hz, so nodes on sim
-  time see it advance in 10 ms steps; 0 = with every joint state). Each /clock costs
-  every ``use_sim_time`` node a message (~80 µs of CPU in rclpy), so not every step
-  by default. Skipped while nobody subscribes.
-* publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
-  ``diagnostics_period_s`` of wall time (levels: :mod:`..sim.sim_diagnostics`): OK;
-  WARN when commands were clamped or refused, lockstep steps timed out, real time was
-  not kept, or the brakes are on waiting for the first command; ERROR while braked
-  because commands stopped.
-* subscribes ``effort_commands`` (std_msgs/Float64MultiArray, best effort so any
-  publisher connects; taken as CDR bytes, ros_wire/per_tick_messages.py): one torque per joint
-  in ``joint_names`` order. Wrong length or non-finite values: refused
-  (throttled log line naming the problem), the last valid command stays. Beyond the
-  torque limits: clamped, reported in log and diagnostics.
-* subscribes ``external_wrench`` (geometry_msgs/WrenchStamped, reliable):
-  ``header.frame_id`` names the body (link); force and torque in the world frame, the
-  torque about the body origin. Rule: a wrench acts from its arrival until the next
-  message for the same body replaces it; an all-zero wrench clears that body. Wrenches
-  on different bodies add up.
-* subscribes ``external_joint_torques`` (std_msgs/Float64MultiArray, reliable): one
-  torque per joint in ``joint_names`` order, added to the motors' torques from its
-  arrival until the next message replaces it (all zeros clears).
-
-Clock modes (``clock_mode``):
-
-* ``realtime``: paced by the wall clock (steady clock): a state every
-  ``publish_every_n_steps · timestep_s``, on the deadlines of
-  :mod:`..sim.realtime_pacer` (a late state does not make the next one early; catching
-  up publishes only the newest state; more than 0.1 s behind it gives up and reports
-  it). The first valid command after a state takes the steps to the next state at
-  once, as soon as it arrives; the deadline then only publishes that state (so states
-  go out on time, without the physics' run time in front of them). With no command by
-  the deadline the steps are taken then, with the last valid command. A later command
-  (a second one, or one that arrives once the next steps are taken) is kept as the
-  last valid command and drives the steps after the next state if no newer one comes;
-  wrenches and joint torques that arrive once the steps are taken act from the next
-  ones.
-* ``lockstep``: after publishing a state the sim waits for a command that arrives after
-  that publish, then immediately takes the next ``publish_every_n_steps`` steps with it
-  and publishes again. With no valid command within ``lockstep_timeout_s`` of wall
-  time it publishes the state again (throttled warning); sim time waits for the
-  answer. The loop then runs as fast as sim and controller allow, deterministically.
-
-Command timeout and brakes (:mod:`..sim.command_timeout`): the arm starts braked
-(holding ``initial_positions_rad``) until the first valid command. When the states
-published since the last valid command have shown ``command_timeout_s`` of sim time
-without an answer (each counting at most one publish period), the brakes engage and
-hold the current position (a real arm's reaction to lost commands), logged and
-reported as ERROR; the next valid command releases them.
-
-The plant side of each step (inputs due by their stamps, the ``command_delay_steps``
-transport delay, the physics step) is :class:`..sim.plant_stepper.PlantStepper`, the
-one the in-process closed loop steps; the encoder model is
-:class:`..sim.encoder_model.EncoderModel`, sampled at every published state.
+Topics, parameters, the clock modes (``realtime``, ``lockstep``) and the brakes:
+README.md, section "`sim`".
 """
 from __future__ import annotations
 

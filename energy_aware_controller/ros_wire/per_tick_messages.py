@@ -2,7 +2,7 @@
 
 Hand-written for speed, the per-tick cost: at 1 kHz the generated Python message
 classes cost more than the work they carry. Taking a ``sensor_msgs/JointState`` builds
-a JointState, a Header, a Time and three arrays in Python (~25-60 us here), publishing
+a JointState, a Header, a Time and three arrays in Python (tens of µs per message), publishing
 converts the Python message to C and serializes it. The nodes therefore subscribe their
 per-tick inputs with ``raw=True`` and read the fields they need straight from the bytes,
 and publish their per-tick outputs as bytes written into a preallocated buffer

@@ -5,7 +5,7 @@ For each cluster size W, a :class:`distributed.LocalCluster` of W single-threade
 processes on the loopback is started and each worker builds its runner (a campaign
 builds it with its first case: a one-off cost, reported as ``warm_up_s``). Then, in
 ``--rounds`` rounds on consecutive blocks of seeds, interleaved so that both see the same
-load on this shared machine:
+load of a shared machine:
 
 1. **floor**: the block's cases timed one by one in this process on a runner built
    beforehand (:func:`..monte_carlo.run_seed`): no scheduler, no serialisation, no stream;
@@ -20,8 +20,8 @@ Overhead, from the floor of the same round:
   medians and p99 over the cases. Split into the **scheduling** part, (slot − run on the
   worker) / bare — the gap before the case, the task's own bookkeeping — and the
   **worker** part, (run on the worker − bare) / bare: the same code in another process,
-  which grows with what else runs on the cores (with W = 2 on this 2-core machine, the
-  other engineers' work shares the cores with both workers).
+  which grows with what else runs on the cores (with W workers on W cores, any other
+  load shares the cores with the workers).
 
 Target: scheduling overhead ≤ 5 % of the bare case time. Writes
 ``bench_results/monte_carlo_campaign.json``.

@@ -7,7 +7,7 @@ add what a torque-controlled real arm has and the URDF does not describe:
 * viscous joint damping ``joint_damping_nms_per_rad`` (default 0.2 N m s/rad) and
   reflected rotor inertia ``armature_kgm2`` (default 0.01 kg m^2) on every joint,
   modest values standing in for the drive-train effects no public source
-  quantifies (ROBOT.md); the controller's pinocchio model deliberately does not
+  quantifies (docs/robot_description.md); the controller's pinocchio model deliberately does not
   know them;
 * no contacts (the walls are virtual, self-collision is not modelled);
 * the fixed flange body ``link_ee`` is kept (``fusestatic`` off) so the flange
