@@ -31,31 +31,8 @@ import numpy as np
 from ..ros_domain import hold_ros_domain
 from .stats import machine_info, write_json
 
-_SUBSCRIBER = """
-import sys, rclpy
-from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-from rclpy.experimental import EventsExecutor
-types = {"effort_commands": Float64MultiArray, "joint_states": JointState, "/clock": Clock}
-rclpy.init()
-node = Node("node_tick_listener")
-for topic in sys.argv[1:]:
-    node.create_subscription(types[topic], topic, lambda m: None, qos_profile_sensor_data, raw=True)
-executor = EventsExecutor()
-executor.add_node(node)
-try:
-    while rclpy.ok():
-        executor.spin_once(timeout_sec=0.5)
-except BaseException:
-    pass
-"""
-
-
 def _listener(topics: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", _SUBSCRIBER, *topics], start_new_session=True,
+    return subprocess.Popen([sys.executable, "-m", "energy_aware_controller.bench.topic_listener", *topics], start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
