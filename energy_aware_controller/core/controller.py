@@ -38,11 +38,12 @@ from .errors import ConfigError, InputError
 from .chain_dynamics import ChainDynamics
 from .forward_kinematics import FramePlacements
 from .joint_limit_field import JointLimitField
-from .loop_stability import STIFFNESS_TABLE_POINTS, stiffness_bound_table, velocity_feedback_bound
 from .pose import Pose
 from .robot_model import RobotModel
 from .robot_state import RobotState, support_mask
 from .saturation import all_finite
+from .tick_inputs import (JointTables, PointTables, kernel_array, pack_chain, pack_joint_rows, pack_point_rows,
+                          pack_settings, tick_settings)
 from .tick_kernel import chain_controller_tick, pinocchio_controller_tick, record_layout
 from .virtual_walls import PAIR_COLUMNS, PAIR_FORCE_WORLD, PAIR_SIGMA, PAIR_SIGNED, WallField
 
@@ -55,13 +56,6 @@ NO_WALL_DISTANCE_M = float("inf")
 
 DYNAMICS_SOURCES = ("auto", "pinocchio")
 _NO_LAST_TASK = np.zeros(0)  # no rate limit
-
-
-def _kernel_array(values) -> np.ndarray:
-    """``values`` as the kernel was compiled for: float64, C-contiguous, writable (a copy
-    only when it is not already)."""
-    array = np.ascontiguousarray(values, dtype=float)
-    return array if array.flags.writeable else array.copy()
 
 
 @dataclass(frozen=True, slots=True)
@@ -310,75 +304,43 @@ class EnergyAwareController:
         (chain_controller_tick if self.dynamics_compiled else pinocchio_controller_tick).disable_compile()
 
     def _build_kernel_tables(self, dynamics: str) -> None:
-        """The constant inputs of the tick's entry points, packed as :mod:`.tick_kernel` lays
-        them out."""
-        model, config, n = self.robot.model, self.config, self.n_joints
+        """The constant inputs of the tick's entry points: the named tables of
+        :mod:`.tick_inputs`, packed as it lays them out."""
+        model, config = self.robot.model, self.config
         used = self.wall_field.used_points
         self._frame_ids = [self._ee_frame_id, self._base_frame_id] + [self._point_frame_ids[i] for i in used]
         self._frames = np.empty((len(self._frame_ids), 4, 4))
         placements = FramePlacements(model, self._frame_ids)
         chain = ChainDynamics(model, placements)
         self.dynamics_compiled = dynamics == "auto" and chain.compiled
-        joint_table = np.zeros((model.njoints, k.JOINT_COLUMNS))
-        joint_table[:, k.J_PARENT] = placements.parents
-        joint_table[:, k.J_KIND] = placements.kinds
-        joint_table[:, k.J_Q_INDEX] = placements.q_index
-        joint_table[:, k.J_AXIS:k.J_AXIS + 3] = placements.axes
-        joint_table[:, k.J_PLACEMENT:k.J_PLACEMENT + 16] = placements.joint_placements.reshape(-1, 16)
-        joint_table[:, k.J_BODY:k.J_BODY + 13] = chain.bodies
-        joint_table[1:, k.J_ARMATURE] = chain.armature[placements.q_index[1:]] if chain.compiled else 0.0
-        frame_table = np.zeros((len(self._frame_ids), k.FRAME_COLUMNS))
-        frame_table[:, k.F_JOINT] = placements.frame_joints
-        frame_table[:, k.F_PLACEMENT:] = placements.frame_placements_in_joint.reshape(-1, 16)
-        self._chain_tables = (joint_table, frame_table)
-        jl = config.joint_limits
-        settings = np.zeros(k.PACKED_SETTINGS)
-        settings[k.GRAVITY_WORLD:k.GRAVITY_WORLD + 3] = chain.gravity_world
-        settings[k.E_MAX] = config.energy_limit_j
-        settings[k.P_MAX] = config.power_limit_w
-        settings[k.COMPENSATE_CORIOLIS] = float(config.compensate_coriolis)
-        settings[k.COMPENSATE_GRAVITY] = float(config.compensate_gravity)
-        settings[k.JLA_ENABLED] = float(jl.enabled)
-        settings[k.JLA_GAIN] = self.joint_limit_field.gain_omega
-        settings[k.JLA_SATURATION] = self.joint_limit_field.saturation_distance_rad
-        settings[k.JLA_DAMPING_RATIO] = jl.damping_ratio
-        settings[k.VELOCITY_LIMITS] = float(self._soft_velocity_limit is not None)
-        settings[k.BASE_IS_WORLD] = float(self._base_is_world)
-        settings[k.HAS_COUPLING] = float(self._co_stiffness.has_coupling)
-        settings[k.STABILITY_CAPS] = float(config.stability_caps)
-        settings[k.LOOP_PERIOD] = config.loop_period_s
-        settings[k.ALPHA_BOUND] = velocity_feedback_bound(config.loop_delay_ticks)
-        settings[k.GAIN_MARGIN] = config.stability_gain_margin
-        settings[k.SCALE_RISE] = config.scale_rise_per_s * config.loop_period_s
-        settings[k.POWER_CAP_RATE] = config.power_cap_rate_per_s * config.loop_period_s
-        settings[k.MOTION_RISE] = config.motion_torque_rise_nm_per_s
-        settings[k.MOTION_RISE_FREE] = config.motion_torque_rise_free_nm
-        settings[k.APPROACH_DECELERATION] = config.wall_approach_deceleration_m_per_s2
-        settings[k.APPROACH_TIME_CONSTANT] = config.wall_approach_time_constant_s
-        stiffness = config.stiffness
-        for entry, matrix in ((k.SPRING_TRANSLATIONAL_MAX, stiffness.translational_n_per_m),
-                              (k.SPRING_ROTATIONAL_MAX, stiffness.rotational_nm_per_rad)):
-            settings[entry] = float(np.linalg.eigvalsh(0.5 * (matrix + matrix.T)).max())
-        settings[k.SPRING_COUPLING_MAX] = float(np.linalg.norm(stiffness.coupling_n_per_rad, 2))
-        self.spring_stiffness_maxima = (float(settings[k.SPRING_TRANSLATIONAL_MAX]),
-                                        float(settings[k.SPRING_ROTATIONAL_MAX]))
+        self._chain_tables = pack_chain(placements, chain)
+        self._gravity_world = chain.gravity_world
+        self._settings = tick_settings(config, joint_limit_gain=self.joint_limit_field.gain_omega,
+                                       joint_limit_saturation_rad=self.joint_limit_field.saturation_distance_rad,
+                                       velocity_limits_enabled=self._soft_velocity_limit is not None,
+                                       base_is_world=self._base_is_world,
+                                       has_coupling=self._co_stiffness.has_coupling)
+        self.spring_stiffness_maxima = (self._settings.spring_translational_max_n_per_m,
+                                        self._settings.spring_rotational_max_nm_per_rad)
         """The largest eigenvalues of K_t (N/m) and K_r (N m/rad)."""
-        settings[k.STIFFNESS_TABLE:k.STIFFNESS_TABLE + STIFFNESS_TABLE_POINTS] = \
-            stiffness_bound_table(config.loop_delay_ticks)
-        velocity_limits = np.zeros((2, n)) if self._soft_velocity_limit is None \
-            else np.stack((self._soft_velocity_limit, self._velocity_gain))
-        point_table = np.array([[*self.points[i].offset_in_link_m, self.points[i].radius_m] for i in used],
-                               dtype=float).reshape(len(used), 4)
-        supports = np.array([support_mask(model, self._ee_frame_id)]
-                            + [support_mask(model, self._point_frame_ids[i]) for i in used])
-        joint_rows = np.vstack((self.damping_nms_per_rad, self.torque_limits_nm, self.joint_limit_field.table,
-                                velocity_limits, supports))
-        n_walls = len(self.wall_field.walls)
-        point_rows = np.hstack((point_table, np.asarray(self.wall_field.acts, dtype=float).reshape(len(used), n_walls),
-                                np.asarray(used, dtype=float).reshape(len(used), 1)))
-        self._tables = tuple(_kernel_array(t) for t in (self._co_stiffness.stack, settings, joint_rows, point_rows,
-                                                         self.wall_field.table)) + (len(self.points),)
-        self._record_layout = RecordLayout.of(n, len(self.points), len(used), n_walls)
+        n, n_used, n_walls = self.n_joints, len(used), len(self.wall_field.walls)
+        velocity_off = self._soft_velocity_limit is None
+        joints = JointTables(
+            damping_nms_per_rad=self.damping_nms_per_rad, torque_limits_nm=self.torque_limits_nm,
+            joint_limits=self.joint_limit_field.table,
+            soft_velocity_limit_rad_per_s=np.zeros(n) if velocity_off else self._soft_velocity_limit,
+            velocity_limit_gain_nms_per_rad=np.zeros(n) if velocity_off else self._velocity_gain,
+            ee_support=support_mask(model, self._ee_frame_id),
+            point_supports=np.array([support_mask(model, self._point_frame_ids[i]) for i in used],
+                                    dtype=float).reshape(n_used, n))
+        points = PointTables(
+            offsets_in_link_m=np.array([self.points[i].offset_in_link_m for i in used], dtype=float),
+            radii_m=np.array([self.points[i].radius_m for i in used], dtype=float),
+            wall_acts=self.wall_field.acts, indices=used, count=len(self.points))
+        self._constant_inputs = [kernel_array(self._co_stiffness.stack), self._packed_settings(),
+                                 pack_joint_rows(joints), pack_point_rows(points), kernel_array(self.wall_field.table),
+                                 len(self.points)]
+        self._record_layout = RecordLayout.of(n, len(self.points), n_used, n_walls)
         self._contact_names = ([w.name for w in self.wall_field.walls], [self.points[i].name for i in used])
 
     def _joint_vector(self, values, default: np.ndarray, name: str) -> np.ndarray:
@@ -445,14 +407,18 @@ class EnergyAwareController:
         configured). Returns the period now assumed (s)."""
         period_s = float(period_s)
         assumed = max(period_s, self.config.loop_period_s) if np.isfinite(period_s) else self.config.loop_period_s
-        self._tables[1][k.LOOP_PERIOD] = assumed
+        self._settings = self._settings._replace(loop_period_s=float(assumed))
+        self._constant_inputs[1] = self._packed_settings()
         return assumed
+
+    def _packed_settings(self) -> np.ndarray:
+        return pack_settings(self._settings, self.config.loop_delay_ticks, self._gravity_world)
 
     @property
     def assumed_loop_period_s(self) -> float:
         """The period the stability caps assume (s): ``loop_period_s`` unless
         :meth:`assume_loop_period` set a longer one."""
-        return float(self._tables[1][k.LOOP_PERIOD])
+        return self._settings.loop_period_s
 
     def compute_checked(self, q: np.ndarray, dq: np.ndarray, goal: Pose, stiffness_scale: float,
                         control_period_s: float | None = None, last_task_nm: np.ndarray = _NO_LAST_TASK,
@@ -465,15 +431,16 @@ class EnergyAwareController:
         the task part of the tick's ``command_nm``; ``last_scales`` (λ, the motion scale and β of
         the last tick) limits how fast they change (``scale_rise_per_s``, ``power_cap_rate_per_s``,
         :mod:`.loop_stability`)."""
-        q, dq = _kernel_array(q), _kernel_array(dq)
+        q, dq = kernel_array(q), kernel_array(dq)
         period_s = float(control_period_s) if control_period_s is not None and control_period_s > 0.0 else 0.0
         if self.dynamics_compiled:
             record = chain_controller_tick(q, dq, *self._chain_tables, goal.kernel_matrix, stiffness_scale, period_s,
-                                           last_task_nm, max_change_nm, last_scales, *self._tables)
+                                           last_task_nm, max_change_nm, last_scales, *self._constant_inputs)
         else:
             state = RobotState(self.robot.model, self._data, q, dq, self._frame_ids, self._frames)
             record = pinocchio_controller_tick(
                 q, dq, state.mass_matrix, state.jacobian_world, state.nonlinear_nm, state.gravity_nm, state.frames,
-                goal.kernel_matrix, stiffness_scale, period_s, last_task_nm, max_change_nm, last_scales, *self._tables)
+                goal.kernel_matrix, stiffness_scale, period_s, last_task_nm, max_change_nm, last_scales,
+                *self._constant_inputs)
         return ControllerTick(record, self._record_layout, self._contact_names, self.config.energy_limit_j,
                               self.config.power_limit_w, stiffness_scale)

@@ -60,3 +60,62 @@ def inject_damping(spring_power_w, damping_power_w, max_power_w, beta_cap):
     if beta > stable:
         return stable, True, min(1.0, max(0.0, (max_power_w + stable * damping_power_w) / spring_power_w))
     return beta, False, 1.0
+
+
+@kernel
+def damped_velocity(initial_damping, shrink, dq_rad_per_s):
+    """B_eff q̇ with B_eff = D^½ B_init D^½ (``shrink`` = D^½ from the joint budget,
+    :func:`.loop_stability.joint_budget`): the damping torque of eq. (14) at β = 1."""
+    n = dq_rad_per_s.shape[0]
+    damping_dq = np.zeros(n)
+    for i in range(n):
+        for j in range(n):
+            damping_dq[i] += shrink[i] * shrink[j] * initial_damping[i, j] * dq_rad_per_s[j]
+    return damping_dq
+
+
+@kernel
+def beta_stability_cap(initial_damping, budget, field_gain_taken):
+    """The largest β each joint's stability budget allows (inf when the caps are off):
+    B_eff's own share plus what the field dampings left (``budget.remaining`` less the
+    walls' and velocity limits' ``field_gain_taken``), over B_eff's share."""
+    beta_cap = np.inf
+    if not budget.capped:
+        return beta_cap
+    shrink, remaining = budget.initial_damping_shrink, budget.remaining
+    for i in range(field_gain_taken.shape[0]):
+        applied = shrink[i] * shrink[i] * initial_damping[i, i]
+        beta_cap = min(beta_cap, (applied + remaining[i] - field_gain_taken[i]) / applied)
+    return beta_cap
+
+
+@kernel
+def add_damping_injection(motion_nm, damping_dq, dq_rad_per_s, settings, beta_cap, last_scales, damping_out):
+    """τ_Damping = β B_eff q̇ of eqs. (13)–(15) into ``damping_out``, β within
+    ``beta_cap`` (:func:`inject_damping`, P_max = ``settings.power_limit_w``), and the
+    motion torque scaled in place. With ``settings.power_cap_rate_per_tick`` > 0, β and the
+    motion scale move towards eq. (15)'s values by at most that per tick, both ways, from
+    the last tick's (``last_scales[2]``, ``last_scales[1]``; cap 5 of :mod:`.loop_stability`);
+    otherwise the motion scale rises at most ``settings.scale_rise_per_tick`` (cap 4).
+    ``settings`` is a :class:`.tick_inputs.TickSettings`. Returns (β, whether the cap held
+    β, the motion scale, P_motion of eq. 13)."""
+    n = dq_rad_per_s.shape[0]
+    spring_power = 0.0
+    damping_power = 0.0
+    for i in range(n):
+        spring_power += motion_nm[i] * dq_rad_per_s[i]
+        damping_power += damping_dq[i] * dq_rad_per_s[i]
+    beta, capped, motion_scale = inject_damping(spring_power, damping_power, settings.power_limit_w, beta_cap)
+    rate = settings.power_cap_rate_per_tick
+    if last_scales.shape[0] >= 3 and rate > 0.0:
+        # β stays within its stability cap
+        beta = min(max(beta, last_scales[2] - rate), last_scales[2] + rate, max(1.0, beta_cap))
+        beta = max(beta, 1.0)
+        motion_scale = min(max(motion_scale, last_scales[1] - rate), last_scales[1] + rate, 1.0)
+        motion_scale = max(motion_scale, 0.0)
+    elif last_scales.shape[0] >= 2 and settings.scale_rise_per_tick > 0.0:
+        motion_scale = min(motion_scale, last_scales[1] + settings.scale_rise_per_tick)
+    for i in range(n):
+        motion_nm[i] *= motion_scale
+        damping_out[i] = beta * damping_dq[i]
+    return beta, capped, motion_scale, spring_power - damping_power

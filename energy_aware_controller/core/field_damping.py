@@ -36,6 +36,9 @@ from __future__ import annotations
 import numpy as np
 
 from .jit import kernel
+from .robot_state import directional_jacobian_row
+from .small_linalg import inverse_quadratic_form
+from .wall_pairs import PAIR_ACTIVE, PAIR_DAMPING, PAIR_NORMAL, PAIR_SATURATION, PAIR_SIGNED, PAIR_STIFFNESS
 
 # Below this nᵀ J_v M⁻¹ J_vᵀ n (1/kg) the point cannot move along n: no damping.
 _MIN_MOBILITY = 1e-12
@@ -97,6 +100,94 @@ def add_velocity_limit_damping(dq_rad_per_s, soft_limit_rad_per_s, gain_nms_per_
             torque_out[i] -= gain_nms_per_rad[i] * excess
             exceeded = True
     return exceeded
+
+
+@kernel
+def add_budgeted_joint_limit_damping(stiffness_nm_per_rad, mass_diagonal, dq_rad_per_s, damping_ratio, remaining,
+                                     torque_out):
+    """The joint-limit field's damping in the tick: ``torque_out −= g_i q̇_i`` with
+    ``g_i = min(2 ζ √(k_i M_ii), remaining_i)``, the gain taken from each joint's
+    ``remaining`` stability budget (:mod:`.loop_stability`; first of the field dampings)."""
+    if not damping_ratio > 0.0:
+        return
+    for i in range(dq_rad_per_s.shape[0]):
+        if stiffness_nm_per_rad[i] > 0.0:
+            gain = min(2.0 * damping_ratio * np.sqrt(stiffness_nm_per_rad[i] * mass_diagonal[i]), remaining[i])
+            torque_out[i] -= gain * dq_rad_per_s[i]
+            remaining[i] -= gain
+
+
+@kernel
+def add_wall_and_velocity_damping(walls, jacobian_world, point_supports, dq_rad_per_s, soft_limit_rad_per_s,
+                                  velocity_gain_nms_per_rad, settings, budget, torque_out):
+    """The walls' damping along their push (active pairs), their approach braking (every
+    pair a wall acts on) and the soft velocity limits, *added* to ``torque_out`` — together
+    scaled down to fit what is left of each joint's stability budget.
+
+    ``walls`` is the tick's :class:`.virtual_walls.WallFieldTick`, ``point_supports`` the
+    joints moving each used point, ``settings`` a :class:`.tick_inputs.TickSettings`,
+    ``budget`` a :class:`.loop_stability.JointBudget` (read: ``remaining`` is what the
+    joint-limit damping left). Returns (the number of braking pairs, the gain taken per
+    joint, N m s/rad: what β's cap has to leave, :mod:`.damping_injection`)."""
+    n = dq_rad_per_s.shape[0]
+    shared_damping = np.zeros(n)   # the damping torque, before the budget
+    shared_gain = np.zeros(n)      # the gain on each joint's own velocity (N m s/rad)
+    braking_pairs = 0
+    braking = settings.approach_deceleration_m_per_s2 > 0.0 and budget.positive_definite
+    mass_factor = budget.mass_factor
+    positions, distances, pairs = walls.positions_m, walls.distances_m, walls.pairs
+    row = np.empty(n)
+    for u in range(pairs.shape[0]):
+        for w in range(pairs.shape[1]):
+            record = pairs[u, w]
+            if braking and distances[u, w] < np.inf:
+                # the speed towards the wall beyond what the deceleration can still stop
+                # before the saturation distance
+                directional_jacobian_row(jacobian_world, point_supports[u], positions[u],
+                                         record[PAIR_NORMAL:PAIR_NORMAL + 3], row)
+                approach = 0.0
+                for i in range(n):
+                    approach -= row[i] * dq_rad_per_s[i]
+                excess = approach - allowed_approach_speed_m_per_s(record[PAIR_SIGNED], record[PAIR_SATURATION],
+                                                                   settings.approach_deceleration_m_per_s2)
+                if excess > 0.0:
+                    gain = approach_braking_gain(inverse_quadratic_form(mass_factor, row),
+                                                 settings.approach_time_constant_s)
+                    if gain > 0.0:
+                        braking_pairs += 1
+                        for i in range(n):
+                            shared_damping[i] += gain * excess * row[i]
+                            shared_gain[i] += gain * row[i] * row[i]
+            if record[PAIR_ACTIVE] == 0.0:
+                continue
+            if record[PAIR_DAMPING] > 0.0 and budget.positive_definite:
+                directional_jacobian_row(jacobian_world, point_supports[u], positions[u],
+                                         record[PAIR_NORMAL:PAIR_NORMAL + 3], row)
+                coefficient = wall_damping_coefficient(inverse_quadratic_form(mass_factor, row),
+                                                       record[PAIR_STIFFNESS], record[PAIR_DAMPING])
+                speed = 0.0
+                for i in range(n):
+                    speed += row[i] * dq_rad_per_s[i]
+                for i in range(n):
+                    shared_damping[i] -= coefficient * speed * row[i]
+                    shared_gain[i] += coefficient * row[i] * row[i]
+    if settings.velocity_limits_enabled:
+        limit_torque = np.zeros(n)
+        add_velocity_limit_damping(dq_rad_per_s, soft_limit_rad_per_s, velocity_gain_nms_per_rad, limit_torque)
+        for i in range(n):
+            if limit_torque[i] != 0.0:
+                shared_damping[i] += limit_torque[i]
+                shared_gain[i] += velocity_gain_nms_per_rad[i]
+    remaining = budget.remaining
+    shared_scale = 1.0
+    for i in range(n):
+        if shared_gain[i] > remaining[i]:
+            shared_scale = min(shared_scale, remaining[i] / shared_gain[i])
+    taken = np.empty(n)
+    for i in range(n):
+        torque_out[i] += shared_scale * shared_damping[i]
+        taken[i] = shared_scale * shared_gain[i]
+    return braking_pairs, taken
 
 
 def joint_limit_damping_torque_nm(stiffness_nm_per_rad: np.ndarray, mass_diagonal: np.ndarray,

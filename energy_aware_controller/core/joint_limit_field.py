@@ -18,6 +18,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .jit import kernel
+from .loop_stability import SPRING_SHARE, capped_joint_limit_stiffness
 
 
 @kernel
@@ -77,6 +78,44 @@ def joint_limit_torque_and_stiffness(q_rad, table, gain_omega, saturation_distan
     """
     return capped_joint_limit_torque_and_stiffness(q_rad, table, gain_omega, saturation_distance_rad,
                                                    np.full(q_rad.shape[0], np.inf), torque_out, stiffness_out)
+
+
+@kernel
+def add_joint_limit_torque(q_rad, table, settings, budget, torque_out):
+    """τ_JLA of eqs. (23)–(24) *added* to ``torque_out``, its stiffness within cap 2 of
+    :mod:`.loop_stability` (``budget`` a :class:`.loop_stability.JointBudget`, whose
+    ``joint_limit_kappa`` it fills): where the paper's field is stiffer than a joint allows,
+    the field continues linearly beyond its knee. ``table`` as
+    :func:`capped_joint_limit_torque_and_stiffness`; ``settings`` a
+    :class:`.tick_inputs.TickSettings`. Returns |dτ_JLA/dq| per joint (zero outside the
+    zones and when the field is off), for its damping (:mod:`.field_damping`)."""
+    n = q_rad.shape[0]
+    stiffness = np.zeros(n)
+    if not settings.joint_limits_enabled:
+        return stiffness
+    gain, saturation = settings.joint_limit_gain, settings.joint_limit_saturation_rad
+    if not joint_limit_torque_and_stiffness(q_rad, table, gain, saturation, torque_out, stiffness):
+        return stiffness
+    if not budget.capped:
+        return stiffness
+    period, inertia = budget.period_s, budget.inertia
+    stiffness_cap = np.full(n, np.inf)
+    capped_any = False
+    for i in range(n):
+        if stiffness[i] > 0.0:
+            alpha_b = (budget.damping_budget[i] - budget.remaining[i]) * period / inertia[i]
+            stiffness_cap[i] = capped_joint_limit_stiffness(
+                stiffness[i], inertia[i], budget.mass_diagonal[i], settings.joint_limit_damping_ratio, alpha_b,
+                budget.alpha_cap, budget.bound_table, settings.velocity_feedback_bound,
+                settings.stability_gain_margin, period, SPRING_SHARE * budget.stiffness_budget[i])
+            capped_any = capped_any or stiffness_cap[i] < stiffness[i]
+    if capped_any:
+        torque_out[:] = 0.0
+        stiffness[:] = 0.0
+        capped_joint_limit_torque_and_stiffness(q_rad, table, gain, saturation, stiffness_cap, torque_out, stiffness)
+    for i in range(n):
+        budget.joint_limit_kappa[i] = stiffness[i] * period * period / inertia[i]
+    return stiffness
 
 
 @dataclass(frozen=True)

@@ -78,11 +78,13 @@ The caps (applied per tick by the tick kernel, :mod:`.tick_kernel`), with a gain
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from functools import lru_cache
 
 import numpy as np
 
 from .jit import kernel
+from .small_linalg import cholesky_lower, inverse_quadratic_form
 
 MAX_DELAY_TICKS = 3
 B_INIT_SHARE = 0.5  # at most this share of a joint's damping budget goes to B_init
@@ -186,3 +188,68 @@ def capped_joint_limit_stiffness(stiffness, inertia, mass_diagonal, damping_rati
         else:
             high = middle
     return low / scale
+
+
+JointBudget = namedtuple("JointBudget", (
+    "capped",                  # the caps apply: on, and M positive definite
+    "positive_definite",       # M's Cholesky factor exists
+    "mass_factor",             # L with L Lᵀ = M
+    "mass_diagonal",           # M_ii
+    "inertia",                 # m_i = 1 / (M⁻¹)_ii (M_ii when not capped)
+    "period_s",                # Δt the caps assume
+    "alpha_cap",               # the normalised damping budget, velocity_feedback_bound / g
+    "bound_table",             # stiffness_bound over α for the loop's delay (stiffness_bound_table)
+    "damping_budget",          # α_cap m_i / Δt per joint, N m s/rad (inf when not capped)
+    "remaining",               # what the terms so far left of it; each field takes its part
+    "initial_damping_shrink",  # D_ii^½ of B_eff = D^½ B_init D^½
+    "stiffness_budget",        # per joint, normalised, at the damping of B_eff
+    "spring_kappa",            # the spring's normalised joint stiffness, after cap 3
+    "joint_limit_kappa",       # the joint-limit field's, after cap 2
+))
+JointBudget.__doc__ = """What one tick's stability caps allow each joint (caps 1-3, 6 of the module
+docstring), and what the terms of eq. (2) have taken of it so far."""
+
+
+@kernel
+def joint_budget(mass, initial_damping, settings, bound_table):
+    """Cap 1 for one tick: each joint's velocity-feedback budget α_cap m_i / Δt (m_i =
+    1 / (M⁻¹)_ii, the lightest inertia the joint shows), B_init within ``B_INIT_SHARE``
+    of it (B_eff = D^½ B D^½, D_ii = min(1, share_i / B_ii)), and the stiffness budget at
+    the damping B_eff leaves. ``settings`` is a :class:`.tick_inputs.TickSettings`,
+    ``bound_table`` the :func:`stiffness_bound_table` of the loop's delay."""
+    n = mass.shape[0]
+    mass_diagonal = np.empty(n)
+    damping_diagonal = np.empty(n)
+    for i in range(n):
+        mass_diagonal[i] = mass[i, i]
+        damping_diagonal[i] = max(initial_damping[i, i], 1e-12)
+    mass_factor, positive_definite = cholesky_lower(mass)
+    capped = positive_definite and settings.stability_caps != 0.0
+    period = settings.loop_period_s  # the configured period: one long gap is no loop period
+    alpha_bound = settings.velocity_feedback_bound
+    alpha_cap = alpha_bound / settings.stability_gain_margin
+    inertia = np.empty(n)
+    budget = np.full(n, np.inf)
+    unit = np.zeros(n)
+    for i in range(n):
+        if capped:
+            unit[i] = 1.0
+            inertia[i] = 1.0 / inverse_quadratic_form(mass_factor, unit)
+            unit[i] = 0.0
+            budget[i] = alpha_cap * inertia[i] / period
+        else:
+            inertia[i] = mass_diagonal[i]
+    shrink = np.empty(n)
+    remaining = np.empty(n)
+    for i in range(n):
+        shrink[i] = np.sqrt(min(1.0, B_INIT_SHARE * budget[i] / damping_diagonal[i]))
+        remaining[i] = max(budget[i] - shrink[i] * shrink[i] * initial_damping[i, i], 0.0)
+    stiffness_budget = np.full(n, np.inf)
+    if capped:
+        at_budget = interpolated_bound(alpha_cap, bound_table, alpha_bound)
+        for i in range(n):
+            alpha_b = (budget[i] - remaining[i]) * period / inertia[i]
+            stiffness_budget[i] = min(interpolated_bound(alpha_b, bound_table, alpha_bound), at_budget) \
+                / settings.stability_gain_margin
+    return JointBudget(capped, positive_definite, mass_factor, mass_diagonal, inertia, period, alpha_cap, bound_table,
+                       budget, remaining, shrink, stiffness_budget, np.zeros(n), np.zeros(n))

@@ -50,6 +50,38 @@ def shape_torque_into(unsaturated_nm, joint_limit_nm, field_damping_nm, wall_nm,
 
 
 @kernel
+def largest_magnitude(values):
+    """max |v_i| (0 for no values)."""
+    peak = 0.0
+    for i in range(values.shape[0]):
+        peak = max(peak, abs(values[i]))
+    return peak
+
+
+@kernel
+def limit_motion_rise(motion_nm, last_scales, period_s, settings):
+    """The motion torque's rise limit, in place on ``motion_nm``: its largest joint entry
+    rises at most ``settings.motion_rise_nm_per_s`` over the step's ``period_s`` (the
+    configured one when 0, unknown) beyond ``settings.motion_rise_free_nm``, from the last
+    tick's peak (``last_scales[3]``), and falls at once. One scale on the whole vector, ≤ 1
+    like λ, so the energy bound still holds. Below the free size it is not limited: a rate
+    limit on small torques around an equilibrium is a lag in the spring's loop (a limit
+    cycle where the spring is stiff). Returns (the scale, the peak after it: where the next
+    tick's rise starts, before the power cap's scale, which has its own rate; compounding
+    the two would hold the torque down)."""
+    scale = 1.0
+    if last_scales.shape[0] >= 4 and settings.motion_rise_nm_per_s > 0.0:
+        peak = largest_magnitude(motion_nm)
+        allowed = max(last_scales[3] + settings.motion_rise_nm_per_s
+                      * (period_s if period_s > 0.0 else settings.loop_period_s), settings.motion_rise_free_nm)
+        if peak > allowed:
+            scale = allowed / peak
+            for i in range(motion_nm.shape[0]):
+                motion_nm[i] *= scale
+    return scale, largest_magnitude(motion_nm)
+
+
+@kernel
 def all_finite(values):
     """True when every value is finite."""
     for i in range(values.shape[0]):

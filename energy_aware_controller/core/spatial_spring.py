@@ -25,6 +25,8 @@ import numpy as np
 
 from .errors import ConfigError
 from .jit import kernel
+from .loop_stability import SPRING_SHARE
+from .robot_state import add_wrench_torque
 from .small_linalg import mat3_mul, mat3_t_mul, vee_of_antisymmetric_twice
 
 
@@ -192,6 +194,98 @@ def spring_energy_and_body_wrench(co_stiffness_stack, has_coupling, rotation, po
     for i in range(6):
         wrench_out[i] *= scale
     return scale * energy
+
+
+@kernel
+def spring_stiffness_cap(jacobian_world, ee_support, ee_frame_world, stiffness_scale, settings, budget):
+    """Cap 3 of :mod:`.loop_stability`: the spring's joint stiffness within
+    ``SPRING_SHARE`` of each joint's stiffness budget, one scale for the whole spring.
+
+    Joint i feels at most ``s (λ_max(K_t) |J_v,i|² + λ_max(K_r) |J_ω,i|² + 2 σ_max(K_c)
+    |J_v,i| |J_ω,i|)`` at the flange (``ee_frame_world``, 4 × 4), s = ``stiffness_scale``.
+    Returns the scale (1 when the caps are off) and writes the spring's normalised joint
+    stiffness after it to ``budget.spring_kappa`` (``budget`` a
+    :class:`.loop_stability.JointBudget`, ``settings`` a :class:`.tick_inputs.TickSettings`)."""
+    if not budget.capped:
+        return 1.0
+    n = ee_support.shape[0]
+    period = budget.period_s
+    kappa_out = budget.spring_kappa
+    scale = 1.0
+    ee_point = ee_frame_world[:3, 3]
+    for i in range(n):
+        if ee_support[i] == 0.0:
+            continue
+        w0, w1, w2 = jacobian_world[3, i], jacobian_world[4, i], jacobian_world[5, i]
+        v0 = jacobian_world[0, i] - (ee_point[1] * w2 - ee_point[2] * w1)
+        v1 = jacobian_world[1, i] - (ee_point[2] * w0 - ee_point[0] * w2)
+        v2 = jacobian_world[2, i] - (ee_point[0] * w1 - ee_point[1] * w0)
+        linear, angular = v0 * v0 + v1 * v1 + v2 * v2, w0 * w0 + w1 * w1 + w2 * w2
+        joint_stiffness = stiffness_scale * (settings.spring_translational_max_n_per_m * linear
+                                             + settings.spring_rotational_max_nm_per_rad * angular
+                                             + 2.0 * settings.spring_coupling_max_n_per_rad * np.sqrt(linear * angular))
+        kappa = joint_stiffness * period * period / budget.inertia[i]
+        kappa_out[i] = kappa
+        if kappa > 0.0:
+            scale = min(scale, SPRING_SHARE * budget.stiffness_budget[i] / kappa)
+    for i in range(n):
+        kappa_out[i] *= scale
+    return scale
+
+
+@kernel
+def pose_in_base(frame_world, base_world, base_is_world):
+    """[R | p] (3 × 4) of a frame in the base frame, from both frames' world poses (4 × 4)."""
+    rotation_world = frame_world[:3, :3]
+    position_world = frame_world[:3, 3]
+    pose = np.empty((3, 4))
+    if base_is_world:
+        pose[:, :3] = rotation_world
+        pose[:, 3] = position_world
+        return pose
+    for i in range(3):
+        for j in range(3):
+            pose[i, j] = base_world[0, i] * rotation_world[0, j] + base_world[1, i] * rotation_world[1, j] \
+                + base_world[2, i] * rotation_world[2, j]
+        pose[i, 3] = base_world[0, i] * (position_world[0] - base_world[0, 3]) + base_world[1, i] * (position_world[1]
+                                                                                               - base_world[1, 3]) \
+            + base_world[2, i] * (position_world[2] - base_world[2, 3])
+    return pose
+
+
+@kernel
+def spring_to_goal(ee_in_base, goal_in_base, co_stiffness_stack, has_coupling, scale, wrench_out):
+    """U of eq. (11) (≥ 0) for the flange at ``ee_in_base`` and the goal ``goal_in_base``
+    (both [R | p], 3 × 4, in the base frame), and the body wrench of eqs. (5)–(6) on the
+    flange in ``wrench_out``, for the co-stiffnesses ``scale · G``:
+    H^d_7 = (H^0_d)⁻¹ H^0_7, then :func:`spring_energy_and_body_wrench`."""
+    rotation_ee_in_desired = np.empty((3, 3))
+    position_ee_in_desired = np.empty(3)
+    for i in range(3):
+        for j in range(3):
+            rotation_ee_in_desired[i, j] = goal_in_base[0, i] * ee_in_base[0, j] \
+                + goal_in_base[1, i] * ee_in_base[1, j] + goal_in_base[2, i] * ee_in_base[2, j]
+        position_ee_in_desired[i] = goal_in_base[0, i] * (ee_in_base[0, 3] - goal_in_base[0, 3]) \
+            + goal_in_base[1, i] * (ee_in_base[1, 3] - goal_in_base[1, 3]) \
+            + goal_in_base[2, i] * (ee_in_base[2, 3] - goal_in_base[2, 3])
+    spring = spring_energy_and_body_wrench(co_stiffness_stack, has_coupling, rotation_ee_in_desired,
+                                           position_ee_in_desired, scale, wrench_out)
+    return max(spring, 0.0)  # ≥ 0 analytically; clip round-off at the goal
+
+
+@kernel
+def add_spring_torque(jacobian_world, ee_support, ee_frame_world, lam, wrench, torque_out):
+    """τ_Motion of eqs. (8)–(9) *added* to ``torque_out``: the flange's body ``wrench``
+    (force, moment) scaled by λ (eq. 12), in world axes, through the flange's Jacobian
+    transpose (``ee_frame_world``, 4 × 4, its world pose)."""
+    rotation = ee_frame_world[:3, :3]
+    force_world = np.zeros(3)
+    moment_world = np.zeros(3)
+    for i in range(3):
+        for k in range(3):
+            force_world[i] += rotation[i, k] * lam * wrench[k]
+            moment_world[i] += rotation[i, k] * lam * wrench[3 + k]
+    add_wrench_torque(jacobian_world, ee_support, ee_frame_world[:3, 3], force_world, moment_world, torque_out)
 
 
 def translational_spring_wrench(k_t: np.ndarray, g_t: np.ndarray, rotation: np.ndarray,

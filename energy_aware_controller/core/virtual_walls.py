@@ -24,6 +24,7 @@ edge point (the rectangle is a thin plate there).
 """
 from __future__ import annotations
 
+from collections import namedtuple
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,9 +33,11 @@ from .errors import ConfigError
 from .jit import kernel
 from .loop_stability import WALL_MIN_SHARE, interpolated_bound
 from .field_damping import wall_damping_coefficient
-from .robot_state import directional_jacobian_row
+from .robot_state import add_wrench_torque, directional_jacobian_row
 from .small_linalg import inverse_quadratic_form, mat3_mul
 from .spatial_spring import co_stiffness, translational_spring_body_wrench, validated_stiffness
+from .wall_pairs import (PAIR_ACTIVE, PAIR_COLUMNS, PAIR_DAMPING, PAIR_FORCE_WORLD, PAIR_NORMAL,  # noqa: F401
+                         PAIR_PUSH_SCALE, PAIR_SATURATION, PAIR_SIGMA, PAIR_SIGNED, PAIR_STIFFNESS, PAIR_WRENCH)
 
 
 @kernel
@@ -218,22 +221,6 @@ def rectangle_distance(wall, point_world_m):
     return distance, np.sign(lu) * excess_u / distance, np.sign(lv) * excess_v / distance, ln / distance
 
 
-# Columns of the per-pair output of evaluate_wall_field
-PAIR_ACTIVE = 0        # 1.0 when the point is within the wall's activation distance
-PAIR_SIGNED = 1        # signed distance (m), the point's radius subtracted
-PAIR_SIGMA = 2         # σ(d) of eq. (19) at the saturated distance
-PAIR_STIFFNESS = 3     # |dF/dd| of the push along the normal (N/m)
-PAIR_DAMPING = 4       # the wall's ζ
-PAIR_NORMAL = 5        # 5-7: unit push direction, world frame
-PAIR_WRENCH = 8        # 8-13: eqs. (17)-(18), body wrench on the point frame (attracting)
-PAIR_FORCE_WORLD = 14  # 14-16: the net repulsive force on the point (minus the spring's), world frame
-PAIR_SATURATION = 17   # the wall's saturation distance (m)
-PAIR_PUSH_SCALE = 18   # the factor the loop's stiffness cap put on the push (1: eq. (19)'s own push)
-PAIR_COLUMNS = 19
-# PAIR_SIGNED, PAIR_NORMAL and PAIR_SATURATION are filled for every pair the wall acts on,
-# the other columns only for active ones
-
-
 @kernel
 def evaluate_wall_field(positions_m, rotations, radii_m, acts, table):
     """Every (point, wall) pair at once (eqs. 16–20).
@@ -369,25 +356,28 @@ def _joint_wall_share(demand, damping, alpha_low, alpha_cap, taken, floor, bound
 
 
 @kernel
-def cap_wall_stiffness(pairs, table, jacobian_world, supports, positions_m, mass_factor, inertia, budget, remaining,
-                       spring_kappa, jla_kappa, stiffness_budget, alpha_cap, bound_table, alpha_bound, gain_margin,
-                       period_s):
+def cap_wall_stiffness(pairs, table, jacobian_world, point_supports, positions_m, budget, settings):
     """Cap 6 of :mod:`.loop_stability`: the walls' push stiffness within each joint's
     stiffness budget, in place on the active pairs of ``pairs`` (from
-    :func:`evaluate_wall_field`, ``table`` its wall table). Returns the number of pairs capped.
+    :func:`evaluate_wall_field`, ``table`` its wall table; ``point_supports`` the joints
+    moving each used point). Returns the number of pairs capped.
 
     Pair p pushing its point along n loads joint i with the stiffness k_p r_i², r =
-    nᵀ J_v(p) (k_p = |dF/dd|, eq. 19's slope), normalised κ = k Δt² / m_i (``inertia``
-    m_i, ``period_s`` Δt), and with its damping 2 ζ √(k_p m_p) r_i² (:mod:`.field_damping`,
-    m_p = 1 / (r M⁻¹ rᵀ) from ``mass_factor``, the Cholesky factor of M). Joint i allows
-    the walls, together, ``min(stiffness_bound(α_lo + α_w), stiffness_bound(α_cap)) / g``
-    less what the spring (``spring_kappa``) and the joint-limit field (``jla_kappa``)
-    take: α_lo the joint's damping before the walls' (``budget`` − ``remaining``), α_w
-    the walls' own damping (which grows as √k), and never less than ``WALL_MIN_SHARE``
-    of ``stiffness_budget`` (the budget at the damping before the fields): a wall always
-    pushes. Where the pairs on a joint ask for more, each is scaled by the joint's share
-    (the smallest share over the joints it loads) through :func:`cap_pair_stiffness`.
+    nᵀ J_v(p) (k_p = |dF/dd|, eq. 19's slope), normalised κ = k Δt² / m_i
+    (``budget.inertia`` m_i, ``budget.period_s`` Δt), and with its damping 2 ζ √(k_p m_p)
+    r_i² (:mod:`.field_damping`, m_p = 1 / (r M⁻¹ rᵀ) from ``budget.mass_factor``, the
+    Cholesky factor of M). Joint i allows the walls, together,
+    ``min(stiffness_bound(α_lo + α_w), stiffness_bound(α_cap)) / g`` less what the spring
+    (``budget.spring_kappa``) and the joint-limit field (``budget.joint_limit_kappa``)
+    take: α_lo the joint's damping before the walls' (``damping_budget`` − ``remaining``),
+    α_w the walls' own damping (which grows as √k), and never less than ``WALL_MIN_SHARE``
+    of ``budget.stiffness_budget`` (the budget at the damping before the fields): a wall
+    always pushes. Where the pairs on a joint ask for more, each is scaled by the joint's
+    share (the smallest share over the joints it loads) through :func:`cap_pair_stiffness`.
+    ``budget`` is a :class:`.loop_stability.JointBudget`, ``settings`` a
+    :class:`.tick_inputs.TickSettings`.
     """
+    inertia, period_s, mass_factor = budget.inertia, budget.period_s, budget.mass_factor
     n = inertia.shape[0]
     n_used, n_walls = pairs.shape[0], pairs.shape[1]
     rows = np.zeros((n_used, n_walls, n))
@@ -403,7 +393,7 @@ def cap_wall_stiffness(pairs, table, jacobian_world, supports, positions_m, mass
             loaded[active, 0], loaded[active, 1] = u, w
             active += 1
             row = rows[u, w]
-            directional_jacobian_row(jacobian_world, supports[1 + u], positions_m[u],
+            directional_jacobian_row(jacobian_world, point_supports[u], positions_m[u],
                                      record[PAIR_NORMAL:PAIR_NORMAL + 3], row)
             coefficient = wall_damping_coefficient(inverse_quadratic_form(mass_factor, row), record[PAIR_STIFFNESS],
                                                    record[PAIR_DAMPING])
@@ -415,10 +405,12 @@ def cap_wall_stiffness(pairs, table, jacobian_world, supports, positions_m, mass
     share = np.ones(n)
     for i in range(n):
         if demand[i] > 0.0:
-            share[i] = _joint_wall_share(demand[i], damping[i], (budget[i] - remaining[i]) * period_s / inertia[i],
-                                         alpha_cap, spring_kappa[i] + jla_kappa[i],
-                                         WALL_MIN_SHARE * stiffness_budget[i] / demand[i], bound_table, alpha_bound,
-                                         gain_margin)
+            share[i] = _joint_wall_share(demand[i], damping[i],
+                                         (budget.damping_budget[i] - budget.remaining[i]) * period_s / inertia[i],
+                                         budget.alpha_cap, budget.spring_kappa[i] + budget.joint_limit_kappa[i],
+                                         WALL_MIN_SHARE * budget.stiffness_budget[i] / demand[i],
+                                         budget.bound_table, settings.velocity_feedback_bound,
+                                         settings.stability_gain_margin)
     capped = 0
     for k in range(active):
         u, w = loaded[k, 0], loaded[k, 1]
@@ -430,6 +422,73 @@ def cap_wall_stiffness(pairs, table, jacobian_world, supports, positions_m, mass
             cap_pair_stiffness(pairs[u, w], table[w], factor)
             capped += 1
     return capped
+
+
+WallFieldTick = namedtuple("WallFieldTick", (
+    "positions_m",        # U × 3: the used points' world positions
+    "distances_m",        # U × W: signed distances, +inf where the wall does not act
+    "pairs",              # U × W × PAIR_COLUMNS: the pair records (wall_pairs.py)
+    "point_distances_m",  # per configured point: its smallest distance, +inf where no wall acts
+    "min_distance_m",     # the smallest of them
+    "active_pairs",       # pairs within their wall's activation distance
+    "capped_pairs",       # active pairs whose push cap 6 reduced
+))
+WallFieldTick.__doc__ = "What the wall field of one tick computed (:func:`add_wall_field`)."
+
+
+@kernel
+def add_wall_field(point_frames_world, points, table, jacobian_world, point_supports, settings, budget, torque_out):
+    """τ_CC of eqs. (16)–(22) *added* to ``torque_out`` (eq. 2 subtracts it): every used
+    point, every enabled wall acting on it, the push capped for the loop's stability (cap 6
+    of :mod:`.loop_stability`, when ``budget.capped``), each active pair's attracting
+    spring wrench (eqs. 17–18) mapped through the point's Jacobian transpose.
+
+    ``point_frames_world`` (U × 4 × 4) are the world poses of the used points' link frames,
+    ``points`` a :class:`.tick_inputs.PointTables`, ``table`` from :func:`wall_table`,
+    ``point_supports`` the joints moving each point, ``settings`` a
+    :class:`.tick_inputs.TickSettings`, ``budget`` a :class:`.loop_stability.JointBudget`.
+    Returns a :class:`WallFieldTick`."""
+    n_used = points.indices.shape[0]
+    offsets = points.offsets_in_link_m
+    positions = np.empty((n_used, 3))
+    rotations = np.empty((n_used, 3, 3))
+    for u in range(n_used):
+        frame = point_frames_world[u]
+        for i in range(3):
+            positions[u, i] = frame[i, 3] + frame[i, 0] * offsets[u, 0] + frame[i, 1] * offsets[u, 1] \
+                + frame[i, 2] * offsets[u, 2]
+            for j in range(3):
+                rotations[u, i, j] = frame[i, j]
+    distances, pairs = evaluate_wall_field(positions, rotations, points.radii_m, points.wall_acts, table)
+    capped_pairs = 0
+    if budget.capped:
+        capped_pairs = cap_wall_stiffness(pairs, table, jacobian_world, point_supports, positions, budget, settings)
+    active_pairs = 0
+    force_world = np.empty(3)
+    moment_world = np.empty(3)
+    for u in range(n_used):
+        for w in range(pairs.shape[1]):
+            record = pairs[u, w]
+            if record[PAIR_ACTIVE] == 0.0:
+                continue
+            active_pairs += 1
+            for i in range(3):
+                force_world[i] = 0.0
+                moment_world[i] = 0.0
+                for k in range(3):
+                    force_world[i] += rotations[u, i, k] * record[PAIR_WRENCH + k]
+                    moment_world[i] += rotations[u, i, k] * record[PAIR_WRENCH + 3 + k]
+            add_wrench_torque(jacobian_world, point_supports[u], positions[u], force_world, moment_world, torque_out)
+    point_distances = np.full(points.count, np.inf)
+    for u in range(n_used):
+        smallest = np.inf
+        for w in range(distances.shape[1]):
+            smallest = min(smallest, distances[u, w])
+        point_distances[points.indices[u]] = smallest
+    min_distance = np.inf
+    for i in range(points.count):
+        min_distance = min(min_distance, point_distances[i])
+    return WallFieldTick(positions, distances, pairs, point_distances, min_distance, active_pairs, capped_pairs)
 
 
 @dataclass(slots=True)
