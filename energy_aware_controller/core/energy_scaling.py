@@ -18,13 +18,13 @@ def kinetic_energy_j(mass_matrix: np.ndarray, dq_rad_per_s: np.ndarray) -> float
 
 
 @kernel
-def energy_scaling_factor(kinetic_j, spring_j, max_energy_j):
-    """λ of eq. (10), clamped to [0, 1]."""
-    if kinetic_j + spring_j <= max_energy_j:
+def energy_scaling_factor(kinetic_j, spring_j, energy_limit_j):
+    """λ of eq. (10) for E_max = ``energy_limit_j``, clamped to [0, 1]."""
+    if kinetic_j + spring_j <= energy_limit_j:
         return 1.0
     if spring_j <= 0.0:  # only when U == 0 and T > E_max: nothing to scale
         return 1.0
-    return min(1.0, max(0.0, (max_energy_j - kinetic_j) / spring_j))
+    return min(1.0, max(0.0, (energy_limit_j - kinetic_j) / spring_j))
 
 
 @kernel

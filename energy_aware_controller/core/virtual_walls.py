@@ -170,7 +170,7 @@ class VirtualWall:
 
     def signed_distance_m(self, point_world_m, radius_m: float = 0.0) -> float:
         """Distance from a point's sphere to the rectangle; negative on the forbidden side."""
-        distance, _, _, _ = rectangle_distance(wall_table([self])[0], np.asarray(point_world_m, dtype=float))
+        distance, _, _, _ = table_rectangle_distance(wall_table([self]), 0, np.asarray(point_world_m, dtype=float))
         return float(distance) - radius_m
 
 
@@ -197,28 +197,59 @@ def wall_table(walls) -> np.ndarray:
     return table
 
 
+WallTables = namedtuple("WallTables", (
+    "axes",                          # W × 3 × 3: rows u, v, n (n towards the allowed side)
+    "center_m",                      # W × 3
+    "half_extents_m",                # W × 2: along u, along v
+    "activation_distance_m",         # x of eq. (19)
+    "gamma",                         # γ of eq. (19)
+    "saturation_distance_m",
+    "damping_ratio",                 # ζ of the field damping along the push
+    "repulsive_stiffness_n_per_m",   # W × 3 × 3: L of eq. (17)
+    "co_stiffness_q",                # W × 3 × 3: Q = ½ tr(L) I − L
+))
+WallTables.__doc__ = "The walls' parameters by name inside the kernels: views of a :func:`wall_table`."
+
+
 @kernel
-def rectangle_distance(wall, point_world_m):
-    """Signed distance from a point to the rectangle of one wall (its table entry), and
-    the unit direction from the nearest rectangle point to it, in the wall frame.
+def walls_from_table(table):
+    """The :class:`WallTables` of a :func:`wall_table` (views, no copies)."""
+    return WallTables(table[:, _AXES:_AXES + 3], table[:, _CENTER], table[:, _EXTENT, :2], table[:, _EXTENT, 2],
+                      table[:, _FIELD, 0], table[:, _FIELD, 1], table[:, _FIELD, 2], table[:, _L:_L + 3],
+                      table[:, _Q:_Q + 3])
+
+
+@kernel
+def rectangle_distance(walls, w, point_world_m):
+    """Signed distance from a point to the rectangle of wall ``w`` (of ``walls``, a
+    :class:`WallTables`), and the unit direction from the nearest rectangle point to it,
+    in the wall frame.
 
     Inside the rectangle's lateral extent it is the normal coordinate (negative on the
     forbidden side; direction = the normal, so the field never flips); beyond an edge,
     the Euclidean distance to the nearest edge point. Returns (distance, dx, dy, dz).
     """
-    rel0 = point_world_m[0] - wall[_CENTER, 0]
-    rel1 = point_world_m[1] - wall[_CENTER, 1]
-    rel2 = point_world_m[2] - wall[_CENTER, 2]
-    lu = wall[0, 0] * rel0 + wall[0, 1] * rel1 + wall[0, 2] * rel2
-    lv = wall[1, 0] * rel0 + wall[1, 1] * rel1 + wall[1, 2] * rel2
-    ln = wall[2, 0] * rel0 + wall[2, 1] * rel1 + wall[2, 2] * rel2
-    excess_u = max(abs(lu) - wall[_EXTENT, 0], 0.0)
-    excess_v = max(abs(lv) - wall[_EXTENT, 1], 0.0)
+    axes, center, half_extents = walls.axes[w], walls.center_m[w], walls.half_extents_m[w]
+    rel0 = point_world_m[0] - center[0]
+    rel1 = point_world_m[1] - center[1]
+    rel2 = point_world_m[2] - center[2]
+    lu = axes[0, 0] * rel0 + axes[0, 1] * rel1 + axes[0, 2] * rel2
+    lv = axes[1, 0] * rel0 + axes[1, 1] * rel1 + axes[1, 2] * rel2
+    ln = axes[2, 0] * rel0 + axes[2, 1] * rel1 + axes[2, 2] * rel2
+    excess_u = max(abs(lu) - half_extents[0], 0.0)
+    excess_v = max(abs(lv) - half_extents[1], 0.0)
     excess_sq = excess_u * excess_u + excess_v * excess_v
     if excess_sq == 0.0:
         return ln, 0.0, 0.0, 1.0
     distance = np.sqrt(excess_sq + ln * ln)
     return distance, np.sign(lu) * excess_u / distance, np.sign(lv) * excess_v / distance, ln / distance
+
+
+@kernel
+def table_rectangle_distance(table, w, point_world_m):
+    """:func:`rectangle_distance` of wall ``w`` of a :func:`wall_table` (one compiled call
+    on arrays, for callers outside the kernels)."""
+    return rectangle_distance(walls_from_table(table), w, point_world_m)
 
 
 @kernel
@@ -234,6 +265,7 @@ def evaluate_wall_field(positions_m, rotations, radii_m, acts, table):
     direction: R^C_i = axes R^0_i and p^C_i = direction · max(d, d_sat) (eq. 17).
     """
     n_points, n_walls = positions_m.shape[0], table.shape[0]
+    walls = walls_from_table(table)
     distances = np.full((n_points, n_walls), np.inf)
     pairs = np.zeros((n_points, n_walls, PAIR_COLUMNS))
     direction = np.empty(3)
@@ -241,37 +273,38 @@ def evaluate_wall_field(positions_m, rotations, radii_m, acts, table):
         for w in range(n_walls):
             if acts[u, w] == 0:
                 continue
-            wall = table[w]
-            distance, direction[0], direction[1], direction[2] = rectangle_distance(wall, positions_m[u])
+            axes = walls.axes[w]
+            distance, direction[0], direction[1], direction[2] = rectangle_distance(walls, w, positions_m[u])
             signed = distance - radii_m[u]
             distances[u, w] = signed
             record = pairs[u, w]
             # every acting pair: its distance, push direction and saturation distance (the
             # approach braking of field_damping.py acts in front of the zone too)
             record[PAIR_SIGNED] = signed
-            record[PAIR_SATURATION] = wall[_FIELD, 1]
+            record[PAIR_SATURATION] = walls.saturation_distance_m[w]
             for i in range(3):
-                record[PAIR_NORMAL + i] = (wall[0, i] * direction[0] + wall[1, i] * direction[1]
-                                           + wall[2, i] * direction[2])
-            activation = wall[_EXTENT, 2]
+                record[PAIR_NORMAL + i] = (axes[0, i] * direction[0] + axes[1, i] * direction[1]
+                                           + axes[2, i] * direction[2])
+            activation = walls.activation_distance_m[w]
             if signed > activation:
                 continue
-            gamma, saturation = wall[_FIELD, 0], wall[_FIELD, 1]
+            gamma, saturation = walls.gamma[w], walls.saturation_distance_m[w]
             field_distance = max(signed, saturation)
             sigma = repulsive_potential(field_distance, activation, gamma)
             record[PAIR_ACTIVE] = 1.0
             record[PAIR_PUSH_SCALE] = 1.0
             record[PAIR_SIGMA] = sigma
-            record[PAIR_DAMPING] = wall[_FIELD, 2]
+            record[PAIR_DAMPING] = walls.damping_ratio[w]
+            stiffness = walls.repulsive_stiffness_n_per_m[w]
             normal_stiffness = 0.0
             for i in range(3):
                 for j in range(3):
-                    normal_stiffness += direction[i] * wall[_L + i, j] * direction[j]
+                    normal_stiffness += direction[i] * stiffness[i, j] * direction[j]
             record[PAIR_STIFFNESS] = push_stiffness_n_per_m(field_distance, activation, gamma, normal_stiffness)
-            rotation_point_in_wall = mat3_mul(wall[_AXES:_AXES + 3], rotations[u])
+            rotation_point_in_wall = mat3_mul(axes, rotations[u])
             for i in range(3):
                 direction[i] *= field_distance
-            translational_spring_body_wrench(wall[_L:_L + 3], wall[_Q:_Q + 3], rotation_point_in_wall, direction,
+            translational_spring_body_wrench(stiffness, walls.co_stiffness_q[w], rotation_point_in_wall, direction,
                                              sigma, record[PAIR_WRENCH:PAIR_WRENCH + 6])
             rotation = rotations[u]
             for i in range(3):
@@ -313,15 +346,15 @@ def knee_push_scale(distance_m, activation_distance_m, gamma, stiffness_factor):
 
 
 @kernel
-def cap_pair_stiffness(record, wall, stiffness_factor):
+def cap_pair_stiffness(record, activation_distance_m, gamma, stiffness_factor):
     """Cap 6 of :mod:`.loop_stability` on one active pair's record (from
-    :func:`evaluate_wall_field`, ``wall`` its table entry): the push stiffness times
+    :func:`evaluate_wall_field`, its wall's x and γ of eq. 19): the push stiffness times
     ``stiffness_factor`` (≤ 1), the wrench and the force scaled by
     :func:`knee_push_scale` (the field continued linearly beyond its knee)."""
     if not stiffness_factor < 1.0:
         return
     field_distance = max(record[PAIR_SIGNED], record[PAIR_SATURATION])
-    scale = knee_push_scale(field_distance, wall[_EXTENT, 2], wall[_FIELD, 0], stiffness_factor)
+    scale = knee_push_scale(field_distance, activation_distance_m, gamma, stiffness_factor)
     for i in range(6):
         record[PAIR_WRENCH + i] *= scale
     for i in range(3):
@@ -378,6 +411,7 @@ def cap_wall_stiffness(pairs, table, jacobian_world, point_supports, positions_m
     :class:`.tick_inputs.TickSettings`.
     """
     inertia, period_s, mass_factor = budget.inertia, budget.period_s, budget.mass_factor
+    walls = walls_from_table(table)
     n = inertia.shape[0]
     n_used, n_walls = pairs.shape[0], pairs.shape[1]
     rows = np.zeros((n_used, n_walls, n))
@@ -419,7 +453,7 @@ def cap_wall_stiffness(pairs, table, jacobian_world, point_supports, positions_m
             if rows[u, w, i] != 0.0:
                 factor = min(factor, share[i])
         if factor < 1.0:
-            cap_pair_stiffness(pairs[u, w], table[w], factor)
+            cap_pair_stiffness(pairs[u, w], walls.activation_distance_m[w], walls.gamma[w], factor)
             capped += 1
     return capped
 
