@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import kernel
+from .jit import inlined_kernel, kernel
 
 # Below this q̇ᵀBq̇ (W) the motion has no power to cap: keeps β finite as q̇ → 0.
 _MIN_DAMPING_POWER_W = 1e-12
@@ -62,7 +62,7 @@ def inject_damping(spring_power_w, damping_power_w, max_power_w, beta_cap):
     return beta, False, 1.0
 
 
-@kernel
+@inlined_kernel
 def damped_velocity(initial_damping, shrink, dq_rad_per_s):
     """B_eff q̇ with B_eff = D^½ B_init D^½ (``shrink`` = D^½ from the joint budget,
     :func:`.loop_stability.joint_budget`): the damping torque of eq. (14) at β = 1."""
@@ -74,7 +74,7 @@ def damped_velocity(initial_damping, shrink, dq_rad_per_s):
     return damping_dq
 
 
-@kernel
+@inlined_kernel
 def beta_stability_cap(initial_damping, budget, field_gain_taken):
     """The largest β each joint's stability budget allows (inf when the caps are off):
     B_eff's own share plus what the field dampings left (``budget.remaining`` less the
@@ -89,7 +89,7 @@ def beta_stability_cap(initial_damping, budget, field_gain_taken):
     return beta_cap
 
 
-@kernel
+@inlined_kernel
 def add_damping_injection(motion_nm, damping_dq, dq_rad_per_s, settings, beta_cap, last_scales, damping_out):
     """τ_Damping = β B_eff q̇ of eqs. (13)–(15) into ``damping_out``, β within
     ``beta_cap`` (:func:`inject_damping`, P_max = ``settings.power_limit_w``), and the

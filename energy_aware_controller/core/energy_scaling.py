@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import kernel
+from .jit import inlined_kernel, kernel
 
 
 def kinetic_energy_j(mass_matrix: np.ndarray, dq_rad_per_s: np.ndarray) -> float:
@@ -27,7 +27,7 @@ def energy_scaling_factor(kinetic_j, spring_j, energy_limit_j):
     return min(1.0, max(0.0, (energy_limit_j - kinetic_j) / spring_j))
 
 
-@kernel
+@inlined_kernel
 def kinetic_energy(mass, dq_rad_per_s):
     """T = ½ q̇ᵀ M(q) q̇ inside the kernels."""
     n = dq_rad_per_s.shape[0]
@@ -40,7 +40,7 @@ def kinetic_energy(mass, dq_rad_per_s):
     return kinetic
 
 
-@kernel
+@inlined_kernel
 def rise_limited_energy_scaling(kinetic_j, spring_j, settings, last_scales):
     """λ of eq. (10) for E_max = ``settings.energy_limit_j`` (a
     :class:`.tick_inputs.TickSettings`): it falls at once and rises at most

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import kernel
+from .jit import inlined_kernel, kernel
 from .robot_state import directional_jacobian_row
 from .small_linalg import inverse_quadratic_form
 from .wall_pairs import PAIR_ACTIVE, PAIR_DAMPING, PAIR_NORMAL, PAIR_SATURATION, PAIR_SIGNED, PAIR_STIFFNESS
@@ -102,7 +102,7 @@ def add_velocity_limit_damping(dq_rad_per_s, soft_limit_rad_per_s, gain_nms_per_
     return exceeded
 
 
-@kernel
+@inlined_kernel
 def add_budgeted_joint_limit_damping(stiffness_nm_per_rad, mass_diagonal, dq_rad_per_s, damping_ratio, remaining,
                                      torque_out):
     """The joint-limit field's damping in the tick: ``torque_out −= g_i q̇_i`` with
@@ -117,7 +117,7 @@ def add_budgeted_joint_limit_damping(stiffness_nm_per_rad, mass_diagonal, dq_rad
             remaining[i] -= gain
 
 
-@kernel
+@inlined_kernel
 def add_wall_and_velocity_damping(walls, jacobian_world, point_supports, dq_rad_per_s, soft_limit_rad_per_s,
                                   velocity_gain_nms_per_rad, settings, budget, torque_out):
     """The walls' damping along their push (active pairs), their approach braking (every

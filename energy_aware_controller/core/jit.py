@@ -94,3 +94,17 @@ def kernel(function):
         return numba.njit(cache=True, nogil=True, error_model="numpy")(function)
     finally:
         numba.config.CACHE_DIR = previous
+
+
+def inlined_kernel(function):
+    """:func:`kernel`, inlined into the kernels that call it (numba's ``inline="always"``,
+    at numba's IR level): for the terms the tick composes, which take named tuples of
+    arrays. Across a call boundary numba passes such a tuple field by field and counts
+    references to each of its arrays; inlined, the caller's optimiser removes both.
+    Called from Python it is an ordinary kernel."""
+    previous = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = _CACHE_DIR
+    try:
+        return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(function)
+    finally:
+        numba.config.CACHE_DIR = previous

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigError
-from .jit import kernel
+from .jit import inlined_kernel, kernel
 from .loop_stability import SPRING_SHARE, capped_joint_limit_stiffness
 
 
@@ -80,7 +80,7 @@ def joint_limit_torque_and_stiffness(q_rad, table, gain_omega, saturation_distan
                                                    np.full(q_rad.shape[0], np.inf), torque_out, stiffness_out)
 
 
-@kernel
+@inlined_kernel
 def add_joint_limit_torque(q_rad, table, settings, budget, torque_out):
     """τ_JLA of eqs. (23)–(24) *added* to ``torque_out``, its stiffness within cap 2 of
     :mod:`.loop_stability` (``budget`` a :class:`.loop_stability.JointBudget`, whose

@@ -83,7 +83,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .jit import kernel
+from .jit import inlined_kernel, kernel
 from .small_linalg import cholesky_lower, inverse_quadratic_form
 
 MAX_DELAY_TICKS = 3
@@ -210,7 +210,7 @@ JointBudget.__doc__ = """What one tick's stability caps allow each joint (caps 1
 docstring), and what the terms of eq. (2) have taken of it so far."""
 
 
-@kernel
+@inlined_kernel
 def joint_budget(mass, initial_damping, settings, bound_table):
     """Cap 1 for one tick: each joint's velocity-feedback budget α_cap m_i / Δt (m_i =
     1 / (M⁻¹)_ii, the lightest inertia the joint shows), B_init within ``B_INIT_SHARE``

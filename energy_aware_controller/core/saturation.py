@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import kernel
+from .jit import inlined_kernel, kernel
 
 
 @kernel
@@ -58,7 +58,7 @@ def largest_magnitude(values):
     return peak
 
 
-@kernel
+@inlined_kernel
 def limit_motion_rise(motion_nm, last_scales, period_s, settings):
     """The motion torque's rise limit, in place on ``motion_nm``: its largest joint entry
     rises at most ``settings.motion_rise_nm_per_s`` over the step's ``period_s`` (the

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigError
-from .jit import kernel
+from .jit import inlined_kernel, kernel
 from .loop_stability import SPRING_SHARE
 from .robot_state import add_wrench_torque
 from .small_linalg import mat3_mul, mat3_t_mul, vee_of_antisymmetric_twice
@@ -196,7 +196,7 @@ def spring_energy_and_body_wrench(co_stiffness_stack, has_coupling, rotation, po
     return scale * energy
 
 
-@kernel
+@inlined_kernel
 def spring_stiffness_cap(jacobian_world, ee_support, ee_frame_world, stiffness_scale, settings, budget):
     """Cap 3 of :mod:`.loop_stability`: the spring's joint stiffness within
     ``SPRING_SHARE`` of each joint's stiffness budget, one scale for the whole spring.
@@ -233,7 +233,7 @@ def spring_stiffness_cap(jacobian_world, ee_support, ee_frame_world, stiffness_s
     return scale
 
 
-@kernel
+@inlined_kernel
 def pose_in_base(frame_world, base_world, base_is_world):
     """[R | p] (3 × 4) of a frame in the base frame, from both frames' world poses (4 × 4)."""
     rotation_world = frame_world[:3, :3]
@@ -253,7 +253,7 @@ def pose_in_base(frame_world, base_world, base_is_world):
     return pose
 
 
-@kernel
+@inlined_kernel
 def spring_to_goal(ee_in_base, goal_in_base, co_stiffness_stack, has_coupling, scale, wrench_out):
     """U of eq. (11) (≥ 0) for the flange at ``ee_in_base`` and the goal ``goal_in_base``
     (both [R | p], 3 × 4, in the base frame), and the body wrench of eqs. (5)–(6) on the
@@ -273,7 +273,7 @@ def spring_to_goal(ee_in_base, goal_in_base, co_stiffness_stack, has_coupling, s
     return max(spring, 0.0)  # ≥ 0 analytically; clip round-off at the goal
 
 
-@kernel
+@inlined_kernel
 def add_spring_torque(jacobian_world, ee_support, ee_frame_world, lam, wrench, torque_out):
     """τ_Motion of eqs. (8)–(9) *added* to ``torque_out``: the flange's body ``wrench``
     (force, moment) scaled by λ (eq. 12), in world axes, through the flange's Jacobian

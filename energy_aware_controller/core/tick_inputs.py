@@ -24,7 +24,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from .jit import kernel
+from .jit import inlined_kernel
 from .loop_stability import STIFFNESS_TABLE_POINTS, stiffness_bound_table, velocity_feedback_bound
 
 TickSettings = namedtuple("TickSettings", (
@@ -139,7 +139,7 @@ def pack_settings(settings: TickSettings, loop_delay_ticks: int, gravity_world_m
                                         np.asarray(gravity_world_m_per_s2, dtype=float))))
 
 
-@kernel
+@inlined_kernel
 def settings_from_packed(packed):
     """(:class:`TickSettings`, the stiffness-bound table, gravity) of :func:`pack_settings`'
     array: the fields by position, in their order."""
@@ -160,7 +160,7 @@ def pack_joint_rows(tables: JointTables) -> np.ndarray:
                                    tables.ee_support, tables.point_supports)))
 
 
-@kernel
+@inlined_kernel
 def joint_tables_from_packed(n, rows):
     """The :class:`JointTables` of :func:`pack_joint_rows`' rows (views, no copies)."""
     return JointTables(rows[:n], rows[n], rows[n + 1:n + 4], rows[n + 4], rows[n + 5], rows[n + 6], rows[n + 7:])
@@ -176,15 +176,14 @@ def pack_point_rows(tables: PointTables) -> np.ndarray:
                                    np.asarray(tables.indices, dtype=float).reshape(n_used, 1))))
 
 
-@kernel
+@inlined_kernel
 def point_tables_from_packed(rows, n_walls, n_points):
-    """The :class:`PointTables` of :func:`pack_point_rows`' rows."""
+    """The :class:`PointTables` of :func:`pack_point_rows`' rows (views, but for the indices)."""
     n_used = rows.shape[0]
     indices = np.empty(n_used, dtype=np.int64)
     for u in range(n_used):
         indices[u] = int(rows[u, 4 + n_walls])
-    return PointTables(np.ascontiguousarray(rows[:, :3]), np.ascontiguousarray(rows[:, 3]),
-                       np.ascontiguousarray(rows[:, 4:4 + n_walls]), indices, n_points)
+    return PointTables(rows[:, :3], rows[:, 3], rows[:, 4:4 + n_walls], indices, n_points)
 
 
 # -- the kinematic chain ----------------------------------------------------------------------
@@ -212,7 +211,7 @@ def pack_chain(placements, chain) -> tuple[np.ndarray, np.ndarray]:
     return kernel_array(joint_table), kernel_array(frame_table)
 
 
-@kernel
+@inlined_kernel
 def chain_tables_from_packed(n, joint_table, frame_table, gravity_world_m_per_s2):
     """The :class:`ChainTables` of :func:`pack_chain`'s tables, for n joint velocities."""
     n_joints = joint_table.shape[0]

@@ -38,7 +38,8 @@ from .joint_limit_field import add_joint_limit_torque
 from .loop_stability import joint_budget
 from .saturation import largest_magnitude, limit_motion_rise, saturate_torque, shape_torque_into
 from .spatial_spring import add_spring_torque, pose_in_base, spring_stiffness_cap, spring_to_goal
-from .tick_inputs import chain_tables_from_packed, joint_tables_from_packed, point_tables_from_packed, settings_from_packed
+from .tick_inputs import (chain_tables_from_packed, joint_tables_from_packed, point_tables_from_packed,
+                          settings_from_packed)
 from .virtual_walls import add_wall_field
 from .wall_pairs import PAIR_COLUMNS
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigError
-from .jit import kernel
+from .jit import inlined_kernel, kernel
 from .loop_stability import WALL_MIN_SHARE, interpolated_bound
 from .field_damping import wall_damping_coefficient
 from .robot_state import add_wrench_torque, directional_jacobian_row
@@ -211,7 +211,7 @@ WallTables = namedtuple("WallTables", (
 WallTables.__doc__ = "The walls' parameters by name inside the kernels: views of a :func:`wall_table`."
 
 
-@kernel
+@inlined_kernel
 def walls_from_table(table):
     """The :class:`WallTables` of a :func:`wall_table` (views, no copies)."""
     return WallTables(table[:, _AXES:_AXES + 3], table[:, _CENTER], table[:, _EXTENT, :2], table[:, _EXTENT, 2],
@@ -219,7 +219,7 @@ def walls_from_table(table):
                       table[:, _Q:_Q + 3])
 
 
-@kernel
+@inlined_kernel
 def rectangle_distance(walls, w, point_world_m):
     """Signed distance from a point to the rectangle of wall ``w`` (of ``walls``, a
     :class:`WallTables`), and the unit direction from the nearest rectangle point to it,
@@ -388,7 +388,7 @@ def _joint_wall_share(demand, damping, alpha_low, alpha_cap, taken, floor, bound
     return min(max(low, floor), 1.0)
 
 
-@kernel
+@inlined_kernel
 def cap_wall_stiffness(pairs, table, jacobian_world, point_supports, positions_m, budget, settings):
     """Cap 6 of :mod:`.loop_stability`: the walls' push stiffness within each joint's
     stiffness budget, in place on the active pairs of ``pairs`` (from
@@ -470,7 +470,7 @@ WallFieldTick = namedtuple("WallFieldTick", (
 WallFieldTick.__doc__ = "What the wall field of one tick computed (:func:`add_wall_field`)."
 
 
-@kernel
+@inlined_kernel
 def add_wall_field(point_frames_world, points, table, jacobian_world, point_supports, settings, budget, torque_out):
     """τ_CC of eqs. (16)–(22) *added* to ``torque_out`` (eq. 2 subtracts it): every used
     point, every enabled wall acting on it, the push capped for the loop's stability (cap 6
