@@ -220,24 +220,23 @@ def walls_from_table(table):
 
 
 @inlined_kernel
-def rectangle_distance(walls, w, point_world_m):
-    """Signed distance from a point to the rectangle of wall ``w`` (of ``walls``, a
-    :class:`WallTables`), and the unit direction from the nearest rectangle point to it,
-    in the wall frame.
+def rectangle_distance(axes, center_m, half_extents_m, point_world_m):
+    """Signed distance from a point to the rectangle of one wall (its :class:`WallTables`
+    entries: axes, center, half extents), and the unit direction from the nearest
+    rectangle point to it, in the wall frame.
 
     Inside the rectangle's lateral extent it is the normal coordinate (negative on the
     forbidden side; direction = the normal, so the field never flips); beyond an edge,
     the Euclidean distance to the nearest edge point. Returns (distance, dx, dy, dz).
     """
-    axes, center, half_extents = walls.axes[w], walls.center_m[w], walls.half_extents_m[w]
-    rel0 = point_world_m[0] - center[0]
-    rel1 = point_world_m[1] - center[1]
-    rel2 = point_world_m[2] - center[2]
+    rel0 = point_world_m[0] - center_m[0]
+    rel1 = point_world_m[1] - center_m[1]
+    rel2 = point_world_m[2] - center_m[2]
     lu = axes[0, 0] * rel0 + axes[0, 1] * rel1 + axes[0, 2] * rel2
     lv = axes[1, 0] * rel0 + axes[1, 1] * rel1 + axes[1, 2] * rel2
     ln = axes[2, 0] * rel0 + axes[2, 1] * rel1 + axes[2, 2] * rel2
-    excess_u = max(abs(lu) - half_extents[0], 0.0)
-    excess_v = max(abs(lv) - half_extents[1], 0.0)
+    excess_u = max(abs(lu) - half_extents_m[0], 0.0)
+    excess_v = max(abs(lv) - half_extents_m[1], 0.0)
     excess_sq = excess_u * excess_u + excess_v * excess_v
     if excess_sq == 0.0:
         return ln, 0.0, 0.0, 1.0
@@ -249,7 +248,8 @@ def rectangle_distance(walls, w, point_world_m):
 def table_rectangle_distance(table, w, point_world_m):
     """:func:`rectangle_distance` of wall ``w`` of a :func:`wall_table` (one compiled call
     on arrays, for callers outside the kernels)."""
-    return rectangle_distance(walls_from_table(table), w, point_world_m)
+    walls = walls_from_table(table)
+    return rectangle_distance(walls.axes[w], walls.center_m[w], walls.half_extents_m[w], point_world_m)
 
 
 @kernel
@@ -269,33 +269,34 @@ def evaluate_wall_field(positions_m, rotations, radii_m, acts, table):
     distances = np.full((n_points, n_walls), np.inf)
     pairs = np.zeros((n_points, n_walls, PAIR_COLUMNS))
     direction = np.empty(3)
-    for u in range(n_points):
-        for w in range(n_walls):
+    for w in range(n_walls):  # each wall's entries once, then every point it acts on
+        axes, center, half_extents = walls.axes[w], walls.center_m[w], walls.half_extents_m[w]
+        stiffness, co_stiffness_q = walls.repulsive_stiffness_n_per_m[w], walls.co_stiffness_q[w]
+        activation, gamma = walls.activation_distance_m[w], walls.gamma[w]
+        saturation, damping_ratio = walls.saturation_distance_m[w], walls.damping_ratio[w]
+        for u in range(n_points):
             if acts[u, w] == 0:
                 continue
-            axes = walls.axes[w]
-            distance, direction[0], direction[1], direction[2] = rectangle_distance(walls, w, positions_m[u])
+            distance, direction[0], direction[1], direction[2] = rectangle_distance(axes, center, half_extents,
+                                                                                    positions_m[u])
             signed = distance - radii_m[u]
             distances[u, w] = signed
             record = pairs[u, w]
             # every acting pair: its distance, push direction and saturation distance (the
             # approach braking of field_damping.py acts in front of the zone too)
             record[PAIR_SIGNED] = signed
-            record[PAIR_SATURATION] = walls.saturation_distance_m[w]
+            record[PAIR_SATURATION] = saturation
             for i in range(3):
                 record[PAIR_NORMAL + i] = (axes[0, i] * direction[0] + axes[1, i] * direction[1]
                                            + axes[2, i] * direction[2])
-            activation = walls.activation_distance_m[w]
             if signed > activation:
                 continue
-            gamma, saturation = walls.gamma[w], walls.saturation_distance_m[w]
             field_distance = max(signed, saturation)
             sigma = repulsive_potential(field_distance, activation, gamma)
             record[PAIR_ACTIVE] = 1.0
             record[PAIR_PUSH_SCALE] = 1.0
             record[PAIR_SIGMA] = sigma
-            record[PAIR_DAMPING] = walls.damping_ratio[w]
-            stiffness = walls.repulsive_stiffness_n_per_m[w]
+            record[PAIR_DAMPING] = damping_ratio
             normal_stiffness = 0.0
             for i in range(3):
                 for j in range(3):
@@ -304,7 +305,7 @@ def evaluate_wall_field(positions_m, rotations, radii_m, acts, table):
             rotation_point_in_wall = mat3_mul(axes, rotations[u])
             for i in range(3):
                 direction[i] *= field_distance
-            translational_spring_body_wrench(stiffness, walls.co_stiffness_q[w], rotation_point_in_wall, direction,
+            translational_spring_body_wrench(stiffness, co_stiffness_q, rotation_point_in_wall, direction,
                                              sigma, record[PAIR_WRENCH:PAIR_WRENCH + 6])
             rotation = rotations[u]
             for i in range(3):
