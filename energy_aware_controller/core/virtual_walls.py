@@ -24,17 +24,20 @@ edge point (the rectangle is a thin plate there).
 """
 from __future__ import annotations
 
+from collections import namedtuple
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .errors import ConfigError
-from .jit import kernel
+from .jit import inlined_kernel, kernel
 from .loop_stability import WALL_MIN_SHARE, interpolated_bound
 from .field_damping import wall_damping_coefficient
-from .robot_state import directional_jacobian_row
+from .robot_state import add_wrench_torque, directional_jacobian_row
 from .small_linalg import inverse_quadratic_form, mat3_mul
 from .spatial_spring import co_stiffness, translational_spring_body_wrench, validated_stiffness
+from .wall_pairs import (PAIR_ACTIVE, PAIR_COLUMNS, PAIR_DAMPING, PAIR_FORCE_WORLD, PAIR_NORMAL,  # noqa: F401
+                         PAIR_PUSH_SCALE, PAIR_SATURATION, PAIR_SIGMA, PAIR_SIGNED, PAIR_STIFFNESS, PAIR_WRENCH)
 
 
 @kernel
@@ -167,7 +170,7 @@ class VirtualWall:
 
     def signed_distance_m(self, point_world_m, radius_m: float = 0.0) -> float:
         """Distance from a point's sphere to the rectangle; negative on the forbidden side."""
-        distance, _, _, _ = rectangle_distance(wall_table([self])[0], np.asarray(point_world_m, dtype=float))
+        distance, _, _, _ = table_rectangle_distance(wall_table([self]), 0, np.asarray(point_world_m, dtype=float))
         return float(distance) - radius_m
 
 
@@ -194,23 +197,46 @@ def wall_table(walls) -> np.ndarray:
     return table
 
 
-@kernel
-def rectangle_distance(wall, point_world_m):
-    """Signed distance from a point to the rectangle of one wall (its table entry), and
-    the unit direction from the nearest rectangle point to it, in the wall frame.
+WallTables = namedtuple("WallTables", (
+    "axes",                          # W × 3 × 3: rows u, v, n (n towards the allowed side)
+    "center_m",                      # W × 3
+    "half_extents_m",                # W × 2: along u, along v
+    "activation_distance_m",         # x of eq. (19)
+    "gamma",                         # γ of eq. (19)
+    "saturation_distance_m",
+    "damping_ratio",                 # ζ of the field damping along the push
+    "repulsive_stiffness_n_per_m",   # W × 3 × 3: L of eq. (17)
+    "co_stiffness_q",                # W × 3 × 3: Q = ½ tr(L) I − L
+))
+WallTables.__doc__ = "The walls' parameters by name inside the kernels: views of a :func:`wall_table`."
+
+
+@inlined_kernel
+def walls_from_table(table):
+    """The :class:`WallTables` of a :func:`wall_table` (views, no copies)."""
+    return WallTables(table[:, _AXES:_AXES + 3], table[:, _CENTER], table[:, _EXTENT, :2], table[:, _EXTENT, 2],
+                      table[:, _FIELD, 0], table[:, _FIELD, 1], table[:, _FIELD, 2], table[:, _L:_L + 3],
+                      table[:, _Q:_Q + 3])
+
+
+@inlined_kernel
+def rectangle_distance(axes, center_m, half_extents_m, point_world_m):
+    """Signed distance from a point to the rectangle of one wall (its :class:`WallTables`
+    entries: axes, center, half extents), and the unit direction from the nearest
+    rectangle point to it, in the wall frame.
 
     Inside the rectangle's lateral extent it is the normal coordinate (negative on the
     forbidden side; direction = the normal, so the field never flips); beyond an edge,
     the Euclidean distance to the nearest edge point. Returns (distance, dx, dy, dz).
     """
-    rel0 = point_world_m[0] - wall[_CENTER, 0]
-    rel1 = point_world_m[1] - wall[_CENTER, 1]
-    rel2 = point_world_m[2] - wall[_CENTER, 2]
-    lu = wall[0, 0] * rel0 + wall[0, 1] * rel1 + wall[0, 2] * rel2
-    lv = wall[1, 0] * rel0 + wall[1, 1] * rel1 + wall[1, 2] * rel2
-    ln = wall[2, 0] * rel0 + wall[2, 1] * rel1 + wall[2, 2] * rel2
-    excess_u = max(abs(lu) - wall[_EXTENT, 0], 0.0)
-    excess_v = max(abs(lv) - wall[_EXTENT, 1], 0.0)
+    rel0 = point_world_m[0] - center_m[0]
+    rel1 = point_world_m[1] - center_m[1]
+    rel2 = point_world_m[2] - center_m[2]
+    lu = axes[0, 0] * rel0 + axes[0, 1] * rel1 + axes[0, 2] * rel2
+    lv = axes[1, 0] * rel0 + axes[1, 1] * rel1 + axes[1, 2] * rel2
+    ln = axes[2, 0] * rel0 + axes[2, 1] * rel1 + axes[2, 2] * rel2
+    excess_u = max(abs(lu) - half_extents_m[0], 0.0)
+    excess_v = max(abs(lv) - half_extents_m[1], 0.0)
     excess_sq = excess_u * excess_u + excess_v * excess_v
     if excess_sq == 0.0:
         return ln, 0.0, 0.0, 1.0
@@ -218,20 +244,12 @@ def rectangle_distance(wall, point_world_m):
     return distance, np.sign(lu) * excess_u / distance, np.sign(lv) * excess_v / distance, ln / distance
 
 
-# Columns of the per-pair output of evaluate_wall_field
-PAIR_ACTIVE = 0        # 1.0 when the point is within the wall's activation distance
-PAIR_SIGNED = 1        # signed distance (m), the point's radius subtracted
-PAIR_SIGMA = 2         # σ(d) of eq. (19) at the saturated distance
-PAIR_STIFFNESS = 3     # |dF/dd| of the push along the normal (N/m)
-PAIR_DAMPING = 4       # the wall's ζ
-PAIR_NORMAL = 5        # 5-7: unit push direction, world frame
-PAIR_WRENCH = 8        # 8-13: eqs. (17)-(18), body wrench on the point frame (attracting)
-PAIR_FORCE_WORLD = 14  # 14-16: the net repulsive force on the point (minus the spring's), world frame
-PAIR_SATURATION = 17   # the wall's saturation distance (m)
-PAIR_PUSH_SCALE = 18   # the factor the loop's stiffness cap put on the push (1: eq. (19)'s own push)
-PAIR_COLUMNS = 19
-# PAIR_SIGNED, PAIR_NORMAL and PAIR_SATURATION are filled for every pair the wall acts on,
-# the other columns only for active ones
+@kernel
+def table_rectangle_distance(table, w, point_world_m):
+    """:func:`rectangle_distance` of wall ``w`` of a :func:`wall_table` (one compiled call
+    on arrays, for callers outside the kernels)."""
+    walls = walls_from_table(table)
+    return rectangle_distance(walls.axes[w], walls.center_m[w], walls.half_extents_m[w], point_world_m)
 
 
 @kernel
@@ -247,44 +265,47 @@ def evaluate_wall_field(positions_m, rotations, radii_m, acts, table):
     direction: R^C_i = axes R^0_i and p^C_i = direction · max(d, d_sat) (eq. 17).
     """
     n_points, n_walls = positions_m.shape[0], table.shape[0]
+    walls = walls_from_table(table)
     distances = np.full((n_points, n_walls), np.inf)
     pairs = np.zeros((n_points, n_walls, PAIR_COLUMNS))
     direction = np.empty(3)
-    for u in range(n_points):
-        for w in range(n_walls):
+    for w in range(n_walls):  # each wall's entries once, then every point it acts on
+        axes, center, half_extents = walls.axes[w], walls.center_m[w], walls.half_extents_m[w]
+        stiffness, co_stiffness_q = walls.repulsive_stiffness_n_per_m[w], walls.co_stiffness_q[w]
+        activation, gamma = walls.activation_distance_m[w], walls.gamma[w]
+        saturation, damping_ratio = walls.saturation_distance_m[w], walls.damping_ratio[w]
+        for u in range(n_points):
             if acts[u, w] == 0:
                 continue
-            wall = table[w]
-            distance, direction[0], direction[1], direction[2] = rectangle_distance(wall, positions_m[u])
+            distance, direction[0], direction[1], direction[2] = rectangle_distance(axes, center, half_extents,
+                                                                                    positions_m[u])
             signed = distance - radii_m[u]
             distances[u, w] = signed
             record = pairs[u, w]
             # every acting pair: its distance, push direction and saturation distance (the
             # approach braking of field_damping.py acts in front of the zone too)
             record[PAIR_SIGNED] = signed
-            record[PAIR_SATURATION] = wall[_FIELD, 1]
+            record[PAIR_SATURATION] = saturation
             for i in range(3):
-                record[PAIR_NORMAL + i] = (wall[0, i] * direction[0] + wall[1, i] * direction[1]
-                                           + wall[2, i] * direction[2])
-            activation = wall[_EXTENT, 2]
+                record[PAIR_NORMAL + i] = (axes[0, i] * direction[0] + axes[1, i] * direction[1]
+                                           + axes[2, i] * direction[2])
             if signed > activation:
                 continue
-            gamma, saturation = wall[_FIELD, 0], wall[_FIELD, 1]
             field_distance = max(signed, saturation)
             sigma = repulsive_potential(field_distance, activation, gamma)
             record[PAIR_ACTIVE] = 1.0
             record[PAIR_PUSH_SCALE] = 1.0
             record[PAIR_SIGMA] = sigma
-            record[PAIR_DAMPING] = wall[_FIELD, 2]
+            record[PAIR_DAMPING] = damping_ratio
             normal_stiffness = 0.0
             for i in range(3):
                 for j in range(3):
-                    normal_stiffness += direction[i] * wall[_L + i, j] * direction[j]
+                    normal_stiffness += direction[i] * stiffness[i, j] * direction[j]
             record[PAIR_STIFFNESS] = push_stiffness_n_per_m(field_distance, activation, gamma, normal_stiffness)
-            rotation_point_in_wall = mat3_mul(wall[_AXES:_AXES + 3], rotations[u])
+            rotation_point_in_wall = mat3_mul(axes, rotations[u])
             for i in range(3):
                 direction[i] *= field_distance
-            translational_spring_body_wrench(wall[_L:_L + 3], wall[_Q:_Q + 3], rotation_point_in_wall, direction,
+            translational_spring_body_wrench(stiffness, co_stiffness_q, rotation_point_in_wall, direction,
                                              sigma, record[PAIR_WRENCH:PAIR_WRENCH + 6])
             rotation = rotations[u]
             for i in range(3):
@@ -326,15 +347,15 @@ def knee_push_scale(distance_m, activation_distance_m, gamma, stiffness_factor):
 
 
 @kernel
-def cap_pair_stiffness(record, wall, stiffness_factor):
+def cap_pair_stiffness(record, activation_distance_m, gamma, stiffness_factor):
     """Cap 6 of :mod:`.loop_stability` on one active pair's record (from
-    :func:`evaluate_wall_field`, ``wall`` its table entry): the push stiffness times
+    :func:`evaluate_wall_field`, its wall's x and γ of eq. 19): the push stiffness times
     ``stiffness_factor`` (≤ 1), the wrench and the force scaled by
     :func:`knee_push_scale` (the field continued linearly beyond its knee)."""
     if not stiffness_factor < 1.0:
         return
     field_distance = max(record[PAIR_SIGNED], record[PAIR_SATURATION])
-    scale = knee_push_scale(field_distance, wall[_EXTENT, 2], wall[_FIELD, 0], stiffness_factor)
+    scale = knee_push_scale(field_distance, activation_distance_m, gamma, stiffness_factor)
     for i in range(6):
         record[PAIR_WRENCH + i] *= scale
     for i in range(3):
@@ -368,26 +389,30 @@ def _joint_wall_share(demand, damping, alpha_low, alpha_cap, taken, floor, bound
     return min(max(low, floor), 1.0)
 
 
-@kernel
-def cap_wall_stiffness(pairs, table, jacobian_world, supports, positions_m, mass_factor, inertia, budget, remaining,
-                       spring_kappa, jla_kappa, stiffness_budget, alpha_cap, bound_table, alpha_bound, gain_margin,
-                       period_s):
+@inlined_kernel
+def cap_wall_stiffness(pairs, table, jacobian_world, point_supports, positions_m, budget, settings):
     """Cap 6 of :mod:`.loop_stability`: the walls' push stiffness within each joint's
     stiffness budget, in place on the active pairs of ``pairs`` (from
-    :func:`evaluate_wall_field`, ``table`` its wall table). Returns the number of pairs capped.
+    :func:`evaluate_wall_field`, ``table`` its wall table; ``point_supports`` the joints
+    moving each used point). Returns the number of pairs capped.
 
     Pair p pushing its point along n loads joint i with the stiffness k_p r_i², r =
-    nᵀ J_v(p) (k_p = |dF/dd|, eq. 19's slope), normalised κ = k Δt² / m_i (``inertia``
-    m_i, ``period_s`` Δt), and with its damping 2 ζ √(k_p m_p) r_i² (:mod:`.field_damping`,
-    m_p = 1 / (r M⁻¹ rᵀ) from ``mass_factor``, the Cholesky factor of M). Joint i allows
-    the walls, together, ``min(stiffness_bound(α_lo + α_w), stiffness_bound(α_cap)) / g``
-    less what the spring (``spring_kappa``) and the joint-limit field (``jla_kappa``)
-    take: α_lo the joint's damping before the walls' (``budget`` − ``remaining``), α_w
-    the walls' own damping (which grows as √k), and never less than ``WALL_MIN_SHARE``
-    of ``stiffness_budget`` (the budget at the damping before the fields): a wall always
-    pushes. Where the pairs on a joint ask for more, each is scaled by the joint's share
-    (the smallest share over the joints it loads) through :func:`cap_pair_stiffness`.
+    nᵀ J_v(p) (k_p = |dF/dd|, eq. 19's slope), normalised κ = k Δt² / m_i
+    (``budget.inertia`` m_i, ``budget.period_s`` Δt), and with its damping 2 ζ √(k_p m_p)
+    r_i² (:mod:`.field_damping`, m_p = 1 / (r M⁻¹ rᵀ) from ``budget.mass_factor``, the
+    Cholesky factor of M). Joint i allows the walls, together,
+    ``min(stiffness_bound(α_lo + α_w), stiffness_bound(α_cap)) / g`` less what the spring
+    (``budget.spring_kappa``) and the joint-limit field (``budget.joint_limit_kappa``)
+    take: α_lo the joint's damping before the walls' (``damping_budget`` − ``remaining``),
+    α_w the walls' own damping (which grows as √k), and never less than ``WALL_MIN_SHARE``
+    of ``budget.stiffness_budget`` (the budget at the damping before the fields): a wall
+    always pushes. Where the pairs on a joint ask for more, each is scaled by the joint's
+    share (the smallest share over the joints it loads) through :func:`cap_pair_stiffness`.
+    ``budget`` is a :class:`.loop_stability.JointBudget`, ``settings`` a
+    :class:`.tick_inputs.TickSettings`.
     """
+    inertia, period_s, mass_factor = budget.inertia, budget.period_s, budget.mass_factor
+    walls = walls_from_table(table)
     n = inertia.shape[0]
     n_used, n_walls = pairs.shape[0], pairs.shape[1]
     rows = np.zeros((n_used, n_walls, n))
@@ -403,7 +428,7 @@ def cap_wall_stiffness(pairs, table, jacobian_world, supports, positions_m, mass
             loaded[active, 0], loaded[active, 1] = u, w
             active += 1
             row = rows[u, w]
-            directional_jacobian_row(jacobian_world, supports[1 + u], positions_m[u],
+            directional_jacobian_row(jacobian_world, point_supports[u], positions_m[u],
                                      record[PAIR_NORMAL:PAIR_NORMAL + 3], row)
             coefficient = wall_damping_coefficient(inverse_quadratic_form(mass_factor, row), record[PAIR_STIFFNESS],
                                                    record[PAIR_DAMPING])
@@ -415,10 +440,12 @@ def cap_wall_stiffness(pairs, table, jacobian_world, supports, positions_m, mass
     share = np.ones(n)
     for i in range(n):
         if demand[i] > 0.0:
-            share[i] = _joint_wall_share(demand[i], damping[i], (budget[i] - remaining[i]) * period_s / inertia[i],
-                                         alpha_cap, spring_kappa[i] + jla_kappa[i],
-                                         WALL_MIN_SHARE * stiffness_budget[i] / demand[i], bound_table, alpha_bound,
-                                         gain_margin)
+            share[i] = _joint_wall_share(demand[i], damping[i],
+                                         (budget.damping_budget[i] - budget.remaining[i]) * period_s / inertia[i],
+                                         budget.alpha_cap, budget.spring_kappa[i] + budget.joint_limit_kappa[i],
+                                         WALL_MIN_SHARE * budget.stiffness_budget[i] / demand[i],
+                                         budget.bound_table, settings.velocity_feedback_bound,
+                                         settings.stability_gain_margin)
     capped = 0
     for k in range(active):
         u, w = loaded[k, 0], loaded[k, 1]
@@ -427,9 +454,76 @@ def cap_wall_stiffness(pairs, table, jacobian_world, supports, positions_m, mass
             if rows[u, w, i] != 0.0:
                 factor = min(factor, share[i])
         if factor < 1.0:
-            cap_pair_stiffness(pairs[u, w], table[w], factor)
+            cap_pair_stiffness(pairs[u, w], walls.activation_distance_m[w], walls.gamma[w], factor)
             capped += 1
     return capped
+
+
+WallFieldTick = namedtuple("WallFieldTick", (
+    "positions_m",        # U × 3: the used points' world positions
+    "distances_m",        # U × W: signed distances, +inf where the wall does not act
+    "pairs",              # U × W × PAIR_COLUMNS: the pair records (wall_pairs.py)
+    "point_distances_m",  # per configured point: its smallest distance, +inf where no wall acts
+    "min_distance_m",     # the smallest of them
+    "active_pairs",       # pairs within their wall's activation distance
+    "capped_pairs",       # active pairs whose push cap 6 reduced
+))
+WallFieldTick.__doc__ = "What the wall field of one tick computed (:func:`add_wall_field`)."
+
+
+@inlined_kernel
+def add_wall_field(point_frames_world, points, table, jacobian_world, point_supports, settings, budget, torque_out):
+    """τ_CC of eqs. (16)–(22) *added* to ``torque_out`` (eq. 2 subtracts it): every used
+    point, every enabled wall acting on it, the push capped for the loop's stability (cap 6
+    of :mod:`.loop_stability`, when ``budget.capped``), each active pair's attracting
+    spring wrench (eqs. 17–18) mapped through the point's Jacobian transpose.
+
+    ``point_frames_world`` (U × 4 × 4) are the world poses of the used points' link frames,
+    ``points`` a :class:`.tick_inputs.PointTables`, ``table`` from :func:`wall_table`,
+    ``point_supports`` the joints moving each point, ``settings`` a
+    :class:`.tick_inputs.TickSettings`, ``budget`` a :class:`.loop_stability.JointBudget`.
+    Returns a :class:`WallFieldTick`."""
+    n_used = points.indices.shape[0]
+    offsets = points.offsets_in_link_m
+    positions = np.empty((n_used, 3))
+    rotations = np.empty((n_used, 3, 3))
+    for u in range(n_used):
+        frame = point_frames_world[u]
+        for i in range(3):
+            positions[u, i] = frame[i, 3] + frame[i, 0] * offsets[u, 0] + frame[i, 1] * offsets[u, 1] \
+                + frame[i, 2] * offsets[u, 2]
+            for j in range(3):
+                rotations[u, i, j] = frame[i, j]
+    distances, pairs = evaluate_wall_field(positions, rotations, points.radii_m, points.wall_acts, table)
+    capped_pairs = 0
+    if budget.capped:
+        capped_pairs = cap_wall_stiffness(pairs, table, jacobian_world, point_supports, positions, budget, settings)
+    active_pairs = 0
+    force_world = np.empty(3)
+    moment_world = np.empty(3)
+    for u in range(n_used):
+        for w in range(pairs.shape[1]):
+            record = pairs[u, w]
+            if record[PAIR_ACTIVE] == 0.0:
+                continue
+            active_pairs += 1
+            for i in range(3):
+                force_world[i] = 0.0
+                moment_world[i] = 0.0
+                for k in range(3):
+                    force_world[i] += rotations[u, i, k] * record[PAIR_WRENCH + k]
+                    moment_world[i] += rotations[u, i, k] * record[PAIR_WRENCH + 3 + k]
+            add_wrench_torque(jacobian_world, point_supports[u], positions[u], force_world, moment_world, torque_out)
+    point_distances = np.full(points.count, np.inf)
+    for u in range(n_used):
+        smallest = np.inf
+        for w in range(distances.shape[1]):
+            smallest = min(smallest, distances[u, w])
+        point_distances[points.indices[u]] = smallest
+    min_distance = np.inf
+    for i in range(points.count):
+        min_distance = min(min_distance, point_distances[i])
+    return WallFieldTick(positions, distances, pairs, point_distances, min_distance, active_pairs, capped_pairs)
 
 
 @dataclass(slots=True)
