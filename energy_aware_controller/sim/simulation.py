@@ -1,8 +1,10 @@
 """A torque-driven simulation of the arm around MuJoCo's MjModel / MjData (no ROS).
 
-Shared by the ``sim`` node, the FRI robot emulator and the experiment runner. One
-:class:`Simulation` owns one ``MjData``; every quantity it takes or returns is ordered
-like its ``joint_names`` (by default the actuated joints in model order).
+Shared by the ``sim`` node (the plant of the experiment runner, which launches it),
+the in-process closed loop (:mod:`.closed_loop`: the safety Monte Carlo, the demo), the
+FRI robot emulator and the experiments' video renderer. One :class:`Simulation` owns
+one ``MjData``; every quantity it takes or returns is ordered like its ``joint_names``
+(by default the actuated joints in model order).
 
 What a step does, in order:
 
@@ -16,6 +18,10 @@ External wrench convention: MuJoCo's ``xfrc_applied`` acts at the body's centre 
 mass, so a wrench ``(f, m_o)`` about the body origin ``o`` is applied as
 ``(f, m_o + (o - c) x f)`` with ``c`` the COM, recomputed every step from the current
 kinematics (``mj_step1`` / ``mj_step2`` split, so the moment arm is never one step old).
+
+:meth:`Simulation.step_finite` and :meth:`Simulation.set_state_finite` skip the input
+checks of :meth:`Simulation.step` and :meth:`Simulation.set_state`, for callers that
+compute valid inputs themselves every step (the checks cost a good share of a step).
 
 Brake: what an arm does when its commands stop — the brakes engage and the joints
 hold the position they had when the brake was engaged. Modelled as a kinematic hold
@@ -63,6 +69,15 @@ def _finite_vector(name: str, value, length: int) -> np.ndarray:
     return vector
 
 
+def _index(addresses: np.ndarray) -> slice | np.ndarray:
+    """``addresses`` as a slice when they are consecutive and ascending (the usual case:
+    a slice reads and writes MuJoCo's arrays several times faster), else unchanged."""
+    first = int(addresses[0])
+    if np.array_equal(addresses, np.arange(first, first + addresses.size)):
+        return slice(first, first + addresses.size)
+    return addresses
+
+
 class Simulation:
     """The simulated arm: reset, step with torques, external loads, brake, read state."""
 
@@ -89,6 +104,10 @@ class Simulation:
         self._qpos_adr = np.array([model.jnt_qposadr[j] for j in joint_ids])
         self._dof_adr = np.array([model.jnt_dofadr[j] for j in joint_ids])
         self._actuator_id = np.array([actuated[n] for n in joint_names])
+        # the same addresses, for indexing MuJoCo's arrays
+        self._qpos_index = _index(self._qpos_adr)
+        self._dof_index = _index(self._dof_adr)
+        self._actuator_index = _index(self._actuator_id)
         ctrl_range = model.actuator_ctrlrange[self._actuator_id]
         limited = model.actuator_ctrllimited[self._actuator_id].astype(bool)
         self.torque_lower_nm = np.where(limited, ctrl_range[:, 0], -np.inf)
@@ -138,11 +157,11 @@ class Simulation:
 
     @property
     def q_rad(self) -> np.ndarray:
-        return self.data.qpos[self._qpos_adr]
+        return self.data.qpos[self._qpos_index].copy()
 
     @property
     def qd_rad_per_s(self) -> np.ndarray:
-        return self.data.qvel[self._dof_adr]
+        return self.data.qvel[self._dof_index].copy()
 
     @property
     def applied_torque_nm(self) -> np.ndarray:
@@ -185,12 +204,37 @@ class Simulation:
         qd = (np.zeros(self.n_joints) if qd_rad_per_s is None
               else _finite_vector("qd_rad_per_s", qd_rad_per_s, self.n_joints))
         mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[self._qpos_adr] = q
-        self.data.qvel[self._dof_adr] = qd
+        self.data.qpos[self._qpos_index] = q
+        self.data.qvel[self._dof_index] = qd
         self._wrenches.clear()
         self._joint_torque_ext_nm[:] = 0.0
         self._applied_torque_nm[:] = 0.0
         self._braked = False
+        mujoco.mj_forward(self.model, self.data)
+        self._kinematics_stale = False
+
+    def set_state(self, q_rad: Sequence[float], qd_rad_per_s: Sequence[float]) -> None:
+        """Put the arm at ``q_rad`` moving with ``qd_rad_per_s``, without integrating.
+
+        Sets the state directly and recomputes what depends on it (``mj_forward``), for
+        a caller that prescribes the motion (e.g. an ideal position controller). Time,
+        external loads and the brake are unchanged; while braked, the brake holds the
+        new ``q_rad`` from the next step on.
+
+        Raises:
+            InputError: wrong length or non-finite values (the state is unchanged).
+        """
+        self.set_state_finite(_finite_vector("q_rad", q_rad, self.n_joints),
+                              _finite_vector("qd_rad_per_s", qd_rad_per_s, self.n_joints))
+
+    def set_state_finite(self, q_rad: np.ndarray, qd_rad_per_s: np.ndarray) -> None:
+        """:meth:`set_state` for a state the caller guarantees to be valid: float64 arrays
+        of ``n_joints`` finite values, not checked here (for callers that set the state
+        every step from values they checked themselves)."""
+        self.data.qpos[self._qpos_index] = q_rad
+        self.data.qvel[self._dof_index] = qd_rad_per_s
+        if self._braked:
+            self._q_hold_rad = np.array(q_rad, dtype=float)
         mujoco.mj_forward(self.model, self.data)
         self._kinematics_stale = False
 
@@ -260,28 +304,34 @@ class Simulation:
             command = np.zeros(self.n_joints)
         else:
             command = _finite_vector("torque command", torque_nm, self.n_joints)
-        command, clamped = self.clamp(command)
+        return self.step_finite(command)
+
+    def step_finite(self, torque_nm: np.ndarray) -> StepReport:
+        """:meth:`step` for a torque the caller guarantees to be valid: a float64 array of
+        ``n_joints`` finite values, not checked here (for loops that compute the torque
+        themselves every step; a non-finite value reaches MuJoCo unchecked)."""
+        command, clamped = self.clamp(torque_nm)
         model, data = self.model, self.data
         if self._braked:
             data.ctrl[:] = 0.0
-            data.qpos[self._qpos_adr] = self._q_hold_rad
+            data.qpos[self._qpos_index] = self._q_hold_rad
             data.qvel[:] = 0.0
-            data.qfrc_applied[self._dof_adr] = self._joint_torque_ext_nm
+            data.qfrc_applied[self._dof_index] = self._joint_torque_ext_nm
             mujoco.mj_kinematics(model, data)
             self._apply_wrenches()
             mujoco.mj_forward(model, data)
             # the brakes cancel whatever would accelerate the arm from rest
-            self._applied_torque_nm = -data.qfrc_smooth[self._dof_adr]
+            self._applied_torque_nm = -data.qfrc_smooth[self._dof_index]
             data.qacc[:] = 0.0
             data.time += model.opt.timestep
             self._kinematics_stale = False
             return StepReport(clamped, True, float(data.time))
-        data.ctrl[self._actuator_id] = command
-        data.qfrc_applied[self._dof_adr] = self._joint_torque_ext_nm
+        data.ctrl[self._actuator_index] = command
+        data.qfrc_applied[self._dof_index] = self._joint_torque_ext_nm
         mujoco.mj_step1(model, data)
         self._apply_wrenches()
         mujoco.mj_step2(model, data)
-        self._applied_torque_nm = data.qfrc_actuator[self._dof_adr].copy()
+        self._applied_torque_nm = data.qfrc_actuator[self._dof_index].copy()
         self._kinematics_stale = True
         return StepReport(clamped, False, float(data.time))
 

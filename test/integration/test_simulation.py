@@ -1,5 +1,5 @@
 """The ROS-free Simulation: gravity, external loads and their moment arm, clamping,
-brake, input validation. Oracles: pinocchio on the same URDF (gravity, Jacobians)."""
+brake, setting the state, the unchecked step, input validation. Oracles: pinocchio on the same URDF (gravity, Jacobians)."""
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -125,6 +125,53 @@ def test_brake_holds_position_and_release_lets_it_move(sim, robot):
     assert np.abs(sim.q_rad - Q0).max() > 0.01
 
 
+def test_step_finite_steps_like_step(sim):
+    checked = Simulation.from_urdf(iiwa7_urdf_path())
+    checked.reset(Q0)
+    for k in range(50):
+        command = np.array([300.0, -20.0, 5.0, 1.0, -2.0, 0.5, -45.0]) * np.sin(0.1 * k)
+        report, report_checked = sim.step_finite(command), checked.step(command.tolist())
+        np.testing.assert_array_equal(report.clamped, report_checked.clamped)
+        assert report.time_s == report_checked.time_s
+    np.testing.assert_array_equal(sim.q_rad, checked.q_rad)
+    np.testing.assert_array_equal(sim.qd_rad_per_s, checked.qd_rad_per_s)
+    np.testing.assert_array_equal(sim.applied_torque_nm, checked.applied_torque_nm)
+
+
+def test_set_state_sets_q_and_qd_without_integrating(sim, robot):
+    sim.step(np.zeros(7))
+    time_s = sim.time_s
+    q = Q0 + 0.1
+    qd = np.linspace(-0.5, 0.5, 7)
+    sim.set_state(q.tolist(), qd.tolist())
+    np.testing.assert_array_equal(sim.q_rad, q)
+    np.testing.assert_array_equal(sim.qd_rad_per_s, qd)
+    assert sim.time_s == time_s
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    frame = robot.model.getFrameId("link_7")
+    np.testing.assert_allclose(sim.body_position_m("link_7"), data.oMf[frame].translation, atol=1e-9)
+    sim.set_state_finite(Q0, np.zeros(7))
+    np.testing.assert_array_equal(sim.q_rad, Q0)
+    assert not sim.qd_rad_per_s.any()
+
+
+def test_set_state_while_braked_moves_the_hold(sim):
+    sim.engage_brake()
+    sim.set_state(Q0 + 0.2, np.zeros(7))
+    sim.step(np.full(7, 5.0))
+    np.testing.assert_array_equal(sim.q_rad, Q0 + 0.2)
+
+
+def test_set_state_respects_the_joint_names_order():
+    reversed_names = [f"A{i}" for i in range(7, 0, -1)]
+    simulation = Simulation.from_urdf(iiwa7_urdf_path(), joint_names=reversed_names)
+    simulation.set_state(Q0[::-1], np.arange(7.0)[::-1])
+    np.testing.assert_array_equal(simulation.data.qpos, Q0)
+    np.testing.assert_array_equal(simulation.data.qvel, np.arange(7.0))
+    np.testing.assert_array_equal(simulation.q_rad, Q0[::-1])
+
+
 def test_joint_names_order_is_respected():
     reversed_names = [f"A{i}" for i in range(7, 0, -1)]
     simulation = Simulation.from_urdf(iiwa7_urdf_path(), joint_names=reversed_names)
@@ -151,6 +198,8 @@ def test_payload_adds_gravity_load(robot):
     (lambda s: s.set_external_joint_torques(np.zeros(6)), "got 6"),
     (lambda s: s.reset([0.0] * 8), "got 8"),
     (lambda s: s.step("abc"), "'abc'"),
+    (lambda s: s.set_state([0.0] * 6, [0.0] * 7), "got 6"),
+    (lambda s: s.set_state([0.0] * 7, [0, 0, 0, 0, 0, float("nan"), 0]), "nan"),
 ])
 def test_bad_inputs_raise_naming_the_value(sim, call, named):
     with pytest.raises(InputError, match=None) as info:
