@@ -36,7 +36,8 @@ falls behind instead, see :meth:`FriRobotEmulator.run`) it
    (the overlay is aborted; with ``auto_start_commanding`` it restarts once the
    quality is back). A safety stop ends in IDLE with ``safetyState`` =
    SAFETY_STOP_LEVEL_1 and the drives OFF until :meth:`reset_safety_stop`;
-4. advances the MuJoCo plant by one send period. In COMMANDING_ACTIVE the
+4. advances the MuJoCo plant (a :class:`..sim.simulation.Simulation`, the one the
+   ``sim`` node steps) by one send period. In COMMANDING_ACTIVE the
    client command mode decides (docs/real_robot.md, §1 and §7)::
 
        TORQUE:    τ = g(q) + K (q_cmd − q) − D q̇ + τ_FRI
@@ -51,10 +52,12 @@ falls behind instead, see :meth:`FriRobotEmulator.run`) it
    ``[Fx, Fy, Fz, τx, τy, τz]`` (N, N m) along / about the axes of the flange
    frame (the motion center without a tool) and J_flange the flange's 6×7
    Jacobian in that frame; neither is ever older than ``reply_deadline_cycles``
-   (then zero: the arm floats on the robot's gravity compensation). In every other
-   state the arm is position-held (brakes / the application's position hold):
-   the plant is not stepped and q̇ = 0. Other command modes (NO_COMMAND_MODE,
-   CARTESIAN_POSE) are not emulated and refused at construction;
+   (then zero: the arm floats on the robot's gravity compensation). The torque law
+   is evaluated every physics step, its clipping counted (``torque_clipped``). In
+   every other state the arm is position-held (brakes / the application's position
+   hold: the Simulation's brake, q̇ = 0) and the plant is not stepped. Other command
+   modes (NO_COMMAND_MODE, CARTESIAN_POSE) are not emulated and refused at
+   construction;
 5. sends the monitoring message: measured q, measured torque (the drive
    torque; when held, g(q) − τ_ext), external torque (= τ_ext, a perfect
    estimate), commanded q (FRI 1.x) and τ, ipo q (commanding states only),
@@ -100,7 +103,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import pinocchio as pin
 
@@ -108,7 +110,8 @@ from ..core.errors import ConfigError, InputError
 from ..core.iiwa7 import IIWA7_FRI_EMULATOR_START_POSE_RAD
 from ..core.robot_model import RobotModel
 from ..description import iiwa7_urdf_path
-from ..sim.mujoco_plant import PlantOptions, build_plant
+from ..sim.mujoco_plant import PlantOptions
+from ..sim.simulation import Simulation
 from .gravity import gravity_function
 from .histogram import MicrosecondHistogram
 from .receive_timestamps import enable_receive_timestamps, receive_with_timestamp
@@ -289,10 +292,10 @@ class FriRobotEmulator:
         self.robot = RobotModel.from_urdf(urdf)
         if len(self.robot.joint_names) != NUMBER_OF_JOINTS:
             raise ConfigError(f"{urdf} has {len(self.robot.joint_names)} joints, FRI needs {NUMBER_OF_JOINTS}")
-        self.model = build_plant(urdf, PlantOptions())
-        self.data = mujoco.MjData(self.model)
+        # the plant: stepped, reset and position-set only through the shared Simulation
+        self.sim = Simulation.from_urdf(urdf, PlantOptions(), self.robot.joint_names)
         self._gravity_nm = gravity_function(self.robot)
-        self._steps_per_cycle = max(1, round(config.send_period_ms / 1000.0 / self.model.opt.timestep))
+        self._steps_per_cycle = max(1, round(config.send_period_ms / 1000.0 / self.sim.timestep_s))
         self._period_s = config.send_period_ms / 1000.0
         self._multiplier = max(1, int(config.receive_multiplier))
         self._rng = random.Random(config.seed)
@@ -307,7 +310,10 @@ class FriRobotEmulator:
         self._pin_data = self.robot.model.createData()
         self._K = np.asarray(config.stiffness_nm_per_rad, dtype=float)
         self._D = np.asarray(config.damping_nms_per_rad, dtype=float)
-        self._effort = self.robot.limits.effort_nm
+        if not (np.array_equal(self.sim.torque_upper_nm, self.robot.limits.effort_nm)
+                and np.array_equal(self.sim.torque_lower_nm, -self.robot.limits.effort_nm)):
+            raise ConfigError(f"the plant's torque limits {self.sim.torque_upper_nm.tolist()} N m are not "
+                              f"the URDF efforts {self.robot.limits.effort_nm.tolist()} N m of {urdf}")
         self._lower, self._upper = self.robot.limits.lower_rad, self.robot.limits.upper_rad
         self._max_step_rad = (config.velocity_limit_factor * self.robot.limits.velocity_rad_per_s
                               * self._period_s * self._multiplier)
@@ -344,9 +350,8 @@ class FriRobotEmulator:
     def reset(self, q_rad) -> None:
         """Arm at rest at ``q_rad``, session back to IDLE, counters kept."""
         with self._lock:
-            self.data.qpos[:] = np.asarray(q_rad, dtype=float)
-            self.data.qvel[:] = 0.0
-            mujoco.mj_forward(self.model, self.data)
+            self.sim.reset(q_rad)
+            self.sim.set_external_joint_torques(self._external_torque)
             self._state = self._states["IDLE"]
             self._safety = "NORMAL_OPERATION"
             self._state_since_s = 0.0
@@ -360,8 +365,8 @@ class FriRobotEmulator:
             self._wait_valid = 0
             self._stop_request = ""
             self._abort_request = ""
-            self._q_hold = self.data.qpos.copy()
-            self._q_cmd = self.data.qpos.copy()
+            self._q_hold = self.sim.q_rad
+            self._q_cmd = self.sim.q_rad
             self._q_cmd_prev: np.ndarray | None = None
             self._q_cmd_prev_cycle = 0  # sequence counter the previous checked command reflected
             self._sent_state: dict[int, int] = {}  # sequence counter -> session state it was sent in
@@ -369,7 +374,7 @@ class FriRobotEmulator:
             self._tau_cmd = np.zeros(NUMBER_OF_JOINTS)
             self._wrench_cmd = np.zeros(WRENCH_VALUES)
             self._tau_cmd_cycle = 0
-            self._tau_drive = self._gravity_nm(self.data.qpos)
+            self._tau_drive = self._gravity_nm(self.sim.q_rad)
             self._record_state()
 
     def reset_safety_stop(self) -> None:
@@ -399,11 +404,13 @@ class FriRobotEmulator:
         torque = np.asarray(torque_nm, dtype=float)
         if torque.shape != (NUMBER_OF_JOINTS,) or not np.all(np.isfinite(torque)):
             raise InputError(f"external torque needs {NUMBER_OF_JOINTS} finite values, got {torque_nm!r}")
-        self._external_torque = torque
+        with self._lock:
+            self._external_torque = torque
+            self.sim.set_external_joint_torques(torque)
 
     def joint_position_rad(self) -> np.ndarray:
         with self._lock:
-            return self.data.qpos.copy()
+            return self.sim.q_rad
 
     def commanded_torque_nm(self) -> np.ndarray:
         """The FRI torque (jointTorque) the robot applies now (zero outside COMMANDING_ACTIVE)."""
@@ -723,7 +730,7 @@ class FriRobotEmulator:
         self._state = self._states[name]
         self._state_since_s = self._sim_time_s
         if name in ("IDLE", "MONITORING_WAIT", "MONITORING_READY"):
-            self._q_hold = self.data.qpos.copy()
+            self._q_hold = self.sim.q_rad
             self._q_cmd = self._q_hold.copy()
             self._q_cmd_prev = None
             self._tau_cmd = np.zeros(NUMBER_OF_JOINTS)
@@ -733,7 +740,7 @@ class FriRobotEmulator:
         if name == "COMMANDING_WAIT":
             # the application's planned path starts (and, holding still, stays) here: the ipo
             # position; the first command's jump is judged from it
-            self._q_hold = self.data.qpos.copy()
+            self._q_hold = self.sim.q_rad
             self._q_cmd = self._q_hold.copy()
             self._q_cmd_prev = self._q_hold.copy()
             self._q_cmd_prev_cycle = self._sequence
@@ -789,20 +796,22 @@ class FriRobotEmulator:
             self._set_state("COMMANDING_ACTIVE", f"{self._wait_valid} valid commands")
 
     def _step_plant(self) -> None:
-        data = self.data
+        """Step 4: hold the arm, set it to the commanded position, or step the torque law
+        (the external torque ``τ_ext`` is in ``self.sim`` already, set_external_torque)."""
+        sim = self.sim
         active = self._state == self._states["COMMANDING_ACTIVE"]
         external = self._external_torque
-        if not active:
-            data.qvel[:] = 0.0
-            self._tau_drive = self._gravity_nm(data.qpos) - external
+        if not active:  # held by the brakes: q̇ = 0, the plant is not stepped
+            sim.engage_brake()
+            self._tau_drive = self._gravity_nm(sim.q_rad) - external
             self._sim_time_s += self._period_s
             return
+        sim.release_brake()
         if self._position_mode:  # the robot's position controller, taken as ideal
-            q_before = data.qpos.copy()
-            data.qpos[:] = self._q_cmd
-            data.qvel[:] = (self._q_cmd - q_before) / self._period_s
-            mujoco.mj_forward(self.model, data)
-            self._tau_drive = self._gravity_nm(data.qpos) - external
+            # q_cmd passed the command checks (7 finite values): the unchecked set
+            q_before = sim.q_rad
+            sim.set_state_finite(self._q_cmd, (self._q_cmd - q_before) / self._period_s)
+            self._tau_drive = self._gravity_nm(sim.q_rad) - external
             self._sim_time_s += self._period_s
             return
         stale = self._cycle_index - self._tau_cmd_cycle > self.config.reply_deadline_cycles
@@ -814,17 +823,15 @@ class FriRobotEmulator:
         tau_fri = self._tau_cmd if self._torque_mode else np.zeros(NUMBER_OF_JOINTS)
         wrench = self._wrench_cmd if self._wrench_mode and self._wrench_cmd.any() else None
         for _ in range(self._steps_per_cycle):
-            q, qd = data.qpos, data.qvel
+            q, qd = sim.q_rad, sim.qd_rad_per_s
             tau = self._gravity_nm(q) + self._K * (self._q_cmd - q) - self._D * qd + tau_fri
             if wrench is not None:
                 tau = tau + self._flange_jacobian(q).T @ wrench
-            clipped = np.clip(tau, -self._effort, self._effort)
-            if np.any(clipped != tau):
+            # tau is finite float64 (finite state and commands): the unchecked step; the
+            # Simulation clamps it to the drive limits (the URDF efforts)
+            if sim.step_finite(tau).any_clamped:
                 self.status.counters.torque_clipped += 1
-            data.ctrl[:] = clipped
-            data.qfrc_applied[:] = external
-            mujoco.mj_step(self.model, data)
-        self._tau_drive = np.array(data.ctrl)
+        self._tau_drive = sim.applied_torque_nm
         self._sim_time_s += self._period_s
 
     def _flange_jacobian(self, q: np.ndarray) -> np.ndarray:
@@ -874,8 +881,7 @@ class FriRobotEmulator:
         drive = "ACTIVE" if self._safety == "NORMAL_OPERATION" else "OFF"
         info.driveState[:] = [schema.enum_value("DriveState", drive)] * NUMBER_OF_JOINTS
         monitor = message.monitorData
-        q = self.data.qpos
-        monitor.measuredJointPosition.value[:] = q.tolist()
+        monitor.measuredJointPosition.value[:] = self.sim.q_rad.tolist()
         monitor.measuredTorque.value[:] = self._tau_drive.tolist()
         if schema.is_v1:
             monitor.commandedJointPosition.value[:] = self._q_cmd.tolist()

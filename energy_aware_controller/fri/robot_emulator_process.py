@@ -341,7 +341,7 @@ class _Child:
         p50, p99 = emulator.latency.percentiles_us(50, 99)
         self.send(REPORT, self.report_class(status=status, round_trip_p50_us=p50, round_trip_p99_us=p99,
                                          pacing=emulator.pacing.summary(), sim_time_s=emulator.sim_time_s,
-                                         joint_position_rad=tuple(emulator.data.qpos.tolist())))
+                                         joint_position_rad=tuple(emulator.sim.q_rad.tolist())))
         if now_s >= self._next_collection_s:
             self._next_collection_s = now_s + SLOW_PERIOD_S
             gc.collect()  # automatic collection is off: here, right after a send
