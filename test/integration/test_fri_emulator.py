@@ -191,3 +191,25 @@ def test_torque_fast_path_matches_the_reference_builder():
             assert any(overlay)
             reference = encode_command(build_command(schema, monitoring, 0, overlay, position_source))
             assert sent == reference, (version, position_source)
+
+
+def test_the_emulated_arm_is_a_simulation_held_by_its_brake_outside_commanding():
+    """The emulator's plant is its Simulation: τ_ext reaches it (and survives a reset),
+    the held states engage its brake and leave q unchanged."""
+    from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
+    emulator = FriRobotEmulator(EmulatorConfig(bind_port=0, client_port=9))  # nobody listens: sends may fail
+    try:
+        tau_ext = np.linspace(-0.7, 0.7, 7)
+        emulator.set_external_torque(tau_ext)
+        np.testing.assert_array_equal(emulator.sim.external_joint_torques_nm, tau_ext)
+        q = np.array(emulator.config.initial_position_rad) + 0.1
+        emulator.reset(q)
+        np.testing.assert_array_equal(emulator.sim.external_joint_torques_nm, tau_ext)
+        for _ in range(5):
+            emulator.cycle()
+        assert emulator.status.session_state == "MONITORING_WAIT"
+        assert emulator.sim.braked
+        np.testing.assert_array_equal(emulator.joint_position_rad(), q)
+        assert not emulator.sim.qd_rad_per_s.any()
+    finally:
+        emulator.close()
