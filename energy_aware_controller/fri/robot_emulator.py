@@ -811,7 +811,7 @@ class FriRobotEmulator:
             # q_cmd passed the command checks (7 finite values): the unchecked set
             q_before = sim.q_rad
             sim.set_state_finite(self._q_cmd, (self._q_cmd - q_before) / self._period_s)
-            self._tau_drive = self._gravity_nm(sim.q_rad) - external
+            self._tau_drive = self._gravity_nm(self._q_cmd) - external  # q = q_cmd now
             self._sim_time_s += self._period_s
             return
         stale = self._cycle_index - self._tau_cmd_cycle > self.config.reply_deadline_cycles
