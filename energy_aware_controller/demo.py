@@ -38,7 +38,8 @@ def main(argv=None) -> int:
     start = controller.ee_pose(START_RAD)
     goal = Pose(start.position_m + np.asarray(args.offset), start.rotation)
     tick = controller.compute(START_RAD, np.zeros(controller.n_joints), goal)
-    print(f"iiwa 7, flange at {np.round(start.position_m, 3).tolist()} m, goal {np.round(goal.position_m, 3).tolist()} m")
+    print(f"iiwa 7, flange at {np.round(start.position_m, 3).tolist()} m, "
+          f"goal {np.round(goal.position_m, 3).tolist()} m")
     print("  joint torques (N m)          " + " ".join(f"{n:>8}" for n in controller.joint_names))
     for name, values in (("tau_Motion (lambda-scaled)", tick.motion_torque_nm),
                          ("tau_Damping", tick.damping_torque_nm), ("tau_CC (walls)", tick.wall_torque_nm),

@@ -233,8 +233,9 @@ def main(argv=None) -> int:
                 f"steal {phase['cpu_steal_pct']:.1f} %")
     print("runs (real time): " + "; ".join(_run_line(r) for r in realtime_runs))
     print("runs (lockstep): " + "; ".join(_run_line(r) for r in lockstep_runs))
-    print(f"median run, real time: {realtime['answered_in_time_pct']:.2f} % of {realtime['states']} states answered before "
-          f"the next; round trip median {rt.get('median_us', nan):.0f} us, p99 {rt.get('p99_us', nan):.0f} us; "
+    print(f"median run, real time: {realtime['answered_in_time_pct']:.2f} % of {realtime['states']} states "
+          f"answered before the next; round trip median {rt.get('median_us', nan):.0f} us, "
+          f"p99 {rt.get('p99_us', nan):.0f} us; "
           f"{cpu(realtime)}")
     print(f"  missed: {realtime.get('missed_round_trip_over_one_period', 0)} with a round trip over one period, "
           f"{realtime.get('missed_within_one_period', 0)} answered within one period but after an early next state; "

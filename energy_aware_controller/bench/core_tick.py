@@ -3,7 +3,8 @@
 The tick is one call of ``EnergyAwareController.compute`` (one compiled call of
 :mod:`..core.tick_kernel`: the chain dynamics, eq. 2 and the torque shaping); the
 control loop's step around it is reported too, and the same tick with
-``dynamics="pinocchio"`` (pinocchio's terms read through Python, then the kernel). Configuration: Table I with walls C1–C3 acting on the origins of links 2–7 and joint
+``dynamics="pinocchio"`` (pinocchio's terms read through Python, then the kernel).
+Configuration: Table I with walls C1–C3 acting on the origins of links 2–7 and joint
 limit avoidance on. Ticks cycle through recorded-like states: a slow motion near the
 walls (fields active part of the time) so that both the free and the constrained
 paths are timed. The floor is pinocchio's ``computeAllTerms`` alone on the same model,
@@ -37,7 +38,8 @@ def build_controller() -> EnergyAwareController:
     values = {k: v for k, v in read_parameter_file(config_path("iiwa7.yaml")).items()
               if not k.startswith("points.")}
     values.update(overrides)
-    return EnergyAwareController.from_parameters(values, urdf_path=resolve_urdf(values.get("robot_description_file", "")))
+    urdf = resolve_urdf(values.get("robot_description_file", ""))
+    return EnergyAwareController.from_parameters(values, urdf_path=urdf)
 
 
 def states(n: int) -> list[tuple[np.ndarray, np.ndarray]]:

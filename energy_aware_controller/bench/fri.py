@@ -155,7 +155,8 @@ def run_stack(duration_s: float, period_ms: int, busy_poll: bool = False, client
 
     def on_diagnostics(msg):
         for status in msg.status:
-            key = "bridge" if status.name.startswith("fri_bridge") else "robot" if status.name.startswith("fri_robot") else None
+            key = ("bridge" if status.name.startswith("fri_bridge")
+                   else "robot" if status.name.startswith("fri_robot") else None)
             if key:
                 diagnostics[key] = {kv.key: kv.value for kv in status.values}
 
@@ -173,8 +174,9 @@ def run_stack(duration_s: float, period_ms: int, busy_poll: bool = False, client
                 return True
         return until is None
 
-    bridge_args = ["--ros-args", "-p", "bind_host:=127.0.0.1", "-p", f"port:={port}", "-p", f"fri_version:={fri_version}",
-                   "-p", "diagnostics_period_s:=0.2", "-p", f"busy_poll:={str(busy_poll).lower()}",
+    bridge_args = ["--ros-args", "-p", "bind_host:=127.0.0.1", "-p", f"port:={port}",
+                   "-p", f"fri_version:={fri_version}", "-p", "diagnostics_period_s:=0.2",
+                   "-p", f"busy_poll:={str(busy_poll).lower()}",
                    *(["-p", "realtime_priority:=0"] if busy_poll else [])]
     robot_args = ["--ros-args", "-p", f"client_port:={port}", "-p", f"send_period_ms:={period_ms}",
                   "-p", "diagnostics_period_s:=0.2", "-p", f"fri_version:={fri_version}", "-p", "bind_port:=0"]
@@ -306,7 +308,8 @@ def main(argv: list[str] | None = None, results_dir: Path = Path("bench_results"
     for version in versions:
         client_floor = None
         if args.client_floor_duration_s > 0:
-            print(f"[bench_fri] FRI {version} floor: minimal FRI client for {args.client_floor_duration_s} s", flush=True)
+            print(f"[bench_fri] FRI {version} floor: minimal FRI client for {args.client_floor_duration_s} s",
+                  flush=True)
             client_floor = run_stack(args.client_floor_duration_s, args.period_ms, client="minimal",
                                      fri_version=version)
         print(f"[bench_fri] FRI {version} stack: fri_robot -> fri_bridge -> controller for {args.duration_s} s",
@@ -327,7 +330,8 @@ def main(argv: list[str] | None = None, results_dir: Path = Path("bench_results"
     result = {
         "send_period_ms": args.period_ms,
         "target": {"turnaround_p99_us": TURNAROUND_P99_TARGET_US,
-                   "missed_replies": f"<= {MISSED_FACTOR} x the minimal client's in the same run (scaled to the window)"},
+                   "missed_replies": (f"<= {MISSED_FACTOR} x the minimal client's in the same run "
+                                      "(scaled to the window)")},
         "versions": per_version,
         "floor_udp_echo": floor,
         "realtime_priority": REALTIME_PRIORITY,
@@ -337,7 +341,8 @@ def main(argv: list[str] | None = None, results_dir: Path = Path("bench_results"
     }
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(result, indent=2) + "\n")
-    lines = [f"  floor (bare UDP echo) p50 {floor['p50_us']:.0f} us, p99 {floor['p99_us']:.0f} us, max {floor['max_us']:.0f} us"]
+    lines = [f"  floor (bare UDP echo) p50 {floor['p50_us']:.0f} us, p99 {floor['p99_us']:.0f} us, "
+             f"max {floor['max_us']:.0f} us"]
     for version, entry in per_version.items():
         stack, client_floor, judged = entry["bridge"], entry["floor_minimal_client"], entry["verdict"]
         lines += [
@@ -347,14 +352,16 @@ def main(argv: list[str] | None = None, results_dir: Path = Path("bench_results"
             f"max {stack['turnaround_max_us']:.0f} us ({stack['turnaround_count']} replies)",
             f"  ... of which CPU time of the loop p50 {stack['turnaround_cpu_p50_us']:.0f} us, "
             f"p99 {stack['turnaround_cpu_p99_us']:.0f} us",
-            f"  robot: {stack['monitoring_sent']} messages, {stack['timely_replies']} timely, {stack['missed_replies']} "
-            f"missed, {stack['late_replies']} late, {stack['overlay_aborts']} overlay aborts; steal "
+            f"  robot: {stack['monitoring_sent']} messages, {stack['timely_replies']} timely, "
+            f"{stack['missed_replies']} missed, {stack['late_replies']} late, "
+            f"{stack['overlay_aborts']} overlay aborts; steal "
             f"{stack['cpu_steal_pct']:.1f} % of the CPU time over the window",
-            f"  robot round trip p50 {stack['robot_round_trip_p50_us']:.0f} us, p99 {stack['robot_round_trip_p99_us']:.0f} us",
+            f"  robot round trip p50 {stack['robot_round_trip_p50_us']:.0f} us, "
+            f"p99 {stack['robot_round_trip_p99_us']:.0f} us",
             f"  bridge: {stack['bridge_replies_over_period']} replies sent later than one period after the message "
             f"arrived, {stack['bridge_delivered_late']} of them because the message reached the loop late; delivery "
-            f"(kernel time stamp -> loop) p50 {stack['delivery_p50_us']:.0f} us, p99 {stack['delivery_p99_us']:.0f} us, "
-            f"max {stack['delivery_max_us']:.0f} us",
+            f"(kernel time stamp -> loop) p50 {stack['delivery_p50_us']:.0f} us, "
+            f"p99 {stack['delivery_p99_us']:.0f} us, max {stack['delivery_max_us']:.0f} us",
             f"  CPU: FRI client process {100 * stack['cpu_share_of_one_core']['FRI client process']:.0f} %, "
             f"fri_bridge node {100 * stack['cpu_share_of_one_core']['fri_bridge node']:.0f} % of one core",
         ]
@@ -364,11 +371,13 @@ def main(argv: list[str] | None = None, results_dir: Path = Path("bench_results"
                          f"({client_floor['missed_replies_per_bridge_window']} per bridge window; the bridge may miss "
                          f"{judged['missed_allowed']:.1f}: {'ok' if judged['missed_ok'] else 'NOT ok'}), robot round "
                          f"trip p50 {client_floor['robot_round_trip_p50_us']:.0f} us, "
-                         f"p99 {client_floor['robot_round_trip_p99_us']:.0f} us; steal {client_floor['cpu_steal_pct']:.1f} %")
+                         f"p99 {client_floor['robot_round_trip_p99_us']:.0f} us; "
+                         f"steal {client_floor['cpu_steal_pct']:.1f} %")
         if entry["bridge_busy_poll"] is not None:
             busy = entry["bridge_busy_poll"]
             lines.append(f"  busy_poll: turnaround p50 {busy['turnaround_p50_us']:.0f} us, p99 "
-                         f"{busy['turnaround_p99_us']:.0f} us, {busy['missed_replies']} missed of {busy['monitoring_sent']}")
+                         f"{busy['turnaround_p99_us']:.0f} us, {busy['missed_replies']} missed of "
+                         f"{busy['monitoring_sent']}")
     lines.append(f"  load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cpus; written to {args.output}")
     print("\n".join(lines))
     return 0

@@ -293,10 +293,11 @@ def run_pacing_bench(duration_s: float, period_ms: int, versions: list[str], out
     output.write_text(json.dumps(result, indent=2) + "\n")
     lines = [f"FRI emulator pacing at {period_ms} ms, {repetitions} x {duration_s} s per condition (on time = sent "
              f"at most half a period after its slot; median of the repetitions [min-max], pooled)"]
-    for key, entry in result["summary"].items():
+    for entry in result["summary"].values():
         name = "floor (bare loop)" if entry["kind"] == "floor" else f"emulator FRI {entry['kind']}"
         text = (f"  {name}, {entry['hogs']} hogs: {entry['on_time_pct_median']:.2f} % "
-                f"[{entry['on_time_pct_min']:.2f}-{entry['on_time_pct_max']:.2f}], pooled {entry['on_time_pct_pooled']:.2f} %")
+                f"[{entry['on_time_pct_min']:.2f}-{entry['on_time_pct_max']:.2f}], "
+                f"pooled {entry['on_time_pct_pooled']:.2f} %")
         text += (f"; of the slots the machine ran {entry['on_time_pct_of_slots_the_machine_ran_median']:.2f} % "
                  f"(machine stalled {min(entry['machine_stalled_slots'])}-{max(entry['machine_stalled_slots'])} slots)")
         if entry.get("off_time_ratio_to_floor") is not None:
@@ -309,7 +310,7 @@ def run_pacing_bench(duration_s: float, period_ms: int, versions: list[str], out
     steal = [run["cpu_steal_pct"] for run in result["runs"]] + [floor["cpu_steal_pct"] for floor in result["floor"]]
     late_gaps = [run["client"]["gap_p99_us"] for run in result["runs"]]
     lines.append(f"  client-side gaps p99 {min(late_gaps):.0f}-{max(late_gaps):.0f} us; steal "
-                 f"{min(steal):.2f}-{max(steal):.2f} %; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cpus; "
-                 f"written to {output}")
+                 f"{min(steal):.2f}-{max(steal):.2f} %; load average {os.getloadavg()[0]:.2f} on "
+                 f"{os.cpu_count()} cpus; written to {output}")
     print("\n".join(lines))
     return result

@@ -32,7 +32,8 @@ from ..ros_domain import hold_ros_domain
 from .stats import machine_info, write_json
 
 def _listener(topics: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "energy_aware_controller.bench.topic_listener", *topics], start_new_session=True,
+    return subprocess.Popen([sys.executable, "-m", "energy_aware_controller.bench.topic_listener", *topics],
+                            start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 

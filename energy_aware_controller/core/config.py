@@ -97,8 +97,9 @@ _STATIC = [
                   "N m s/rad", 0.0, 1e4),
     ParameterSpec("loop_delay_ticks", "int", 1,
                   "ticks between a state and the tick its command acts on: 0 for the sim's lockstep, 1 for "
-                  "FRI, 2 for the real-time sim (on a busy machine its answers land 1-2 states late); every feedback gain is capped so the loop is stable with this delay "
-                  "(core/loop_stability.py)", "ticks", 0, 3),
+                  "FRI, 2 for the real-time sim (on a busy machine its answers land 1-2 states late); every "
+                  "feedback gain is capped so the loop is stable with this delay (core/loop_stability.py)",
+                  "ticks", 0, 3),
     ParameterSpec("loop_period_s", "double", 0.001,
                   "the loop's period, as the stability caps assume it (the sim's step, FRI's send period)", "s",
                   1e-4, 0.1),

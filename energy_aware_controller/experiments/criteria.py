@@ -35,8 +35,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .oscillation import (HIGH_FREQUENCY_HZ, JOINT_SPEED_DEAD_BAND_RAD_PER_S, WALL_SPEED_DEAD_BAND_M_PER_S,
-                          Oscillation, count_reversals, high_frequency_rms, joint_oscillations, oscillation_index,
+from .oscillation import (JOINT_SPEED_DEAD_BAND_RAD_PER_S, WALL_SPEED_DEAD_BAND_M_PER_S,
+                          Oscillation, high_frequency_rms, joint_oscillations, oscillation_index,
                           uniform)
 from .run_data import RunData, TimeSeries
 from .scenario import Experiment
@@ -257,8 +257,8 @@ def joint_oscillation_criteria(run: RunData, spec, joint_lower_rad: dict[str, fl
     out = []
     for m in measures:
         if m.joint not in spec.joints:
-            out.append(Criterion(f"velocity reversals {m.joint} in its joint-limit field", "no oscillation (every joint)",
-                                 m.reversals_in_field, spec.max_reversals, "count",
+            out.append(Criterion(f"velocity reversals {m.joint} in its joint-limit field",
+                                 "no oscillation (every joint)", m.reversals_in_field, spec.max_reversals, "count",
                                  m.reversals_in_field <= spec.max_reversals))
         out.append(Criterion(f"joint velocity above 5 Hz over the run{outside} (RMS) {m.joint}",
                              "no oscillation (every joint)",

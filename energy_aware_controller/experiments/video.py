@@ -6,9 +6,9 @@ recorded joint positions; the walls come from the experiment's controller config
 (each wall a thin red plate, its activation zone a transparent slab on the allowed side,
 ``activation_distance_m`` thick); a push on a link is an arrow at that link's origin,
 pointing along the force and ending there (the push comes from outside), 1 cm per newton
-(capped at 40 cm); a joint-torque push is an
-arrow along the joint's axis (right-hand rule), from 10 cm off the joint, 1 cm per N m; the goal is a green sphere (4 cm). The output is
-an animated GIF (plays in any browser and in Markdown), plus a still PNG of the frame
+(capped at 40 cm); a joint-torque push is an arrow along the joint's axis (right-hand
+rule), from 10 cm off the joint, 1 cm per N m; the goal is a green sphere (4 cm). The
+output is an animated GIF (plays in any browser and in Markdown), plus a still PNG of the frame
 with the strongest push.
 
 Offscreen rendering needs an OpenGL context without a display: ``MUJOCO_GL=egl``
@@ -148,8 +148,8 @@ class ArmRenderer:
         if scene.ngeom >= scene.maxgeom:
             return
         geom = scene.geoms[scene.ngeom]
-        self._mujoco.mjv_initGeom(geom, self._mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.eye(3).reshape(9),
-                                  np.asarray(PUSH_RGBA, dtype=np.float32))
+        self._mujoco.mjv_initGeom(geom, self._mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3),
+                                  np.eye(3).reshape(9), np.asarray(PUSH_RGBA, dtype=np.float32))
         self._mujoco.mjv_connector(geom, self._mujoco.mjtGeom.mjGEOM_ARROW, 0.012,
                                    np.asarray(start, dtype=float), np.asarray(end, dtype=float))
         scene.ngeom += 1

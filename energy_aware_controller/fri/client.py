@@ -628,8 +628,8 @@ class FriClient:
                                   f"{status.session_state} (quality {status.quality}, safety {status.safety_state})")
         if self._last_quality is not None and quality < self._last_quality:
             status.counters.quality_drops += 1
-            self._on_event("warn", f"connection quality dropped "
-                                   f"{schema.enum_name('FRIConnectionQuality', self._last_quality)} -> {status.quality}")
+            previous = schema.enum_name("FRIConnectionQuality", self._last_quality)
+            self._on_event("warn", f"connection quality dropped {previous} -> {status.quality}")
         self._last_state, self._last_quality = state, quality
 
     def _sample(self, monitoring, overlay, replied: bool) -> None:

@@ -4,8 +4,11 @@
 |---|---|
 | IDLE | nothing (``None``) |
 | MONITORING_WAIT / _READY | header; FRI 1.x also ``jointPosition`` = the robot's commanded positions |
-| COMMANDING_WAIT | ``jointPosition`` = ipo positions; TORQUE mode also ``jointTorque`` (zeros: the robot only checks that it is there) |
-| COMMANDING_ACTIVE | TORQUE mode: ``jointPosition`` (measured or ipo, see ``position_source``) and ``jointTorque`` = the overlay torque |
+| COMMANDING_WAIT | ``jointPosition`` = ipo positions; TORQUE mode also ``jointTorque`` (zeros) |
+| COMMANDING_ACTIVE | TORQUE mode: ``jointPosition`` (``position_source``) and ``jointTorque`` = the overlay |
+
+In COMMANDING_WAIT the robot only checks that a TORQUE client's ``jointTorque`` is
+there; ``position_source`` chooses the measured or the ipo positions.
 
 In COMMANDING_ACTIVE with a client command mode other than TORQUE (this client
 only implements TORQUE) the command holds the robot's ipo positions (and a zero

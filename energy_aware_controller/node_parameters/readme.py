@@ -72,7 +72,7 @@ def write(repository: Path, nodes) -> None:
         pattern = re.compile(re.escape(begin_marker(node)) + r".*?" + re.escape(end_marker(node)), re.S)
         if not pattern.search(text):
             raise SystemExit(f"{path}: markers {begin_marker(node)!r} ... {end_marker(node)!r} not found")
-        path.write_text(pattern.sub(lambda _: marked_table(node), text))
+        path.write_text(pattern.sub(lambda _, node=node: marked_table(node), text))
 
 
 def main(argv=None) -> int:

@@ -420,7 +420,8 @@ class CaseRunner:
                 settings.told_delay_ticks if self.controller_knows_delay else None),
             encoder_resolution_rad=float(settings.encoder_resolution_rad))
         metrics.update(
-            seed=case.seed, shaping=settings.shaping, rate_limit_nm_per_s=self.rate_limit_nm_per_s, goal_kind=case.goal_kind, error=error,
+            seed=case.seed, shaping=settings.shaping, rate_limit_nm_per_s=self.rate_limit_nm_per_s,
+            goal_kind=case.goal_kind, error=error,
             goal_position_m=list(case.goal_position_m), goal_quaternion_xyzw=list(case.goal_quaternion_xyzw),
             goal_time_s=case.goal_time_s, shove=asdict(shove),
             rate_limited_ticks=int(rate_limited.sum()), saturated_ticks=int(saturated.sum()),
@@ -815,14 +816,16 @@ def _print_summary(label: str, summary: dict) -> None:
     print(f"  stored energy T + lambda U (E_max {summary['e_max_j']} J): shove-free ticks max {energy['value']:.3f} J "
           f"(seed {energy['seed']}; over E_max: {len(summary['cases_over_e_max_outside_shoves'])} cases); "
           f"after T fell back to E_max: max {settled['value']:.4f} J (seed {settled['seed']}; over: "
-          f"{summary['cases_over_e_max_after_recovery'] or 'none'}); longest recovery {summary['max_recovery_s']:.2f} s")
+          f"{summary['cases_over_e_max_after_recovery'] or 'none'}); "
+          f"longest recovery {summary['max_recovery_s']:.2f} s")
     if gain:
         print(f"  largest kinetic energy gain after a release: {gain['value']:.3f} J (seed {gain['seed']})")
     print(f"  torques finite: {summary['all_torques_finite']}; max |tau|/limit per joint "
           + " ".join(f"{v:.2f}" for v in summary["max_torque_over_limit_per_joint"]))
     osc = summary["oscillation_index_per_s"]
     hf = summary["high_frequency_torque_rms_nm"]
-    print(f"  delay {summary['command_delay_ticks']} ticks (controller told: {summary['controller_loop_delay_ticks']}), "
+    print(f"  delay {summary['command_delay_ticks']} ticks "
+          f"(controller told: {summary['controller_loop_delay_ticks']}), "
           f"encoder resolution {summary['encoder_resolution_rad']:g} rad")
     print(f"  oscillation index: max {osc['max']:.3f}/s (seed {osc['seed']}), mean {osc['mean']:.3f}/s; "
           f"commanded torque RMS above 5 Hz (worst joint of a case): median {hf['median']:.3f} N m, "
@@ -830,27 +833,30 @@ def _print_summary(label: str, summary: dict) -> None:
           f"{summary['high_frequency_torque_rms_fft_nm']['median']:.2f}, max "
           f"{summary['high_frequency_torque_rms_fft_nm']['max']:.2f} N m")
     quiet = summary["high_frequency_torque_rms_outside_shove_nm"]
-    print(f"  ... outside the shove (before it and from {SHOVE_SETTLE_S} s after it): median {quiet['median']:.3f} N m, "
-          f"max {quiet['max']:.2f} N m (seed {quiet['seed']})")
+    print(f"  ... outside the shove (before it and from {SHOVE_SETTLE_S} s after it): "
+          f"median {quiet['median']:.3f} N m, max {quiet['max']:.2f} N m (seed {quiet['seed']})")
+    torque_hf = summary["joint_command_high_frequency_rms_nm"]
+    velocity_hf = summary["joint_velocity_high_frequency_rms_rad_per_s"]
     print("  per joint, median / max: torque above 5 Hz "
-          + " ".join(f"{a:.3f}/{b:.2f}" for a, b in zip(summary["joint_command_high_frequency_rms_nm"]["median"],
-                                                       summary["joint_command_high_frequency_rms_nm"]["max"]))
+          + " ".join(f"{a:.3f}/{b:.2f}" for a, b in zip(torque_hf["median"], torque_hf["max"]))
           + " N m; velocity above 5 Hz "
-          + " ".join(f"{a:.4f}/{b:.3f}" for a, b in zip(summary["joint_velocity_high_frequency_rms_rad_per_s"]["median"],
-                                                       summary["joint_velocity_high_frequency_rms_rad_per_s"]["max"]))
-          + " rad/s; reversals in the joint-limit field max " + " ".join(map(str, summary["max_joint_reversals_in_field"])))
+          + " ".join(f"{a:.4f}/{b:.3f}" for a, b in zip(velocity_hf["median"], velocity_hf["max"]))
+          + " rad/s; reversals in the joint-limit field max "
+          + " ".join(map(str, summary["max_joint_reversals_in_field"])))
     print(f"  cases over an oscillation limit: {len(summary['oscillating_cases'])}"
           + (" (" + ", ".join(str(c["seed"]) for c in summary["oscillating_cases"][:20]) + ")"
              if summary["oscillating_cases"] else ""))
     worst = summary["worst_case"]
     print(f"  shoves the joints can resist (margin {summary['resistibility_margin']:.0%}): "
           f"{summary['resistible_cases']} of {summary['cases']}; penetrating among them: "
-          f"{[c['seed'] for c in summary['penetrating_resistible_cases']] or 'none'}; worst case: seed {worst['seed']}, "
+          f"{[c['seed'] for c in summary['penetrating_resistible_cases']] or 'none'}; "
+          f"worst case: seed {worst['seed']}, "
           f"{1000 * worst['penetration_m']:.2f} mm ({worst['wall']}), "
           f"{'resistible' if worst['resistible'] else 'irresistible'} "
           f"(holding torque {worst['holding_torque_over_limit']:.2f} of a limit)")
     print(f"  rate-limited ticks while a wall field acts: {summary['rate_limited_ticks_with_wall_active']} of "
-          f"{summary['wall_active_ticks']} (largest hold-back {summary['max_rate_deficit_with_wall_active_nm']:.2f} N m)")
+          f"{summary['wall_active_ticks']} "
+          f"(largest hold-back {summary['max_rate_deficit_with_wall_active_nm']:.2f} N m)")
     if summary["penetrating_cases"]:
         print("  penetrating cases (replay with --replay SEED): "
               + ", ".join(str(c["seed"]) for c in summary["penetrating_cases"]))

@@ -26,7 +26,8 @@ def assert_dynamics_match_pinocchio(model, states):
         np.testing.assert_allclose(mass, data.M, atol=1e-10 * scale)
         np.testing.assert_allclose(jacobian, data.J, atol=1e-12)
         np.testing.assert_allclose(nonlinear, data.nle, atol=1e-9 * max(1.0, float(np.abs(data.nle).max())))
-        np.testing.assert_allclose(gravity, expected_gravity, atol=1e-10 * max(1.0, float(np.abs(expected_gravity).max())))
+        np.testing.assert_allclose(gravity, expected_gravity,
+                                   atol=1e-10 * max(1.0, float(np.abs(expected_gravity).max())))
         np.testing.assert_allclose(joints, np.array([m.homogeneous for m in data.oMi]), atol=1e-12)
 
 

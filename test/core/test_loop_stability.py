@@ -185,7 +185,7 @@ def test_beta_at_its_cap_is_stable(d):
     controller = controller_for(d)
     rng = np.random.default_rng(7 + d)
     found = 0
-    for attempt in range(200):
+    for _ in range(200):
         q = Q_START + rng.normal(scale=0.2, size=7)
         ee = controller.ee_pose(q)
         goal = Pose(ee.position_m + rng.normal(scale=0.02, size=3), ee.rotation)

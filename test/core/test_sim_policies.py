@@ -209,7 +209,8 @@ def test_waiting_for_the_first_command_is_a_warning_a_timeout_an_error():
     level, message, values = diagnostics.report(snapshot(braked=True, brake_reason="waiting for the first command",
                                                          command_age_s=None))
     assert level == WARN and message == "braked: waiting for the first command" and values["command_age_s"] == "never"
-    level, message, _ = diagnostics.report(snapshot(braked=True, brake_reason="no effort command", brake_timed_out=True))
+    level, message, _ = diagnostics.report(snapshot(braked=True, brake_reason="no effort command",
+                                                    brake_timed_out=True))
     assert level == ERROR and message == "braked: no effort command"
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.virtual_walls import ConstrainedPoint, VirtualWall, WallField, wall_table
+from energy_aware_controller.core.virtual_walls import ConstrainedPoint, WallField, wall_table
 from test_virtual_walls import C1_CORNERS, wall
 
 pytestmark = pytest.mark.core
@@ -100,7 +100,8 @@ def test_bad_corner_arrays_are_named():
 
 
 def test_degenerate_walls_are_named():
-    refused("wall 'C1' is degenerate: all corners coincide at [1.0, 2.0, 3.0]", corners_m=np.tile([1.0, 2.0, 3.0], (4, 1)))
+    refused("wall 'C1' is degenerate: all corners coincide at [1.0, 2.0, 3.0]",
+            corners_m=np.tile([1.0, 2.0, 3.0], (4, 1)))
     thin = np.array([[0, 0, 0], [1, 0, 0], [0, 1e-7, 0], [1, 1e-7, 0]], float)
     refused("wall 'C1' is degenerate: a side is 1e-07 m long", corners_m=thin, allowed_direction=np.array([0, 0, 1.0]))
 

@@ -77,12 +77,12 @@ def test_wall_field_records_every_active_pair():
     }
     assert sorted((p.wall, p.point) for p in pushes) == sorted(expected)
     for push in pushes:
-        index, d, field_d, x, gamma, l, zeta, normal = expected[(push.wall, push.point)]
+        index, d, field_d, x, gamma, lam, zeta, normal = expected[(push.wall, push.point)]
         sigma = repulsive_potential(field_d, x, gamma)
         assert push.point_index == index
         assert push.signed_distance_m == pytest.approx(d, abs=1e-12)
         assert push.sigma == pytest.approx(sigma, rel=1e-12)
-        assert push.stiffness_n_per_m == pytest.approx(push_stiffness_n_per_m(field_d, x, gamma, l), rel=1e-12)
+        assert push.stiffness_n_per_m == pytest.approx(push_stiffness_n_per_m(field_d, x, gamma, lam), rel=1e-12)
         assert push.damping_ratio == zeta
         assert push.normal_world.shape == (3,)
         np.testing.assert_allclose(push.normal_world, normal, atol=1e-12)
@@ -90,7 +90,7 @@ def test_wall_field_records_every_active_pair():
         # eq. (2) subtracts the attracting spring: the net force is σ l d along the normal (isotropic L),
         # given in the point's own frame
         force_world = -ROTATIONS[index] @ push.wrench_in_point[:3]
-        np.testing.assert_allclose(force_world, sigma * l * field_d * np.array(normal), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(force_world, sigma * lam * field_d * np.array(normal), rtol=1e-9, atol=1e-9)
 
 
 def test_points_out_of_reach_give_no_pushes_and_their_distances():

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from energy_aware_controller.core.virtual_walls import knee_push_scale, repulsive_potential
-from helpers import IIWA_CONFIG
 from test_loop_stability import PERIOD_S, controller_for, flange_at
 
 pytestmark = pytest.mark.core

@@ -1,8 +1,8 @@
 """A FRI client core and the MuJoCo robot emulator talking over UDP on 127.0.0.1, both in
 this process (each in its own thread), for the integration tests of the FRI session.
 
-Import the fixtures into a test module (``from fri_pair import pair_factory,
-short_switch_interval``) to use them there.
+``pair_factory`` is a fixture of the whole tier (``conftest.py``); a test module that
+wants the short switch interval imports ``short_switch_interval`` (autouse there).
 """
 import sys
 import time

@@ -13,7 +13,7 @@ import pytest
 from energy_aware_controller.fri.client import FriClient, FriClientConfig
 from energy_aware_controller.fri.gravity import gravity_function
 from energy_aware_controller.fri.wire import COMMAND_MESSAGE_ID, encode_command
-from fri_pair import ROBOT, both_active, pair_factory, short_switch_interval  # noqa: F401
+from fri_pair import ROBOT, both_active, short_switch_interval  # noqa: F401  (short_switch_interval: autouse)
 from helpers import wait_until
 
 pytestmark = pytest.mark.integration

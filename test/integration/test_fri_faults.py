@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from energy_aware_controller.fri.wire import MONITORING_MESSAGE_ID, encode_monitoring
-from fri_pair import ROBOT, both_active, pair_factory, short_switch_interval  # noqa: F401
+from fri_pair import ROBOT, both_active, short_switch_interval  # noqa: F401  (short_switch_interval: autouse)
 from helpers import wait_until
 
 pytestmark = pytest.mark.integration

@@ -166,7 +166,8 @@ def test_three_ticks_of_delay_with_the_papers_gains_rings_and_the_metric_shows_i
     capped = CaseRunner(RunSettings(seconds=2.5, command_delay_ticks=3))
     capped_run = capped.run(_rest_case(capped))
     for r in (quiet, capped_run):
-        assert r["high_frequency_torque_rms_outside_shove_nm"] < 0.2, r["joint_command_high_frequency_rms_outside_shove_nm"]
+        assert r["high_frequency_torque_rms_outside_shove_nm"] < 0.2, (
+            r["joint_command_high_frequency_rms_outside_shove_nm"])
         assert not r["oscillation_failures"], r["oscillation_failures"]
     assert capped_run["controller_loop_delay_ticks"] == 3
     assert ringing["high_frequency_torque_rms_outside_shove_nm"] > 1.0, \

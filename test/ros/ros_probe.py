@@ -99,7 +99,8 @@ class Probe:
         self.diagnostics = []
         self.walls: list[MarkerArray] = []
         n = self.node
-        n.create_subscription(Float64MultiArray, "effort_commands", lambda m: self.efforts.append(np.array(m.data)), 100)
+        n.create_subscription(Float64MultiArray, "effort_commands",
+                              lambda m: self.efforts.append(np.array(m.data)), 100)
         n.create_subscription(Float64MultiArray, f"{controller}/energy", self._on_energy, 100)
         n.create_subscription(Float64MultiArray, f"{controller}/constraints", self._on_constraints, 100)
         n.create_subscription(PoseStamped, f"{controller}/current_pose", self._on_pose, 100)

@@ -104,7 +104,8 @@ def run_loop_beside_participants(node_env: dict) -> tuple[float, ControllerDiagn
         with running_node("sim", sim_args, env=node_env) as sim, \
                 running_node("controller", controller_args, env=node_env) as controller:
             assert controller.wait_for_output("active: holding", 120.0), controller.output()
-            assert spin_until(probe.executor, lambda: len(probe.values_of("controller")) >= 5, 30.0), controller.output()
+            assert spin_until(probe.executor, lambda: len(probe.values_of("controller")) >= 5, 30.0), (
+                controller.output())
             probe.spin_for(1.0)  # a settle time: start-up is not what this test measures
             since = time.monotonic()
             answered = 0

@@ -86,7 +86,7 @@ def test_wall_across_the_path_keeps_every_point_on_the_allowed_side(loop):
     probe.send_goal(goal, orientation)
     run_until_sim_time(probe, t0 + 5.0)
     labels = probe.constraint_labels
-    distances = np.array([c[[i for i, l in enumerate(labels) if l.startswith("distance:")]]
+    distances = np.array([c[[i for i, label in enumerate(labels) if label.startswith("distance:")]]
                           for c in probe.constraints])
     assert distances.min() > 0.0, f"a point crossed a wall: {distances.min():.4f} m"
     assert max(p[1][0] for p in probe.poses) < 0.5

@@ -32,7 +32,8 @@ def controller_and_probe():
         probe = Probe("controller_test_probe")
         clock = {"t": 10.0}
 
-        def tick(n=1, q=Q0, dq=np.zeros(7), **kw):
+        def tick(n=1, q=Q0, dq=None, **kw):
+            dq = np.zeros(7) if dq is None else dq
             for _ in range(n):
                 clock["t"] += 0.001
                 probe.send_state(q, dq, clock["t"], **kw)

@@ -164,7 +164,7 @@ def test_sim_launch_file_runs_end_to_end_in_a_namespace(tmp_path):
         stopping = log[before_stop[name]:]
         assert "[ERROR]" not in stopping and "[FATAL]" not in stopping, f"{name} stopping:\n{log}"
         assert "[FATAL]" not in log, f"{name}:\n{log}"
-        for line in (l for l in log[:before_stop[name]].splitlines() if "[ERROR]" in l):
+        for line in (text for text in log[:before_stop[name]].splitlines() if "[ERROR]" in text):
             assert name == "controller" and "joint_states stopped" in line, f"{name}:\n{log}"
         if "[ERROR]" in log[:before_stop[name]]:
             assert "resuming: the state clock continued across the gap" in log, f"{name}:\n{log}"

@@ -75,7 +75,7 @@ def test_states_dropped_catching_up_are_counted(probe_node):
                 # running again before the next stop: three more diagnostics windows (one
                 # of them may have been due while it was stopped)
                 resumed = len(dropped)
-                assert spin_until(executor, lambda: len(dropped) >= resumed + 3, 10.0), sim.output()
+                assert spin_until(executor, lambda resumed=resumed: len(dropped) >= resumed + 3, 10.0), sim.output()
             count = len(dropped)
             assert spin_until(executor, lambda: len(dropped) >= count + 2, 10.0)
             assert sim.alive(), sim.output()
