@@ -397,7 +397,8 @@ class FriRobotEmulator:
                 raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
         if not (np.isfinite(delay_s) and delay_s >= 0):
             raise ConfigError(f"delay_s must be finite and >= 0, got {delay_s!r}")
-        self._loss, self._duplicate, self._delay_s = float(loss_probability), float(duplicate_probability), float(delay_s)
+        self._loss, self._duplicate = float(loss_probability), float(duplicate_probability)
+        self._delay_s = float(delay_s)
 
     def set_external_torque(self, torque_nm) -> None:
         """Joint torques (N m) applied by "the environment" while the arm is free."""

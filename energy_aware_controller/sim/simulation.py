@@ -123,9 +123,11 @@ class Simulation:
         self.reset()
 
     @classmethod
-    def from_urdf(cls, urdf_path: str | Path, options: PlantOptions = PlantOptions(),
+    def from_urdf(cls, urdf_path: str | Path, options: PlantOptions | None = None,
                   joint_names: Sequence[str] | None = None) -> "Simulation":
-        """Build the plant (:func:`mujoco_plant.build_plant`) and wrap it."""
+        """Build the plant (:func:`mujoco_plant.build_plant`; ``options`` default
+        :class:`~.mujoco_plant.PlantOptions`) and wrap it."""
+        options = PlantOptions() if options is None else options
         try:
             model = build_plant(urdf_path, options)
         except ValueError as exc:

@@ -60,7 +60,7 @@ def field_oracle(controller, q):
             scale = period ** 2 / inertia[i]
             taken = SPRING_SHARE * min(bound(alpha_b[i]), bound(alpha_cap)) / margin
 
-            def fits(kappa, i=i):
+            def fits(kappa, i=i, taken=taken):
                 alpha_field = 2.0 * zeta * np.sqrt(kappa * mass[i, i] / inertia[i])
                 alpha = alpha_b[i] + min(alpha_field, max(alpha_cap - alpha_b[i], 0.0))
                 return kappa <= min(bound(alpha), bound(alpha_cap)) / margin - taken

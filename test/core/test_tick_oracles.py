@@ -309,7 +309,7 @@ def test_command_near_each_wall_pushes_the_point_away(arm, wall_cases, wall, dyn
         expected, active = expected_wall_torque(arm, q, wall)
         assert [a[0] for a in active] == [name]
         np.testing.assert_allclose(field, expected, rtol=1e-7, atol=1e-9, err_msg=f"{wall}, {name} at {d} m")
-        distance_gradient = central_gradient(lambda x: wall_distance(wall, arm.point_position(x, link)), q)
+        distance_gradient = central_gradient(lambda x, link=link: wall_distance(wall, arm.point_position(x, link)), q)
         assert field @ distance_gradient > 0.0, f"{wall}: the command pulls {name} ({d:.4f} m) towards the wall"
         assert tick.min_wall_distance_m == pytest.approx(d, abs=1e-9)
 
@@ -321,7 +321,7 @@ def test_control_loop_command_near_each_wall_pushes_away(arm, wall_cases, wall):
     that tick (fields are never rate-limited), on top of the rate-limited task part."""
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER, "torque_limits_nm": [1e6] * 7},
                                                  urdf_path=IIWA_URDF)
-    for q, (name, link, d) in wall_cases[wall]:
+    for q, (_, link, _) in wall_cases[wall]:
         loop = ControlLoop(controller)
         loop.step(q, np.zeros(7), 0.0)
         step = loop.step(q, np.zeros(7), 0.001)  # the held pose: no spring, the task part is g(q)
@@ -329,7 +329,7 @@ def test_control_loop_command_near_each_wall_pushes_away(arm, wall_cases, wall):
         field = step.torque_nm - arm.gravity(q) - tick.joint_limit_torque_nm
         expected, _ = expected_wall_torque(arm, q, wall)
         np.testing.assert_allclose(field, expected, rtol=1e-7, atol=1e-9)
-        distance_gradient = central_gradient(lambda x: wall_distance(wall, arm.point_position(x, link)), q)
+        distance_gradient = central_gradient(lambda x, link=link: wall_distance(wall, arm.point_position(x, link)), q)
         assert field @ distance_gradient > 0.0
 
 
@@ -341,7 +341,7 @@ def test_wall_damping_has_the_stated_magnitude(arm, wall_cases, wall):
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER, "joint_limits.enabled": False},
                                                  urdf_path=IIWA_URDF)
     rng = np.random.default_rng(8)
-    for q, (name, link, d) in wall_cases[wall][:3]:  # outside the saturation distance
+    for q, (_, link, d) in wall_cases[wall][:3]:  # outside the saturation distance
         dq = rng.normal(scale=0.3, size=7)
         ee = arm.ee_pose(q)
         tick = controller.compute(q, dq, Pose(ee.translation, ee.rotation))

@@ -69,7 +69,7 @@ def oracle_factors(controller, q, contacts, wall):
         if demand[i] <= 0.0:
             continue
 
-        def fits(s):
+        def fits(s, i=i):
             alpha = alpha_low[i] + min(damping[i] * np.sqrt(s), max(alpha_cap - alpha_low[i], 0.0))
             return demand[i] * s <= min(bound(alpha), bound(alpha_cap)) / margin - spring[i]
 

@@ -1,5 +1,6 @@
 """The ROS-free Simulation: gravity, external loads and their moment arm, clamping,
-brake, setting the state, the unchecked step, input validation. Oracles: pinocchio on the same URDF (gravity, Jacobians)."""
+brake, setting the state, the unchecked step, input validation. Oracles: pinocchio on
+the same URDF (gravity, Jacobians)."""
 import numpy as np
 import pinocchio as pin
 import pytest
