@@ -128,7 +128,7 @@ _STATIC = [
     ParameterSpec("motion_torque_rise_nm_per_s", "double", 10.0,
                   "the motion torque (the λ-scaled spring) rises at most this much per second on its largest "
                   "joint entry, falls at once: a goal step then starts the arm without a torque pulse "
-                  "(core/tick_kernel.py); 0 = at once, the paper's", "N m/s", 0.0, 1e6),
+                  "(core/saturation.py); 0 = at once, the paper's", "N m/s", 0.0, 1e6),
     ParameterSpec("motion_torque_rise_free_nm", "double", 1.0,
                   "up to this size (largest joint entry) the motion torque is not rise-limited: a rate "
                   "limit on the small torques around an equilibrium would lag the spring's loop", "N m",
