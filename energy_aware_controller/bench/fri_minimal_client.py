@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import socket
 
-from .measuring_process import freeze_gc, use_fifo_priority
+from .measuring_process import freeze_gc, prepared_torque_command, reply_payload, use_fifo_priority
 
 
 def main() -> None:
@@ -25,33 +25,25 @@ def main() -> None:
     args = parser.parse_args()
     use_fifo_priority(args.priority)
     freeze_gc()
-    from ..fri.commands import build_command
     from ..fri.schema import schema_for
-    from ..fri.wire import COMMAND_MESSAGE_ID, encode_command, encode_payload, unframe
+    from ..fri.wire import unframe
 
     schema = schema_for(args.fri_version)
     framed = not schema.is_v1
     active = schema.enum_value("FRISessionState", "COMMANDING_ACTIVE")
     torque = schema.enum_value("ClientCommandMode", "TORQUE")
     monitoring = schema.monitoring_message()
-    command = schema.command_message()
-    command.header.messageIdentifier = COMMAND_MESSAGE_ID
-    command.commandData.jointPosition.value.extend([0.0] * 7)
-    command.commandData.jointTorque.value.extend([0.0] * 7)
+    command = prepared_torque_command(schema)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", args.port))
     counter = 0
     while True:
         data, address = sock.recvfrom(65535)
         monitoring.ParseFromString(unframe(data) if framed else data)
-        if monitoring.connectionInfo.sessionState == active and monitoring.ipoData.clientCommandMode == torque:
-            command.header.sequenceCounter = counter
-            command.header.reflectedSequenceCounter = monitoring.header.sequenceCounter
-            command.commandData.jointPosition.value[:] = monitoring.monitorData.measuredJointPosition.value
-            payload = encode_payload(schema, command.SerializeToString())
-        else:
-            reply = build_command(schema, monitoring, counter, None)
-            payload = encode_command(reply) if reply is not None else None
+        commanding = (monitoring.connectionInfo.sessionState == active
+                      and monitoring.ipoData.clientCommandMode == torque)
+        payload = reply_payload(schema, monitoring, command, counter, commanding,
+                                monitoring.monitorData.measuredJointPosition.value)
         if payload is not None:
             sock.sendto(payload, address)
             counter = (counter + 1) % 2**32

@@ -16,7 +16,7 @@ import json
 import os
 import socket
 
-from .measuring_process import freeze_gc, use_fifo_priority
+from .measuring_process import freeze_gc, prepared_torque_command, reply_payload, use_fifo_priority
 
 
 def main() -> None:
@@ -26,18 +26,14 @@ def main() -> None:
     parser.add_argument("priority", type=int, help="SCHED_FIFO priority (if allowed)")
     args = parser.parse_args()
     use_fifo_priority(args.priority)
-    from ..fri.commands import build_command
     from ..fri.receive_timestamps import enable_receive_timestamps, receive_with_timestamp
     from ..fri.schema import schema_for
-    from ..fri.wire import COMMAND_MESSAGE_ID, encode_command, encode_payload, parse_monitoring
+    from ..fri.wire import parse_monitoring
 
     schema = schema_for(args.fri_version)
     active = schema.enum_value("FRISessionState", "COMMANDING_ACTIVE")
     monitoring = schema.monitoring_message()
-    command = schema.command_message()
-    command.header.messageIdentifier = COMMAND_MESSAGE_ID
-    command.commandData.jointPosition.value.extend([0.0] * 7)
-    command.commandData.jointTorque.value.extend([0.0] * 7)
+    command = prepared_torque_command(schema)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     enable_receive_timestamps(sock)
@@ -63,16 +59,11 @@ def main() -> None:
         if data is None:
             continue
         parse_monitoring(schema, data, monitoring)
-        if monitoring.connectionInfo.sessionState == active:
-            if recording:
-                arrivals.append(arrival_ns)
-            command.header.sequenceCounter = counter
-            command.header.reflectedSequenceCounter = monitoring.header.sequenceCounter
-            command.commandData.jointPosition.value[:] = monitoring.ipoData.jointPosition.value
-            payload = encode_payload(schema, command.SerializeToString())
-        else:
-            reply = build_command(schema, monitoring, counter, None)
-            payload = encode_command(reply) if reply is not None else None
+        commanding = monitoring.connectionInfo.sessionState == active
+        if commanding and recording:
+            arrivals.append(arrival_ns)
+        payload = reply_payload(schema, monitoring, command, counter, commanding,
+                                monitoring.ipoData.jointPosition.value)
         if payload is not None:
             sock.sendto(payload, address)
             counter = (counter + 1) % 2**32

@@ -12,10 +12,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import select
 import time
 
-from .measuring_process import freeze_gc, use_fifo_priority
+from .measuring_process import freeze_gc, use_fifo_priority, wait_for_slot
 
 
 def main() -> None:
@@ -33,11 +32,7 @@ def main() -> None:
     on_time = late = skipped = 0
     lateness_ns = []
     while slot_ns < end_ns:
-        while True:
-            wait_ns = slot_ns - time.monotonic_ns()
-            if wait_ns <= 0:
-                break
-            select.select([], [], [], wait_ns / 1e9)
+        wait_for_slot(slot_ns)
         late_ns = time.monotonic_ns() - slot_ns
         lateness_ns.append(late_ns)
         if late_ns <= half_ns:

@@ -11,10 +11,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import select
 import time
 
-from .measuring_process import freeze_gc, use_fifo_priority
+from .measuring_process import freeze_gc, use_fifo_priority, wait_for_slot
 
 
 def main() -> None:
@@ -33,11 +32,7 @@ def main() -> None:
     end_ns = slot_ns + int(args.duration_s * 1e9)
     late = []
     while slot_ns < end_ns:
-        while True:
-            wait_ns = slot_ns - time.monotonic_ns()
-            if wait_ns <= 0:
-                break
-            select.select([], [], [], wait_ns / 1e9)
+        wait_for_slot(slot_ns)
         now_ns = time.monotonic_ns()
         if now_ns - slot_ns > half_ns:
             late.append((slot_ns, now_ns))

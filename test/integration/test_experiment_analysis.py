@@ -7,7 +7,7 @@ import pytest
 
 from energy_aware_controller.core.controller import ENERGY_LABELS
 from energy_aware_controller.core.iiwa7 import IIWA7_JOINT_NAMES
-from energy_aware_controller.experiments import criteria
+from energy_aware_controller.experiments import criteria, oscillation
 from energy_aware_controller.experiments.run_data import XYZ, RunData, TimeSeries
 from energy_aware_controller.experiments.scenario import (Criteria, Experiment, PushProfile, load_experiment,
                                                          packaged_experiments)
@@ -47,8 +47,8 @@ def test_slow_drift_outside_the_zone_is_not_counted():
 
 
 def test_count_reversals_ignores_the_dead_band():
-    assert criteria.count_reversals(np.array([1.0, 0.0001, -0.0001, 1.0]), 0.01) == 0
-    assert criteria.count_reversals(np.array([1.0, -1.0, 1.0]), 0.01) == 2
+    assert oscillation.count_reversals(np.array([1.0, 0.0001, -0.0001, 1.0]), 0.01) == 0
+    assert oscillation.count_reversals(np.array([1.0, -1.0, 1.0]), 0.01) == 2
 
 
 def test_spearman_of_monotone_decreasing_is_minus_one():
