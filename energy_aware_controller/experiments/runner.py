@@ -336,6 +336,10 @@ def run_experiment(experiment: Experiment, output: Path, progress: Progress,
 
             def connected() -> bool:
                 ready = all(player.subscribed(t, "recorder") for t in READY_TOPICS)
+                # the controller publishes ~/current_pose and ~/constraints only to readers its
+                # writers have matched, which can come after this node's graph shows the recorder's
+                ready = ready and all(int(player.diagnostic_value("controller", key) or 0) >= 1
+                                      for key in ("current_pose_subscribers", "constraints_subscribers"))
                 if trajectory is not None:
                     ready = ready and player.subscribed("/goal_pose", "controller") \
                         and player.publishes("/goal_pose", "trajectory")

@@ -372,6 +372,10 @@ class ControllerNode(Node):
         self._tick_times_s = []
         gap_s, self._max_state_gap_s = self._max_state_gap_s, 0.0
         values["max_state_gap_ms"] = f"{1000 * gap_s:.1f}"
+        # what this node's writers have matched: ~/current_pose and ~/constraints are computed
+        # and published only while these are > 0 (a reader the graph shows may not be matched yet)
+        values["current_pose_subscribers"] = str(self._subscribers["pose"])
+        values["constraints_subscribers"] = str(self._subscribers["constraints"])
         if times.size:
             values["tick_time_median_us"] = f"{1e6 * np.median(times):.0f}"
             values["tick_time_max_us"] = f"{1e6 * times.max():.0f}"
