@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .jit import kernel
+from .jit import inlined_kernel, kernel
 
 
 def support_mask(model: pin.Model, frame_id: int) -> np.ndarray:
@@ -28,6 +28,17 @@ def support_mask(model: pin.Model, frame_id: int) -> np.ndarray:
     return mask
 
 
+@inlined_kernel
+def point_jacobian_column(jacobian_world, j, point_world_m):
+    """Column j of the point p's Jacobian, ``(J_v(p)_j, J_ω,j)`` as six floats: the linear
+    part ``v_j − p × ω_j`` (``v_j`` is the velocity of the point at the world origin)."""
+    w0, w1, w2 = jacobian_world[3, j], jacobian_world[4, j], jacobian_world[5, j]
+    v0 = jacobian_world[0, j] - (point_world_m[1] * w2 - point_world_m[2] * w1)
+    v1 = jacobian_world[1, j] - (point_world_m[2] * w0 - point_world_m[0] * w2)
+    v2 = jacobian_world[2, j] - (point_world_m[0] * w1 - point_world_m[1] * w0)
+    return v0, v1, v2, w0, w1, w2
+
+
 @kernel
 def add_wrench_torque(jacobian_world, support, point_world_m, force_world_n, moment_world_nm, torque_out):
     """``torque_out += J_v(p)ᵀ f + J_ωᵀ m`` for a wrench in world axes on the point p
@@ -35,11 +46,7 @@ def add_wrench_torque(jacobian_world, support, point_world_m, force_world_n, mom
     for j in range(jacobian_world.shape[1]):
         if support[j] == 0.0:
             continue
-        # the column of J_v(p): v_j − p × ω_j (v_j is the velocity of the point at the world origin)
-        w0, w1, w2 = jacobian_world[3, j], jacobian_world[4, j], jacobian_world[5, j]
-        v0 = jacobian_world[0, j] - (point_world_m[1] * w2 - point_world_m[2] * w1)
-        v1 = jacobian_world[1, j] - (point_world_m[2] * w0 - point_world_m[0] * w2)
-        v2 = jacobian_world[2, j] - (point_world_m[0] * w1 - point_world_m[1] * w0)
+        v0, v1, v2, w0, w1, w2 = point_jacobian_column(jacobian_world, j, point_world_m)
         torque_out[j] += (v0 * force_world_n[0] + v1 * force_world_n[1] + v2 * force_world_n[2]
                           + w0 * moment_world_nm[0] + w1 * moment_world_nm[1] + w2 * moment_world_nm[2])
 
@@ -51,10 +58,7 @@ def directional_jacobian_row(jacobian_world, support, point_world_m, direction_w
         if support[j] == 0.0:
             row_out[j] = 0.0
             continue
-        w0, w1, w2 = jacobian_world[3, j], jacobian_world[4, j], jacobian_world[5, j]
-        v0 = jacobian_world[0, j] - (point_world_m[1] * w2 - point_world_m[2] * w1)
-        v1 = jacobian_world[1, j] - (point_world_m[2] * w0 - point_world_m[0] * w2)
-        v2 = jacobian_world[2, j] - (point_world_m[0] * w1 - point_world_m[1] * w0)
+        v0, v1, v2 = point_jacobian_column(jacobian_world, j, point_world_m)[:3]
         row_out[j] = v0 * direction_world[0] + v1 * direction_world[1] + v2 * direction_world[2]
 
 

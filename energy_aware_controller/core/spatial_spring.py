@@ -26,7 +26,7 @@ import numpy as np
 from .errors import ConfigError
 from .jit import inlined_kernel, kernel
 from .loop_stability import SPRING_SHARE
-from .robot_state import add_wrench_torque
+from .robot_state import add_wrench_torque, point_jacobian_column
 from .small_linalg import mat3_mul, mat3_t_mul, vee_of_antisymmetric_twice
 
 
@@ -216,10 +216,7 @@ def spring_stiffness_cap(jacobian_world, ee_support, ee_frame_world, stiffness_s
     for i in range(n):
         if ee_support[i] == 0.0:
             continue
-        w0, w1, w2 = jacobian_world[3, i], jacobian_world[4, i], jacobian_world[5, i]
-        v0 = jacobian_world[0, i] - (ee_point[1] * w2 - ee_point[2] * w1)
-        v1 = jacobian_world[1, i] - (ee_point[2] * w0 - ee_point[0] * w2)
-        v2 = jacobian_world[2, i] - (ee_point[0] * w1 - ee_point[1] * w0)
+        v0, v1, v2, w0, w1, w2 = point_jacobian_column(jacobian_world, i, ee_point)
         linear, angular = v0 * v0 + v1 * v1 + v2 * v2, w0 * w0 + w1 * w1 + w2 * w2
         joint_stiffness = stiffness_scale * (settings.spring_translational_max_n_per_m * linear
                                              + settings.spring_rotational_max_nm_per_rad * angular
