@@ -8,7 +8,7 @@ builds it with its first case: a one-off cost, reported as ``warm_up_s``). Then,
 load of a shared machine:
 
 1. **floor**: the block's cases timed one by one in this process on a runner built
-   beforehand (:func:`..monte_carlo.run_seed`): no scheduler, no serialisation, no stream;
+   beforehand (:func:`.case_runner.run_seed`): no scheduler, no serialisation, no stream;
 2. **cluster**: the same block as a campaign (:func:`.campaign.run_campaign`, streaming to
    a scratch file) on the W workers.
 
@@ -43,7 +43,9 @@ import numpy as np
 
 from ..bench.stats import cpu_time_ticks, machine_info, steal_pct, write_json
 from .campaign import MAIN_VARIANT, STREAM_FILE, make_job, run_campaign, warm_up_worker
-from .monte_carlo import DEFAULT_SEED, CaseRunner, RunSettings, run_seed
+from .case_runner import CaseRunner, run_seed
+from .monte_carlo import DEFAULT_SEED
+from .run_settings import RunSettings
 
 TARGET_OVERHEAD = 0.05
 

@@ -2,8 +2,8 @@
 
 A campaign is a list of seeds run under one or more named :class:`RunSettings`
 (``as_configured`` and, with ``--compare-rate-limit``, the variants of
-:data:`..monte_carlo.VARIANTS`). Each (variant, seed) is one Dask task,
-:func:`run_case`, which draws the case from its seed (:func:`..monte_carlo.make_case`)
+:data:`.shaping_variants.VARIANTS`). Each (variant, seed) is one Dask task,
+:func:`run_case`, which draws the case from its seed (:func:`.case_sampling.make_case`)
 and simulates it on a :class:`CaseRunner` the worker process built once for those
 settings and reuses for every later case (:class:`_RunnerPool`; a runner resets its
 simulation and control loop at the start of each case, so a case's metrics do not
@@ -52,7 +52,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Iterable, TextIO
 
-from .monte_carlo import CaseRunner, RunSettings, run_seed
+from .case_runner import CaseRunner, run_seed
+from .run_settings import RunSettings
 
 STREAM_FORMAT = "eac-safety-monte-carlo-cases/1"
 STREAM_FILE = "monte_carlo.cases.jsonl"

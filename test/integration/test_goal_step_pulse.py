@@ -5,7 +5,9 @@ pulse on every joint (above 5 Hz: > 0.5 N m RMS on A1, A3, A4 over the first 2 s
 at the limit, the pulse is gone."""
 import pytest
 
-from energy_aware_controller.safety.monte_carlo import CaseRunner, RunSettings, make_case
+from energy_aware_controller.safety.case_runner import CaseRunner
+from energy_aware_controller.safety.case_sampling import make_case
+from energy_aware_controller.safety.run_settings import RunSettings
 
 pytestmark = pytest.mark.integration
 

@@ -21,7 +21,8 @@ import pytest
 from energy_aware_controller.safety import campaign
 from energy_aware_controller.safety.campaign import (
     MAIN_VARIANT, STREAM_FILE, CampaignError, CaseFailed, CaseStream, Progress, run_campaign)
-from energy_aware_controller.safety.monte_carlo import DEFAULT_SEED, RunSettings
+from energy_aware_controller.safety.monte_carlo import DEFAULT_SEED
+from energy_aware_controller.safety.run_settings import RunSettings
 from helpers import wait_until
 
 pytestmark = pytest.mark.integration
@@ -271,7 +272,9 @@ def test_an_interrupted_campaign_keeps_its_finished_cases_and_resumes_to_the_ful
 
 
 def test_compared_variants_run_as_one_campaign_each_case_under_its_settings(tmp_path):
-    from energy_aware_controller.safety.monte_carlo import VARIANTS, run_cases, run_report
+    from energy_aware_controller.safety.case_runner import run_cases
+    from energy_aware_controller.safety.report import run_report
+    from energy_aware_controller.safety.shaping_variants import VARIANTS
 
     report = run_report(SEEDS[:1], SETTINGS, compare=True, stream_path=tmp_path / STREAM_FILE, in_process=True,
                         progress_out=io.StringIO())

@@ -4,7 +4,9 @@ and the motion scale jumped at once to hold the power at P_max, A6 rings in its 
 at ~55 Hz for the rest of the run; moved at ``power_cap_rate_per_s`` it settles."""
 import pytest
 
-from energy_aware_controller.safety.monte_carlo import CaseRunner, RunSettings, make_case
+from energy_aware_controller.safety.case_runner import CaseRunner
+from energy_aware_controller.safety.case_sampling import make_case
+from energy_aware_controller.safety.run_settings import RunSettings
 
 pytestmark = pytest.mark.integration
 

@@ -8,9 +8,12 @@ from dataclasses import replace
 
 from energy_aware_controller.core import InputError
 from energy_aware_controller.core.pose import Pose
-from energy_aware_controller.safety.monte_carlo import (
-    DEFAULT_SEED, SHOVE_DURATION_S, SHOVE_LINKS, SHOVE_MAX_FORCE_N, Case, CaseRunner, RunSettings, Shove,
-    aggregate, make_case, run_cases)
+from energy_aware_controller.safety.aggregate import aggregate
+from energy_aware_controller.safety.case_runner import CaseRunner, run_cases
+from energy_aware_controller.safety.case_sampling import (
+    SHOVE_DURATION_S, SHOVE_LINKS, SHOVE_MAX_FORCE_N, Case, Shove, make_case)
+from energy_aware_controller.safety.monte_carlo import DEFAULT_SEED
+from energy_aware_controller.safety.run_settings import RunSettings
 from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.integration

@@ -6,7 +6,9 @@ torque limits and the flange goes 16 mm behind the wall; braked from where the
 deceleration still suffices, it stays in front of it."""
 import pytest
 
-from energy_aware_controller.safety.monte_carlo import CaseRunner, RunSettings, make_case
+from energy_aware_controller.safety.case_runner import CaseRunner
+from energy_aware_controller.safety.case_sampling import make_case
+from energy_aware_controller.safety.run_settings import RunSettings
 
 pytestmark = pytest.mark.integration
 
