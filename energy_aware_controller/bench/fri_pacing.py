@@ -1,13 +1,13 @@
 """Benchmark of the FRI robot emulator's send loop: does it keep its period?
 
-The emulator runs as the ``fri_robot`` node runs it (:class:`~..fri.robot_emulator_process.FriRobotEmulatorProcess`,
+The emulator runs as the ``fri_robot`` node runs it (:class:`~..fri.emulator.process.FriRobotEmulatorProcess`,
 SCHED_FIFO ``realtime_priority`` when the machine allows it), answered by a
 minimal torque client in a process of its own (same priority) so that the
 session reaches COMMANDING_ACTIVE and the plant is stepped every cycle. Measured
 over the window after COMMANDING_ACTIVE, once on the idle machine and once with
 ``hogs`` processes spinning on the CPU (:mod:`.cpu_hog`, normal priority):
 
-* from the emulator (:class:`~..fri.robot_emulator.Pacing`): slots of the 1 ms
+* from the emulator (:class:`~..fri.emulator.pacing.Pacing`): slots of the 1 ms
   grid, share sent on time (at most half a period after the slot), late ones,
   skipped ones, lateness and gaps between sends p99 / max;
 * from the client, independently: the gaps between the kernel's receive time
@@ -133,8 +133,8 @@ def run_floor(duration_s: float, period_ms: int = 1, hogs: int = 0, realtime_pri
 def run_pacing(duration_s: float, period_ms: int = 1, hogs: int = 0, fri_version: str = "1.15",
                realtime_priority: int = 40) -> dict:
     """One measurement (see module docstring); returns the numbers as a dict."""
-    from ..fri.robot_emulator import EmulatorConfig
-    from ..fri.robot_emulator_process import FriRobotEmulatorProcess
+    from ..fri.emulator.config import EmulatorConfig
+    from ..fri.emulator.process import FriRobotEmulatorProcess
     from .stats import cpu_time_ticks, steal_pct
 
     hog_processes = [subprocess.Popen(module_command("cpu_hog"), start_new_session=True)

@@ -7,5 +7,5 @@
 * :mod:`.velocity_filter` — the joint velocity estimate (FRI sends none);
 * :mod:`.gravity` — g(q) for the loops and the gravity-configuration rule;
 * :mod:`.client` — the UDP client core the ``fri_bridge`` node wraps;
-* :mod:`.robot_emulator` — a MuJoCo-backed KUKA controller for tests (``fri_robot``).
+* :mod:`.emulator` — a MuJoCo-backed KUKA controller for tests (``fri_robot``).
 """

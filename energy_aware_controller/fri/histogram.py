@@ -2,7 +2,7 @@
 lateness, gaps and reply latency are all counted with it.
 
 Neutral between the two sides of the wire (the client, ``client.py``, and the robot
-emulator, ``robot_emulator.py``), which both import it from here.
+emulator, ``emulator/``), which both import it from here.
 """
 from __future__ import annotations
 

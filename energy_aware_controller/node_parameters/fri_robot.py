@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from ..core.iiwa7 import IIWA7_FRI_EMULATOR_START_POSE_RAD
 from ..core.parameter_spec import ParameterSpec
-from ..fri.robot_emulator import DEFAULT_ROBOT_PORT, EMULATED_COMMAND_MODES
+from ..fri.emulator.config import DEFAULT_ROBOT_PORT, EMULATED_COMMAND_MODES
 from .fri_bridge import fri_version_spec
 
 FRI_ROBOT_PARAMETERS = [

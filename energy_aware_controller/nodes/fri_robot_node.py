@@ -1,9 +1,9 @@
 """``fri_robot``: a KUKA controller on the FRI wire, backed by MuJoCo (for tests and demos), an adapter.
 
-A thin ROS wrapper around :class:`energy_aware_controller.fri.robot_emulator.FriRobotEmulator`
+A thin ROS wrapper around :class:`energy_aware_controller.fri.emulator.robot.FriRobotEmulator`
 (the session state machine, the command modes' laws, safety stops and impairments are
 documented there). The emulator runs in a process of its own
-(:mod:`energy_aware_controller.fri.robot_emulator_process`: SCHED_FIFO
+(:mod:`energy_aware_controller.fri.emulator.process`: SCHED_FIFO
 ``realtime_priority`` when allowed, send slots on the monotonic clock), so that its
 send period does not depend on this node's interpreter; this node only forwards
 commands and reports.
@@ -21,8 +21,8 @@ from std_srvs.srv import Trigger
 from .node_support import Throttle, run_node
 from .parameters import declare_specs
 from ..core.errors import ConfigError, InputError
-from ..fri.robot_emulator import EmulatorConfig
-from ..fri.robot_emulator_process import FriRobotEmulatorProcess
+from ..fri.emulator.config import EmulatorConfig
+from ..fri.emulator.process import FriRobotEmulatorProcess
 from ..node_parameters.fri_robot import FRI_ROBOT_PARAMETERS
 from .fri_bridge_node import fri_version_of
 

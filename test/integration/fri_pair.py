@@ -14,7 +14,8 @@ from energy_aware_controller.core.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.fri.client import FriClient, FriClientConfig
 from energy_aware_controller.fri.gravity import gravity_function
-from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
+from energy_aware_controller.fri.emulator.config import EmulatorConfig
+from energy_aware_controller.fri.emulator.robot import FriRobotEmulator
 
 ROBOT = RobotModel.from_urdf(iiwa7_urdf_path())
 

@@ -23,7 +23,8 @@ from energy_aware_controller.fri.client_channel import pack_sample, unpack
 from energy_aware_controller.fri.client_process import FriClientProcess
 from energy_aware_controller.fri.command_slot import SharedCommandSlot
 from energy_aware_controller.fri.gravity import gravity_function
-from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
+from energy_aware_controller.fri.emulator.config import EmulatorConfig
+from energy_aware_controller.fri.emulator.robot import FriRobotEmulator
 from helpers import pid_alive, wait_until
 
 pytestmark = pytest.mark.integration

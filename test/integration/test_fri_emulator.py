@@ -196,7 +196,8 @@ def test_torque_fast_path_matches_the_reference_builder():
 def test_the_emulated_arm_is_a_simulation_held_by_its_brake_outside_commanding():
     """The emulator's plant is its Simulation: τ_ext reaches it (and survives a reset),
     the held states engage its brake and leave q unchanged."""
-    from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
+    from energy_aware_controller.fri.emulator.config import EmulatorConfig
+    from energy_aware_controller.fri.emulator.robot import FriRobotEmulator
     emulator = FriRobotEmulator(EmulatorConfig(bind_port=0, client_port=9))  # nobody listens: sends may fail
     try:
         tau_ext = np.linspace(-0.7, 0.7, 7)

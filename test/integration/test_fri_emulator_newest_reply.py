@@ -14,7 +14,8 @@ import textwrap
 
 import pytest
 
-from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
+from energy_aware_controller.fri.emulator.config import EmulatorConfig
+from energy_aware_controller.fri.emulator.robot import FriRobotEmulator
 
 pytestmark = pytest.mark.integration
 

@@ -22,7 +22,8 @@ from std_msgs.msg import Float64MultiArray
 from energy_aware_controller.core.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.fri.gravity import gravity_function
-from energy_aware_controller.fri.robot_emulator import EmulatorConfig, FriRobotEmulator
+from energy_aware_controller.fri.emulator.config import EmulatorConfig
+from energy_aware_controller.fri.emulator.robot import FriRobotEmulator
 from helpers import pid_alive, wait_until
 from ros_probe import ros_init
 from energy_aware_controller.processes import running_node

@@ -4,7 +4,7 @@ Why: a real robot keeps its send period. In the node's interpreter the emulator'
 send loop waits for the GIL whenever rclpy's executor thread holds it, and on a
 busy machine it is preempted by any ordinary process: at 1 ms it falls well short of
 1000 messages a second, with gaps of tens of milliseconds. The bridge's reply loop runs
-in a process of its own for the same reason (:mod:`.client_process`).
+in a process of its own for the same reason (:mod:`..client_process`).
 
 ::
 
@@ -14,7 +14,7 @@ in a process of its own for the same reason (:mod:`.client_process`).
     ~/reset_safety_stop ───────────┼══ channel ══▶ send loop (FriRobotEmulator.run) ◀─UDP─▶ client
     /diagnostics ◀── latest report ◀══ channel ══┘  on a grid of monotonic slots
 
-* the child is ``python -m energy_aware_controller.fri.robot_emulator_process``,
+* the child is ``python -m energy_aware_controller.fri.emulator.process``,
   started with ``subprocess`` (fork + exec: nothing of rclpy is carried over), in
   the node's process group, with ``PR_SET_PDEATHSIG`` so it dies with the node;
   its send loop is the only busy thread of its interpreter;
@@ -22,7 +22,7 @@ in a process of its own for the same reason (:mod:`.client_process`).
   it (else normally, with a warning); timer slack 1 ns; the start-up heap frozen
   and the cyclic collector run once a second between two sends, not whenever it
   likes; the send slots are deadlines on ``CLOCK_MONOTONIC``
-  (:meth:`~.robot_emulator.FriRobotEmulator.run`);
+  (:meth:`~.robot.FriRobotEmulator.run`);
 * the channel is an ``AF_UNIX`` ``SOCK_SEQPACKET`` socket pair carrying pickled
   ``(kind, value)`` messages (both ends are this module): the node sends
   commands (external torque, reset, overlay on/off, stop); the child sends its
@@ -56,9 +56,9 @@ from typing import Callable
 
 import numpy as np
 
-from ..core.errors import ConfigError, InputError
-from .realtime_priority import use_realtime_priority
-from .wire import NUMBER_OF_JOINTS
+from ...core.errors import ConfigError, InputError
+from ..realtime_priority import use_realtime_priority
+from ..wire import NUMBER_OF_JOINTS
 
 _PACKAGE_PARENT = str(Path(__file__).absolute().parents[2])
 _RECEIVE_BYTES = 1 << 20
@@ -137,7 +137,7 @@ class FriRobotEmulatorProcess:
         self._channel = ours
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         env["PYTHONPATH"] = os.pathsep.join(p for p in (_PACKAGE_PARENT, env.get("PYTHONPATH", "")) if p)
-        command = [sys.executable, "-m", "energy_aware_controller.fri.robot_emulator_process",
+        command = [sys.executable, "-m", "energy_aware_controller.fri.emulator.process",
                    "--config-json", json.dumps(dataclasses.asdict(self.config)),
                    "--channel-fd", str(theirs.fileno()), "--parent-pid", str(os.getpid()),
                    "--report-period-s", str(self.report_period_s),
@@ -288,7 +288,7 @@ class _Child:
         self.report_period_s = report_period_s
         self.emulator = None
         # run as ``python -m``, this module is __main__: reports must name the importable class
-        from energy_aware_controller.fri.robot_emulator_process import EmulatorReport as report_class
+        from energy_aware_controller.fri.emulator.process import EmulatorReport as report_class
         self.report_class = report_class
         self._next_report_s = 0.0
         self._next_collection_s = 0.0
@@ -367,7 +367,8 @@ def main(argv=None) -> int:
     channel = socket.socket(fileno=args.channel_fd)
     child = _Child(channel, args.parent_pid, args.report_period_s)
     try:
-        from .robot_emulator import EmulatorConfig, FriRobotEmulator
+        from .config import EmulatorConfig
+        from .robot import FriRobotEmulator
 
         fields = json.loads(args.config_json)
         for name, value in fields.items():
