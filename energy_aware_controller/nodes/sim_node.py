@@ -1,12 +1,12 @@
 """``sim``: the MuJoCo plant of the arm as a ROS 2 node (headless, optional viewer), an adapter.
 
 The node turns messages into plain values and back; the plant and its policies are
-ROS-free: the plant's side of each step (inputs due by their stamps, the command delay,
-the physics step) is :class:`..sim.plant_stepper.PlantStepper`, the one the in-process
-closed loop steps; the encoder model :class:`..sim.encoder_model.EncoderModel`;
-real-time pacing :mod:`..sim.realtime_pacer`; the command timeout and brakes
-:mod:`..sim.command_timeout`; the diagnostics' levels :mod:`..sim.sim_diagnostics`; the
-parameters :mod:`..node_parameters.sim` (validated by :mod:`.sim_parameters`).
+ROS-free: the commands it takes, its steps, brakes and lockstep wait and what a state
+carries :class:`..sim.plant_session.PlantSession` (on :class:`..sim.plant_stepper.PlantStepper`,
+the plant's side of a step the in-process closed loop steps too); the pushes
+:mod:`..sim.external_inputs`; the diagnostics' levels :mod:`..sim.sim_diagnostics`; the
+parameters :mod:`..node_parameters.sim` (validated by :mod:`.sim_parameters`). What the
+session reports becomes log lines and diagnostics counts in :mod:`.sim_event_log`.
 
 Topics, parameters, the clock modes (``realtime``, ``lockstep``) and the brakes:
 README.md, section "`sim`".
@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -33,14 +32,13 @@ from std_msgs.msg import Float64MultiArray
 
 from ..core.errors import InputError
 from ..description import resolve_urdf
-from ..sim.command_timeout import ENGAGE, RELEASE, CommandTimeout
-from ..sim.encoder_model import EncoderModel
-from ..sim.plant_stepper import PlantStepper
-from ..sim.realtime_pacer import RealtimePacer
-from ..sim.sim_diagnostics import SimDiagnostics, SimSnapshot
+from ..sim.external_inputs import ExternalInputs
+from ..sim.plant_session import PUBLISH, PUBLISH_AGAIN, PlantSession, Refusal
+from ..sim.sim_diagnostics import SimDiagnostics
 from ..sim.simulation import Simulation
 from ..sim.viewer import SimViewer
 from .node_support import Throttle, contained, run_node
+from .sim_event_log import SimEventLog
 from ..ros_wire.per_tick_messages import (ClockWriter, JointStateWriter, read_float64_array_with_label,
                                          serialize_diagnostic_array, stamp_from_label)
 from .sim_parameters import SimNodeConfig, read_sim_parameters
@@ -72,78 +70,65 @@ class SimNode(Node):
     def __init__(self):
         super().__init__("sim")
         self.config: SimNodeConfig
-        self.config, self._paused = read_sim_parameters(self)  # paused: the one runtime parameter
-        urdf = resolve_urdf(self.config.robot_description_file)
-        self.sim = Simulation.from_urdf(urdf, self.config.plant_options, self.config.joint_names)
-        self.sim.reset(self.config.initial_positions_rad)
+        self.config, paused = read_sim_parameters(self)  # paused: the one runtime parameter
+        config = self.config
+        urdf = resolve_urdf(config.robot_description_file)
+        self.sim = Simulation.from_urdf(urdf, config.plant_options, config.joint_names)
+        self.sim.reset(config.initial_positions_rad)
         self.sim.engage_brake()
-        self._plant = PlantStepper(self.sim, self.config.command_delay_steps)
-        self._n = self.sim.n_joints
-        self._lockstep = self.config.clock_mode == "lockstep"
-        self._steps_per_publish = self.config.publish_every_n_steps
-        self._dt_ns = self._plant.dt_ns
         self._log = self.get_logger()
         self._throttle = Throttle()
-
-        self._published_step = 0  # the step count of the last state published
-        self._command_nm = np.zeros(self._n)
-        self._brakes = CommandTimeout(self.config.command_timeout_s, self.config.timestep_s, self._steps_per_publish)
-        self._waiting_since: float | None = None  # lockstep: wall time of the last publish
         self._diagnostics = SimDiagnostics()
-        self._latency = {"states": [], "commands": []} if self.config.latency_log_file else None
-        self._encoder = (EncoderModel(self.config.encoder_resolution_rad,
-                                      self._steps_per_publish * self.config.timestep_s)
-                         if self.config.encoder_resolution_rad > 0.0 else None)
-        self._answered = False  # lockstep: an answer to the state last published has come
+        self._events = SimEventLog(self._log, self._throttle, self._diagnostics, config.lockstep_timeout_s)
+        self._lockstep = config.clock_mode == "lockstep"
+        self._session = PlantSession(
+            self.sim, lockstep=self._lockstep, timestep_s=config.timestep_s,
+            steps_per_publish=config.publish_every_n_steps, command_delay_steps=config.command_delay_steps,
+            command_timeout_s=config.command_timeout_s, lockstep_timeout_s=config.lockstep_timeout_s,
+            clock_period_s=config.clock_period_s, encoder_resolution_rad=config.encoder_resolution_rad,
+            paused=paused, events=self._events)
+        self._plant = self._session.plant
+        self._pacer = self._session.pacer
+        self._inputs = ExternalInputs(self._plant)
+        self._steps_per_publish = config.publish_every_n_steps
+        self._latency = {"states": [], "commands": []} if config.latency_log_file else None
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         # per step: serialized into preallocated buffers (ros_wire/per_tick_messages.py)
         self._state_writer = JointStateWriter(self.sim.joint_names)
         self._clock_writer = ClockWriter()
         self._clock_subscribers = 0  # kept by the matched events: /clock only while someone listens
-        self._clock_steps = max(1, int(round(self.config.clock_period_s / self.config.timestep_s)))
-        self._next_clock_step = 0  # the step count from which the next state also goes out as /clock
         self._state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
-        self._clock_pub = self.create_publisher(Clock, self.config.clock_topic, CLOCK_QOS,
+        self._clock_pub = self.create_publisher(Clock, config.clock_topic, CLOCK_QOS,
                                                 event_callbacks=PublisherEventCallbacks(matched=self._on_clock_matched))
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(Float64MultiArray, "effort_commands", self._on_command, COMMAND_QOS, raw=True)
         self.create_subscription(WrenchStamped, "external_wrench", self._on_wrench, EVENT_QOS)
-        self.create_subscription(Float64MultiArray, "external_joint_torques",
-                                 self._on_joint_torques, EVENT_QOS)
+        self.create_subscription(Float64MultiArray, "external_joint_torques", self._on_joint_torques, EVENT_QOS)
         # wall-time timers on the steady clock, the one the real-time pacing counts with
         # (a system clock that is stepped or slewed would shift them against it)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self._diagnostics_due = False
         self._last_command_wall: float | None = None
-        self.create_timer(self.config.diagnostics_period_s, self._on_diagnostics_timer, clock=steady)
+        self.create_timer(config.diagnostics_period_s, self._on_diagnostics_timer, clock=steady)
 
         self._viewer = (SimViewer.open(self.sim.model, self.sim.data, self._log.info, self._log.warn, self._log.error)
-                        if self.config.viewer else None)
-        self._resume_due = False
+                        if config.viewer else None)
         self._last_state_bytes = b""
-        self._pacer = RealtimePacer(self.config.timestep_s, self._steps_per_publish)
         if self._lockstep:
-            self.create_timer(max(self.config.lockstep_timeout_s / 4.0, 0.001), self._check_lockstep_timeout,
+            self.create_timer(max(config.lockstep_timeout_s / 4.0, 0.001), self._check_lockstep_timeout,
                               clock=steady)
         self._publish_state()
         self._stopping = False
         self._log.info(
-            f"simulating {urdf.name} ({self._n} joints {list(self.sim.joint_names)}), "
-            f"{self.config.clock_mode}, dt={self.config.timestep_s} s, publishing every "
-            f"{self._steps_per_publish} step(s), /clock every {self._clock_steps} step(s); "
+            f"simulating {urdf.name} ({self.sim.n_joints} joints {list(self.sim.joint_names)}), "
+            f"{config.clock_mode}, dt={config.timestep_s} s, publishing every "
+            f"{self._steps_per_publish} step(s), /clock every {self._session.clock_steps} step(s); "
             "brakes on until the first effort command")
 
     # ------------------------------------------------------------------ inputs
     def _on_clock_matched(self, info) -> None:
         self._clock_subscribers = info.current_count
-
-    def _refuse_command(self, key: str, reason: str, text: str) -> None:
-        self._stats.refused += 1
-        self._stats.last_refusal = reason
-        line = self._throttle(key, f"effort_commands refused: {text}; keeping the last command")
-        if line:
-            self._log.error(line)
 
     @contained
     def _on_command(self, raw: bytes) -> None:
@@ -157,32 +142,15 @@ class SimNode(Node):
             command, label = parsed
             answers_ns = stamp_from_label(label) if label else None
         except ValueError as exc:
-            return self._refuse_command("command-bytes", "malformed message", str(exc))
-        if command.shape != (self._n,):
-            return self._refuse_command("command-length", f"wrong length {command.size}",
-                                        f"{command.size} values, expected {self._n} "
-                                        f"(joints {list(self.sim.joint_names)})")
-        if not np.isfinite(command).all():
-            return self._refuse_command("command-finite", "non-finite value",
-                                        f"non-finite value in {command.tolist()}")
-        if self._lockstep and answers_ns is not None and answers_ns != self._published_step * self._dt_ns:
-            # an answer to an older state (late, or repeated): the state it answers is gone
-            self._stats.stale_answers += 1
-            return
-        if self._lockstep and self._answered:
-            self._stats.extra_answers += 1  # a second answer to the same state: the first one counts
-            return
-        self._command_nm = command
-        self._brakes.command_received(self._step_count)
+            return self._events.command_not_taken(Refusal("command-bytes", "malformed message", str(exc)))
+        outcome = self._session.take_command(command, answers_ns)
+        if outcome is not None:
+            return self._events.command_not_taken(outcome)
         if self._latency is not None:
             self._latency["commands"].append(received)
         self._last_command_wall = time.monotonic()
-        if self._lockstep:
-            self._answered = True
-            if self._waiting_since is not None and not self._paused:
-                self._advance()
-        elif self._step_count == self._published_step:
-            self._step_ahead()
+        if self._session.step_on_command() is PUBLISH:
+            self._publish_state()
         if self._diagnostics_due:  # in the slack before the next step or command
             self._diagnostics_due = False
             self._publish_diagnostics()
@@ -204,21 +172,11 @@ class SimNode(Node):
         for parameter in parameters:
             if parameter.name != "paused":
                 continue
-            if not isinstance(parameter.value, bool):
-                return SetParametersResult(successful=False, reason=f"paused must be true or false, got "
-                                                                    f"{parameter.value!r}")
-            if not self._lockstep and parameter.value:
-                return SetParametersResult(successful=False, reason="paused works in clock_mode lockstep only")
-            self._paused = parameter.value
-            self._log.info("paused: sim time held" if self._paused else "running")
-            if not self._paused and self._lockstep and self._answered and self._waiting_since is not None:
-                self._resume_due = True
+            refused = self._session.set_paused(parameter.value)
+            if refused:
+                return SetParametersResult(successful=False, reason=refused)
+            self._log.info("paused: sim time held" if parameter.value else "running")
         return SetParametersResult(successful=True)
-
-    def _schedule(self, stamp, kind: str, body: str = "", values=()) -> None:
-        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-        if not self._plant.inputs.add(self._plant.time_ns, stamp_ns, kind, body, values):
-            raise InputError(f"{len(self._plant.inputs)} inputs already wait for their stamps (stamped far ahead?)")
 
     @contained
     def _on_wrench(self, msg: WrenchStamped) -> None:
@@ -226,106 +184,35 @@ class SimNode(Node):
         force = (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z)
         torque = (msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z)
         try:
-            if not body:
-                raise InputError("header.frame_id is empty: it must name the body to push")
-            if self.sim.body_id(body) == 0:
-                raise InputError(f"body {body!r} is the world and cannot be pushed")
-            if not np.all(np.isfinite(force + torque)):
-                raise InputError(f"force {force} and torque {torque} on {body!r} must be finite")
-            self._schedule(msg.header.stamp, "wrench", body, force + torque)
+            self._inputs.push_wrench(body, force, torque, msg.header.stamp.sec * 1_000_000_000
+                                     + msg.header.stamp.nanosec)
         except InputError as exc:
-            line = self._throttle(
-                "wrench",
-                f"external_wrench refused: {exc}")
-            if line:
-                self._log.error(line)
-            return
-        line = self._throttle(
-            f"wrench-ok-{body}",
-            f"external wrench on {body}: force {force} N, torque {torque} N m (world, at origin)")
-        if line:
-            self._log.info(line)
+            return self._events.wrench_refused(exc)
+        self._events.wrench_taken(body, force, torque)
 
     @contained
     def _on_joint_torques(self, msg: Float64MultiArray) -> None:
         try:
-            values = np.asarray(msg.data, dtype=float)
-            if values.shape != (self._n,):
-                raise InputError(f"external joint torques must have {self._n} values, got {values.size}: "
-                                 f"{list(msg.data)!r}")
-            if not np.all(np.isfinite(values)):
-                raise InputError(f"external joint torques must be finite, got {values.tolist()!r}")
+            values = self._inputs.checked_joint_torques(msg.data)
             stamp_ns = 0
             if msg.layout.dim:
                 try:
                     stamp_ns = stamp_from_label(msg.layout.dim[0].label) or 0
                 except ValueError as exc:
                     raise InputError(str(exc)) from None
-            sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-            self._schedule(_Stamp(sec, nanosec), "joint_torques", values=values)
+            self._inputs.push_joint_torques(values, stamp_ns)
         except InputError as exc:
-            line = self._throttle(
-                "joint-torques",
-                f"external_joint_torques refused: {exc}")
-            if line:
-                self._log.error(line)
-            return
-        line = self._throttle(
-            "joint-torques-ok",
-            f"external joint torques {list(msg.data)} N m")
-        if line:
-            self._log.info(line)
+            return self._events.joint_torques_refused(exc)
+        self._events.joint_torques_taken(msg.data)
 
     # ------------------------------------------------------------------ stepping
-    def _step_once(self) -> None:
-        sim = self.sim
-        action = self._brakes.before_step(sim.braked, self._step_count, self._published_step)
-        if action == ENGAGE:
-            self._stats.command_timeouts += 1
-            sim.engage_brake()
-            self._log.error(f"{self._brakes.reason}: brakes engaged, holding position")
-        elif action == RELEASE:
-            sim.release_brake()
-            self._log.info(f"effort commands received: brakes released (were on: {self._brakes.reason})")
-            self._brakes.released()
-        report = self._plant.step(self._command_nm)
-        if report.any_clamped and not report.braked:
-            self._stats.clamped_steps += 1
-            joints = [name for name, hit in zip(sim.joint_names, report.clamped) if hit]
-            self._stats.clamped_joints.update(joints)
-            line = self._throttle(
-                "clamped",
-                f"effort command clamped to the torque limits on {joints}: "
-                f"commanded {self._command_nm.round(3).tolist()} N m, "
-                f"applied {sim.applied_torque_nm.round(3).tolist()} N m")
-            if line:
-                self._log.warn(line)
-
-    def _advance(self) -> None:
-        self._step_ahead()
-        self._publish_state()
-
     @contained
     def _check_lockstep_timeout(self) -> None:
-        if self._resume_due:
-            self._resume_due = False
-            if self._answered and not self._paused:
-                self._advance()
-                return
-        if self._waiting_since is None:
-            return
-        waited_s = time.monotonic() - self._waiting_since
-        if waited_s < self.config.lockstep_timeout_s:
-            return
-        if not self._paused:
-            self._stats.lockstep_timeouts += 1
-            line = self._throttle(
-                "lockstep-timeout",
-                f"lockstep: no answer within {self.config.lockstep_timeout_s} s to the state at sim time "
-                f"{self._sim_time_s():.3f} s; publishing it again (sim time waits for the answer)")
-            if line:
-                self._log.warn(line)
-        self._publish_state(again=True)
+        action = self._session.lockstep_check()
+        if action is PUBLISH:
+            self._publish_state()
+        elif action is PUBLISH_AGAIN:
+            self._publish_state(again=True)
 
     def spin_slice(self, executor, seconds: float) -> None:
         """Run the executor for ``seconds``; in real time, step on the pacer's deadlines.
@@ -346,64 +233,33 @@ class SimNode(Node):
         stopping at the same moment does not make the brakes engage (and log an error)."""
         self._stopping = True
 
-    def _step_ahead(self) -> None:
-        """The steps to the next state (real time: at once on the first valid command after a
-        publish; the deadline then only publishes it, see the module docstring)."""
-        for _ in range(self._steps_per_publish):
-            self._step_once()
-
     @contained
     def _realtime_tick(self) -> None:
-        plan = self._pacer.plan(self._step_count)
-        if plan.lag_s is not None:
-            self._stats.realtime_overruns += 1
-            line = self._throttle(
-                "realtime-lag",
-                f"realtime: {plan.lag_s:.3f} s behind the wall clock; "
-                "skipping ahead (the machine is too slow for real time)")
-            if line:
-                self._log.warn(line)
-        self._stats.dropped_states += plan.dropped_states
-        while self._step_count < plan.target_step:
-            self._step_once()
-        if self._step_count > self._published_step:
+        if self._session.realtime_deadline() is PUBLISH:
             self._publish_state()
 
     # ------------------------------------------------------------------ outputs
-    def _sim_time_s(self) -> float:
-        return self._step_count * self._dt_ns * 1e-9
-
     def _publish_state(self, again: bool = False) -> None:
         """The state of the current step; ``again``: the same state once more (lockstep,
         no answer yet), the same bytes, and /clock with it for nodes that joined since."""
-        sec, nanosec = divmod(self._step_count * self._dt_ns, 1_000_000_000)
+        sec, nanosec = divmod(self._plant.time_ns, 1_000_000_000)
         if again:
             self._state_pub.publish(self._last_state_bytes)
             if self._clock_subscribers:
                 self._clock_pub.publish(self._clock_writer.serialize(sec, nanosec))
-            self._waiting_since = time.monotonic()
+            self._session.state_sent()
             return
-        self._brakes.state_published(self._step_count, self._published_step)
-        self._published_step = self._step_count
-        self._answered = False
-        sim = self.sim
-        self._pacer.published(self._step_count, self._pacer.clock())
-        if self._encoder is None:
-            position, velocity = sim.q_rad, sim.qd_rad_per_s
-        else:
-            position, velocity = self._encoder.measure(sim.q_rad)
+        position, velocity, with_clock = self._session.state_out(self._clock_subscribers > 0)
         self._last_state_bytes = self._state_writer.serialize(sec, nanosec, position, velocity,
-                                                              sim.applied_torque_nm)
+                                                              self.sim.applied_torque_nm)
         self._state_pub.publish(self._last_state_bytes)
         if self._latency is not None:
             self._latency["states"].append(time.perf_counter())
         # after the state (the controller answers the state, not the clock), and only
         # while someone listens
-        if self._clock_subscribers and self._step_count >= self._next_clock_step:
+        if with_clock:
             self._clock_pub.publish(self._clock_writer.serialize(sec, nanosec))
-            self._next_clock_step = (self._step_count // self._clock_steps + 1) * self._clock_steps
-        if self._lockstep:
-            self._waiting_since = time.monotonic()
+        self._session.state_sent()
         if self._viewer is not None and not self._viewer.sync():
             self._viewer = None
 
@@ -411,11 +267,7 @@ class SimNode(Node):
     def _publish_diagnostics(self) -> None:
         # the matched events keep this; refreshed here too in case an executor misses one
         self._clock_subscribers = self._clock_pub.get_subscription_count()
-        inputs, sim = self._plant.inputs, self.sim
-        level, message, values = self._diagnostics.report(SimSnapshot(
-            self.config.clock_mode, self._sim_time_s(), sim.braked, self._brakes.reason, self._brakes.timed_out,
-            self._brakes.command_age_s(self._step_count, self._dt_ns), self._paused, len(inputs), inputs.late,
-            inputs.max_lateness_ns * 1e-9, sim.external_wrench_bodies, sim.external_joint_torques_nm.tolist()))
+        level, message, values = self._diagnostics.report(self._session.snapshot())
         sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
         self._diag_pub.publish(serialize_diagnostic_array(sec, nanosec, [
             (level, "sim: MuJoCo plant", message, "mujoco", values)]))
@@ -429,12 +281,6 @@ class SimNode(Node):
             self._viewer.close()
             self._viewer = None
         super().destroy_node()
-
-
-@dataclass(frozen=True)
-class _Stamp:
-    sec: int
-    nanosec: int
 
 
 def main(args=None) -> int:
