@@ -17,5 +17,5 @@ link origin is inside the paper's walls (x < 0.45, 0.1 < z < 0.9), so every
 experiment can start from it."""
 
 IIWA7_FRI_EMULATOR_START_POSE_RAD: tuple[float, ...] = (0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0)
-"""Default start pose of the FRI robot emulator (``fri/robot_emulator.py``, the
+"""Default start pose of the FRI robot emulator (``fri/emulator/``, the
 ``fri_robot`` node): shoulder and elbow bent, wrist A6 0.9 rad."""
