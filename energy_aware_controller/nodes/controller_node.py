@@ -28,7 +28,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -51,22 +51,10 @@ from ..description import resolve_urdf
 from ..node_parameters.controller import NODE_PARAMETERS
 from .controller_parameters import declare_controller_parameters
 from .node_support import Throttle, contained, run_node
+from .qos_profiles import CONTROLLER_OUTPUT_QOS, EFFORT_COMMAND_WRITER_QOS, GOAL_QOS, LATCHED_QOS
 from ..ros_wire.per_tick_messages import (JointStateReader, LabelledStampedFloat64ArrayWriter, PoseStampedWriter,
                                          StampedFloat64ArrayWriter, serialize_diagnostic_array)
 from .wall_markers import wall_markers
-
-# effort_commands: reliable, so reliable subscribers (ros2_control's forward effort controller,
-# ``ros2 topic echo``) and best-effort ones (the sim) all connect; keep last 1: only the
-# newest torque is worth sending again
-EFFORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
-# ~/energy, ~/current_pose, ~/constraints: keep last 2000, so a reliable subscriber that falls
-# behind (a recorder on a busy machine, up to ~1 s at a lockstep rate of 2 kHz) can still be
-# repaired; with 10 it lost every tick older than the last 10
-OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.RELIABLE)
-GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
 
 class ControllerNode(Node):
     """See the module docstring."""
@@ -86,12 +74,12 @@ class ControllerNode(Node):
 
         # per tick: serialized into preallocated buffers (ros_wire/per_tick_messages.py); the optional
         # topics only while someone subscribes (counts kept by the matched events)
-        self._effort_pub = self.create_publisher(Float64MultiArray, "effort_commands", EFFORT_QOS)
-        self._energy_pub = self.create_publisher(Float64MultiArray, "~/energy", OUTPUT_QOS)
+        self._effort_pub = self.create_publisher(Float64MultiArray, "effort_commands", EFFORT_COMMAND_WRITER_QOS)
+        self._energy_pub = self.create_publisher(Float64MultiArray, "~/energy", CONTROLLER_OUTPUT_QOS)
         self._subscribers = {"pose": 0, "constraints": 0}
-        self._pose_pub = self.create_publisher(PoseStamped, "~/current_pose", OUTPUT_QOS,
+        self._pose_pub = self.create_publisher(PoseStamped, "~/current_pose", CONTROLLER_OUTPUT_QOS,
                                                event_callbacks=self._count_subscribers("pose"))
-        self._constraints_pub = self.create_publisher(Float64MultiArray, "~/constraints", OUTPUT_QOS,
+        self._constraints_pub = self.create_publisher(Float64MultiArray, "~/constraints", CONTROLLER_OUTPUT_QOS,
                                                       event_callbacks=self._count_subscribers("constraints"))
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._hardware_id = self.get_fully_qualified_name()

@@ -20,7 +20,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -35,9 +34,7 @@ from ..fri.client_process import FriClientProcess
 from ..fri.gravity import gravity_configuration_error
 from ..fri.schema import normalize_version
 from ..fri.wire import NUMBER_OF_JOINTS
-
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+from .qos_profiles import BRIDGE_STATE_QOS, EFFORT_COMMAND_READER_QOS
 
 
 def fri_version_of(value) -> str:
@@ -95,10 +92,11 @@ class FriBridgeNode(Node):
         self._samples = 0
         self._state_msg = JointState(name=list(self.joint_names))
         self._external_msg = JointState(name=list(self.joint_names))
-        self._state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
-        self._external_pub = self.create_publisher(JointState, "~/external_torque", STATE_QOS)
+        self._state_pub = self.create_publisher(JointState, "joint_states", BRIDGE_STATE_QOS)
+        self._external_pub = self.create_publisher(JointState, "~/external_torque", BRIDGE_STATE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Float64MultiArray, "effort_commands", self._on_command, COMMAND_QOS)
+        self.create_subscription(Float64MultiArray, "effort_commands", self._on_command,
+                                 EFFORT_COMMAND_READER_QOS)
 
         self.client = FriClientProcess(self.config, urdf, on_sample=self._on_sample, on_event=self._on_event,
                                        on_exit=self._on_client_exit,

@@ -23,7 +23,6 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
@@ -38,28 +37,13 @@ from ..sim.sim_diagnostics import SimDiagnostics
 from ..sim.simulation import Simulation
 from ..sim.viewer import SimViewer
 from .node_support import Throttle, contained, run_node
+from .qos_profiles import CLOCK_QOS, EFFORT_COMMAND_READER_QOS, PUSH_QOS, SIM_STATE_QOS
 from .sim_event_log import SimEventLog
 from ..ros_wire.per_tick_messages import (ClockWriter, JointStateWriter, read_float64_array_with_label,
                                          serialize_diagnostic_array, stamp_from_label)
 from .sim_parameters import SimNodeConfig, read_sim_parameters
 
 _NEVER_DONE = Future()
-
-# keep last 2000: a reliable subscriber that falls behind (a recorder on a busy machine, for
-# up to ~1 s at a lockstep rate of 2 kHz) can still be repaired; with 10 it lost every state
-# older than the last 10 (the recorder counted them lost). Readers that keep up never see it.
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
-                       reliability=ReliabilityPolicy.RELIABLE)
-# best effort: any publisher connects; keep last 10: every command is looked at (a bad one gets
-# its log line even when a good one follows at once)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.BEST_EFFORT)
-# reliable, keep all: inputs sent ahead of their stamps arrive in bursts (a whole experiment's
-# pushes before it starts), none may be dropped while the executor is busy
-EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.RELIABLE)
-
 
 class SimNode(Node):
     """The simulated arm over ROS (see module docstring)."""
@@ -98,13 +82,14 @@ class SimNode(Node):
         self._state_writer = JointStateWriter(self.sim.joint_names)
         self._clock_writer = ClockWriter()
         self._clock_subscribers = 0  # kept by the matched events: /clock only while someone listens
-        self._state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
+        self._state_pub = self.create_publisher(JointState, "joint_states", SIM_STATE_QOS)
         self._clock_pub = self.create_publisher(Clock, config.clock_topic, CLOCK_QOS,
                                                 event_callbacks=PublisherEventCallbacks(matched=self._on_clock_matched))
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Float64MultiArray, "effort_commands", self._on_command, COMMAND_QOS, raw=True)
-        self.create_subscription(WrenchStamped, "external_wrench", self._on_wrench, EVENT_QOS)
-        self.create_subscription(Float64MultiArray, "external_joint_torques", self._on_joint_torques, EVENT_QOS)
+        self.create_subscription(Float64MultiArray, "effort_commands", self._on_command, EFFORT_COMMAND_READER_QOS,
+                                 raw=True)
+        self.create_subscription(WrenchStamped, "external_wrench", self._on_wrench, PUSH_QOS)
+        self.create_subscription(Float64MultiArray, "external_joint_torques", self._on_joint_torques, PUSH_QOS)
         # wall-time timers on the steady clock, the one the real-time pacing counts with
         # (a system clock that is stepped or slewed would shift them against it)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
