@@ -26,15 +26,15 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            f"demo = {PACKAGE}.demo:main",
+            f"demo = {PACKAGE}.tools.demo:main",
             f"controller = {PACKAGE}.nodes.controller_node:main",
             f"sim = {PACKAGE}.nodes.sim_node:main",
             f"recorder = {PACKAGE}.nodes.recorder_node:main",
             f"trajectory = {PACKAGE}.nodes.trajectory_node:main",
             f"fri_bridge = {PACKAGE}.nodes.fri_bridge_node:main",
             f"fri_robot = {PACKAGE}.nodes.fri_robot_node:main",
-            f"experiments = {PACKAGE}.experiments.runner:main",
-            f"plot = {PACKAGE}.experiments.plot:main",
+            f"experiments = {PACKAGE}.tools.experiments.runner:main",
+            f"plot = {PACKAGE}.tools.experiments.plot:main",
         ],
     },
 )

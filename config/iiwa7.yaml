@@ -19,7 +19,7 @@
     compensate_coriolis: true
     torque_rate_limit_nm_per_s: 1000.0
     stiffness_ramp_s: 0.5
-    # the sampled loop (core/loop_stability.py): every feedback gain is capped so the loop is
+    # the sampled loop (control/loop_stability.py): every feedback gain is capped so the loop is
     # stable for this delay and period; set loop_delay_ticks 0 for the sim's lockstep, 1 for
     # FRI, 2 for the real-time sim (sim.launch.xml does), loop_period_s to FRI's send period
     loop_delay_ticks: 1

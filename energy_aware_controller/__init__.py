@@ -1,4 +1,4 @@
 """energy_aware_controller: energy-aware impedance control with virtual walls (IROS 2020).
 
-The control law lives in :mod:`energy_aware_controller.core` (numpy + pinocchio, no ROS).
+The control law lives in :mod:`energy_aware_controller.control` (numpy + pinocchio, no ROS).
 """

@@ -19,7 +19,7 @@ import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .core.errors import ConfigError
+from .errors import ConfigError
 
 _SUBSTITUTION = re.compile(r"\$\(([a-z-]+)((?:\s+[^()]*)?)\)")
 _TRUE, _FALSE = ("true", "1"), ("false", "0")

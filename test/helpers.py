@@ -74,7 +74,7 @@ def mixed_chain():
 
 def power_capped_state(controller):
     """(q, dq, goal) of the iiwa whose motion power is far beyond P_max (β capped, s < 1)."""
-    from energy_aware_controller.core.pose import Pose
+    from energy_aware_controller.model.pose import Pose
 
     q = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])
     ee = controller.ee_pose(q)
@@ -113,7 +113,7 @@ def wait_for_watchdog_trip(process, probe, trips_before: int, timeout_s: float) 
 def assert_trip_within_bounds(age_s: float, timeout_s: float) -> None:
     """The watchdog trips no sooner than its timeout and no later than one check period
     (a quarter of the timeout) plus WATCHDOG_LATENESS_S after it."""
-    from energy_aware_controller.core.state_watchdog import watchdog_period_s
+    from energy_aware_controller.control.node_policies.state_watchdog import watchdog_period_s
 
     latest_s = timeout_s + watchdog_period_s(timeout_s) + WATCHDOG_LATENESS_S
     assert timeout_s <= age_s <= latest_s, f"watchdog {timeout_s} s tripped {age_s} s after the last state"

@@ -6,7 +6,7 @@
 # stored energy passes E_max, lambda drops (compliant arm) and the joints run into their
 # limit fields, which stop them ~0.08-0.10 rad from the limits (tau_JLA 11-29 N m).
 #
-# Why these numbers (in-process runs, experiments/offline.py):
+# Why these numbers (in-process closed-loop runs, sim/closed_loop.py):
 # * start 0.34-0.39 rad from each limit (outside the 0.2 rad field), so the joints need
 #   to travel little once the spring gives way;
 # * torques 30 / -28 / 10 N m: the joint-limit field balances a torque tau at distance

@@ -15,7 +15,7 @@
 # * start pose: arm stretched along +y (A1 = 90 deg), A2 = 1.7 rad, forearm sloping down,
 #   links 6, 7 and the flange ~6 cm above C3, link_4's point 12 cm; every point outside
 #   the activation zone.
-# * forces (in-process runs, experiments/offline.py): 25 N on link 4 (origin) and 30 N
+# * forces (in-process closed-loop runs, sim/closed_loop.py): 25 N on link 4 (origin) and 30 N
 #   down on links 6 and 7 bring links 6/7 to 2.5-4 cm from C3 (sigma ~ 50-200), where the
 #   walls' push (50 N at 25 mm) balances them; 45 N on link 4 only gains 4 mm and drives
 #   A2 to 0.1 rad from its limit; 40 N from the default start pose folded the elbow over

@@ -2,10 +2,10 @@
 
 * :mod:`.schema` — FRI 1.15 and 2.7 proto2 message classes built from tables (docs/fri_protocol.md);
 * :mod:`.wire` — encode/decode with the required-field, identifier and 7-value checks;
-* :mod:`.commands` — what the client sends in each session state;
-* :mod:`.torque_guard` — validate, clip and rate-limit every torque before it is sent;
-* :mod:`.velocity_filter` — the joint velocity estimate (FRI sends none);
+* :mod:`.client.commands` — what the client sends in each session state;
+* :mod:`.client.torque_guard` — validate, clip and rate-limit every torque before it is sent;
+* :mod:`.client.velocity_filter` — the joint velocity estimate (FRI sends none);
 * :mod:`.gravity` — g(q) for the loops and the gravity-configuration rule;
-* :mod:`.client` — the UDP client core the ``fri_bridge`` node wraps;
+* :mod:`.client.fri_client` — the UDP client core the ``fri_bridge`` node wraps;
 * :mod:`.emulator` — a MuJoCo-backed KUKA controller for tests (``fri_robot``).
 """

@@ -6,7 +6,7 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
-from ..core.robot_model import RobotModel
+from ..model.robot_model import RobotModel
 
 
 def gravity_function(robot: RobotModel) -> Callable[[np.ndarray], np.ndarray]:

@@ -40,7 +40,7 @@ from typing import Mapping
 
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-from ..core.errors import ConfigError
+from ..errors import ConfigError
 
 # --- FRI 1.15 tables (docs/fri_protocol.md §3 and §4; FRI 1.14 / 1.15 / 1.16) ---
 

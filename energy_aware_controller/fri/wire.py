@@ -15,7 +15,7 @@
   does not match its message bytes, is rejected (:class:`FramingError`). FRI 1.x
   datagrams are the bare message.
 
-All failures raise :class:`~energy_aware_controller.core.errors.InputError` naming
+All failures raise :class:`~energy_aware_controller.errors.InputError` naming
 the offending value; callers in the loop count and log them.
 """
 from __future__ import annotations
@@ -25,7 +25,7 @@ import zlib
 
 from google.protobuf.message import DecodeError, EncodeError, Message
 
-from ..core.errors import InputError
+from ..errors import InputError
 from .schema import SCHEMAS_BY_PACKAGE, FriSchema
 
 MONITORING_MESSAGE_ID = 0x245142  # 2380098, robot -> client

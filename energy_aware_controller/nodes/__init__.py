@@ -1,1 +1,1 @@
-"""ROS 2 nodes: thin adapters between messages and the ROS-free core."""
+"""ROS 2 nodes: thin adapters between messages and the ROS-free packages."""

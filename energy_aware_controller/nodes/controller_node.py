@@ -2,13 +2,13 @@
 
 One control tick per ``joint_states`` message: the message is read as CDR bytes into
 plain arrays (:mod:`..ros_wire.per_tick_messages`), stepped through
-:class:`~energy_aware_controller.core.control_loop.ControlLoop`, and the torque goes
+:class:`~energy_aware_controller.control.control_loop.ControlLoop`, and the torque goes
 out on ``effort_commands`` first, before anything else in the tick. The policies live
 in ROS-free modules of :mod:`..core`: which joints a state carries
 (``joint_state_input``), a goal's checks (``goal_input``), the per-state bookkeeping and
 the watchdog (``controller_session``, ``state_watchdog``), what ``/diagnostics`` and
 ``~/constraints`` report (``controller_diagnostics``, ``controller_health``,
-``constraint_values``). The parameters' schema is :mod:`..node_parameters.controller`
+``constraint_values``). The parameters' schema is :mod:`..config.node_parameters.controller`
 (declared by :mod:`.controller_parameters`); a parameter set is validated in the on-set
 callback (by building the new controller) and applied in the post-set callback. This
 node reads and writes the messages, publishes, runs the timers and logs what the
@@ -34,26 +34,26 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
-from ..core.config import controller_config_from_parameters
-from ..core.constraint_values import constraint_labels, constraint_values
-from ..core.control_loop import ControlLoop
-from ..core.controller import ENERGY_LABELS, EnergyAwareController
-from ..core.controller_diagnostics import controller_report
-from ..core.controller_session import ControllerSession
-from ..core.errors import ConfigError, InputError
-from ..core.goal_input import checked_goal, submit_goal
-from ..core.joint_state_input import JointStateInput
-from ..core.parameter_set import out_of_range, values_after
-from ..core.refused_input import RefusedInput
-from ..core.so3 import matrix_to_quaternion_xyzw
-from ..core.state_watchdog import watchdog_period_s
+from ..config.controller_config import controller_config_from_parameters
+from ..control.node_policies.constraint_values import constraint_labels, constraint_values
+from ..control.control_loop import ControlLoop
+from ..control.controller import ENERGY_LABELS, EnergyAwareController
+from ..control.node_policies.controller_diagnostics import controller_report
+from ..control.node_policies.controller_session import ControllerSession
+from ..errors import ConfigError, InputError
+from ..control.node_policies.goal_input import checked_goal, submit_goal
+from ..control.node_policies.joint_state_input import JointStateInput
+from ..config.parameter_set import out_of_range, values_after
+from ..control.node_policies.refused_input import RefusedInput
+from ..model.so3 import matrix_to_quaternion_xyzw
+from ..control.node_policies.state_watchdog import watchdog_period_s
 from ..description import resolve_urdf
-from ..node_parameters.controller import NODE_PARAMETERS
+from ..config.node_parameters.controller import NODE_PARAMETERS
 from .controller_parameters import declare_controller_parameters
 from .node_support import Throttle, contained, run_node
 from .qos_profiles import CONTROLLER_OUTPUT_QOS, EFFORT_COMMAND_WRITER_QOS, GOAL_QOS, LATCHED_QOS
 from ..ros_wire.per_tick_messages import (JointStateReader, LabelledStampedFloat64ArrayWriter, PoseStampedWriter,
-                                         StampedFloat64ArrayWriter, serialize_diagnostic_array)
+                                          StampedFloat64ArrayWriter, serialize_diagnostic_array)
 from .wall_markers import wall_markers
 
 class ControllerNode(Node):
@@ -67,8 +67,8 @@ class ControllerNode(Node):
         config = controller_config_from_parameters(self._values)
         controller = EnergyAwareController(config, urdf_path=resolve_urdf(config.robot_description_file))
         self._loop = ControlLoop(controller)
-        self._session = ControllerSession(self._loop, self._local)  # core/controller_session.py
-        self._input = JointStateInput(controller.joint_names)  # core/joint_state_input.py
+        self._session = ControllerSession(self._loop, self._local)  # control/node_policies/controller_session.py
+        self._input = JointStateInput(controller.joint_names)  # control/node_policies/joint_state_input.py
         self._base_frame = controller.config.base_frame
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
@@ -155,7 +155,7 @@ class ControllerNode(Node):
             self._refused("refused_states", "state-bytes", f"joint_states refused: {exc}")
             return
         try:
-            q, dq = self._input.select(names, position, velocity)  # core/joint_state_input.py
+            q, dq = self._input.select(names, position, velocity)  # control/node_policies/joint_state_input.py
         except RefusedInput as exc:
             self._refused("refused_states", exc.key, str(exc))
             return
@@ -263,7 +263,7 @@ class ControllerNode(Node):
         by :meth:`_apply_parameters` once rclpy has set the values."""
         self._validated_change = None
         candidate, local = values_after(self._values, self._local, ((p.name, p.value) for p in parameters))
-        reason = out_of_range(local, NODE_PARAMETERS)  # core/parameter_set.py
+        reason = out_of_range(local, NODE_PARAMETERS)  # config/parameter_set.py
         if reason:
             return SetParametersResult(successful=False, reason=reason)
         try:

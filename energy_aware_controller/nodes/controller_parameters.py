@@ -1,6 +1,6 @@
-"""The controller's ROS parameters, declared from its schema (``node_parameters/controller.py``).
+"""The controller's ROS parameters, declared from its schema (``config/node_parameters/controller.py``).
 
-Every core parameter (``core/config.py``) and every node parameter becomes a typed ROS
+Every core parameter (``config/controller_config.py``) and every node parameter becomes a typed ROS
 parameter with its description, unit and range, and a value (empty arrays too, so
 ``ros2 param dump`` and ``get`` show every one); runtime-changeable ones are validated
 by the node when they are set. ``ros2 param set`` values are converted to the declared
@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from rclpy.node import Node
 
-from ..core.config import parameter_specs
-from ..node_parameters.controller import NODE_PARAMETERS, controller_specs
+from ..config.controller_config import parameter_specs
+from ..config.node_parameters.controller import NODE_PARAMETERS, controller_specs
 from .parameters import ROS_TYPES, coercing_callback, declare_spec
 
 

@@ -1,7 +1,7 @@
 """``fri_bridge``: the KUKA iiwa over FRI (UDP) as a ROS 2 node, an adapter.
 
-A thin wrapper around :class:`energy_aware_controller.fri.client.FriClient`, which
-runs in a process of its own (:class:`~energy_aware_controller.fri.client_process.FriClientProcess`):
+A thin wrapper around :class:`energy_aware_controller.fri.client.fri_client.FriClient`, which
+runs in a process of its own (:class:`~energy_aware_controller.fri.client.process.FriClientProcess`):
 its loop answers every monitoring message itself from the most recent
 ``effort_commands`` (it never waits for the controller, nor for this node's
 interpreter); this node feeds it commands through shared memory, publishes what it
@@ -25,12 +25,12 @@ from std_msgs.msg import Float64MultiArray
 
 from .node_support import Throttle, run_node
 from .parameters import declare_specs
-from ..node_parameters.fri_bridge import FRI_BRIDGE_PARAMETERS
-from ..core.errors import ConfigError, InputError
-from ..core.robot_model import RobotModel
+from ..config.node_parameters.fri_bridge import FRI_BRIDGE_PARAMETERS
+from ..errors import ConfigError, InputError
+from ..model.robot_model import RobotModel
 from ..description import resolve_urdf
-from ..fri.client import FriClientConfig, RobotSample
-from ..fri.client_process import FriClientProcess
+from ..fri.client.fri_client import FriClientConfig, RobotSample
+from ..fri.client.process import FriClientProcess
 from ..fri.gravity import gravity_configuration_error
 from ..fri.schema import normalize_version
 from ..fri.wire import NUMBER_OF_JOINTS

@@ -20,10 +20,10 @@ from std_srvs.srv import Trigger
 
 from .node_support import Throttle, run_node
 from .parameters import declare_specs
-from ..core.errors import ConfigError, InputError
+from ..errors import ConfigError, InputError
 from ..fri.emulator.config import EmulatorConfig
 from ..fri.emulator.process import FriRobotEmulatorProcess
-from ..node_parameters.fri_robot import FRI_ROBOT_PARAMETERS
+from ..config.node_parameters.fri_robot import FRI_ROBOT_PARAMETERS
 from .fri_bridge_node import fri_version_of
 
 

@@ -132,7 +132,7 @@ def choose_dds_transport(environ=None, localhost_profile=None) -> str:
     Raises:
         ConfigError: ``EAC_DDS_TRANSPORT`` is neither ``udp`` nor ``default``.
     """
-    from ..core.errors import ConfigError
+    from ..errors import ConfigError
 
     env = os.environ if environ is None else environ
     choice = env.get(DDS_TRANSPORT_VARIABLE, "udp").strip().lower()
@@ -206,7 +206,7 @@ def run_node(node_class, name: str, args=None) -> int:
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
-    from ..core.errors import ConfigError
+    from ..errors import ConfigError
 
     tighten_timer_slack()
     try:

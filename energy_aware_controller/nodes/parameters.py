@@ -1,8 +1,8 @@
 """The rclpy adapter of the parameter schemas: typed ROS parameters that take what the ROS 2 tools send.
 
 Every node lists its parameters once, ROS-free
-(:class:`~energy_aware_controller.core.parameter_spec.ParameterSpec`, in
-``energy_aware_controller/node_parameters``); :func:`declare_specs` declares them, each
+(:class:`~energy_aware_controller.config.parameter_spec.ParameterSpec`, in
+``energy_aware_controller/config/node_parameters``); :func:`declare_specs` declares them, each
 with a descriptor carrying its description, unit, range and read-only flag.
 
 rclpy infers a parameter's type from its default, and cannot declare a typed empty
@@ -29,8 +29,8 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.parameter_spec import ParameterSpec
+from energy_aware_controller.errors import ConfigError
+from energy_aware_controller.config.parameter_spec import ParameterSpec
 
 Type = Parameter.Type
 

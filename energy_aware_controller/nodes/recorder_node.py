@@ -35,8 +35,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.node_parameters.recorder import RECORDER_PARAMETERS
+from energy_aware_controller.errors import ConfigError
+from energy_aware_controller.config.node_parameters.recorder import RECORDER_PARAMETERS
 from energy_aware_controller.nodes.parameters import declare_specs
 from energy_aware_controller.recording import McapRecording, RecordingError, resolve_output_path
 from energy_aware_controller.ros_wire.cdr import CdrLayout, message_definition

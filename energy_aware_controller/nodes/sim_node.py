@@ -5,7 +5,7 @@ ROS-free: the commands it takes, its steps, brakes and lockstep wait and what a 
 carries :class:`..sim.plant_session.PlantSession` (on :class:`..sim.plant_stepper.PlantStepper`,
 the plant's side of a step the in-process closed loop steps too); the pushes
 :mod:`..sim.external_inputs`; the diagnostics' levels :mod:`..sim.sim_diagnostics`; the
-parameters :mod:`..node_parameters.sim` (validated by :mod:`.sim_parameters`). What the
+parameters :mod:`..config.node_parameters.sim` (validated by :mod:`.sim_parameters`). What the
 session reports becomes log lines and diagnostics counts in :mod:`.sim_event_log`.
 
 Topics, parameters, the clock modes (``realtime``, ``lockstep``) and the brakes:
@@ -29,7 +29,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ..core.errors import InputError
+from ..errors import InputError
 from ..description import resolve_urdf
 from ..sim.external_inputs import ExternalInputs
 from ..sim.plant_session import PUBLISH, PUBLISH_AGAIN, PlantSession, Refusal
@@ -40,7 +40,7 @@ from .node_support import Throttle, contained, run_node
 from .qos_profiles import CLOCK_QOS, EFFORT_COMMAND_READER_QOS, PUSH_QOS, SIM_STATE_QOS
 from .sim_event_log import SimEventLog
 from ..ros_wire.per_tick_messages import (ClockWriter, JointStateWriter, read_float64_array_with_label,
-                                         serialize_diagnostic_array, stamp_from_label)
+                                          serialize_diagnostic_array, stamp_from_label)
 from .sim_parameters import SimNodeConfig, read_sim_parameters
 
 _NEVER_DONE = Future()

@@ -1,20 +1,20 @@
 """The ``sim`` node's validated configuration, read from its parameters (declared from
-the schema in ``node_parameters/sim.py``)."""
+the schema in ``config/node_parameters/sim.py``)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import ConfigError
-from ..node_parameters.sim import CLOCK_MODES, RENAMED_PARAMETERS, SIM_PARAMETERS
+from ..errors import ConfigError
+from ..config.node_parameters.sim import CLOCK_MODES, RENAMED_PARAMETERS, SIM_PARAMETERS
 from ..sim.mujoco_plant import PlantOptions
 from .parameters import declare_specs
 
 
 @dataclass(frozen=True)
 class SimNodeConfig:
-    """The node's parameters, validated (``node_parameters/sim.py`` gives units and ranges)."""
+    """The node's parameters, validated (``config/node_parameters/sim.py`` gives units and ranges)."""
 
     robot_description_file: str
     joint_names: tuple[str, ...]

@@ -21,9 +21,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
-from energy_aware_controller.core.errors import ConfigError
+from energy_aware_controller.errors import ConfigError
 from energy_aware_controller.nodes.node_support import run_node
-from energy_aware_controller.node_parameters.trajectory import TRAJECTORY_PARAMETERS
+from energy_aware_controller.config.node_parameters.trajectory import TRAJECTORY_PARAMETERS
 from energy_aware_controller.nodes.parameters import declare_specs
 from energy_aware_controller.trajectory import (PoseTrajectory, load_trajectory,
                                                 named_trajectory_path)

@@ -5,7 +5,7 @@ from geometry_msgs.msg import Point, Pose as PoseMsg, Quaternion, Vector3
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..core.so3 import matrix_to_quaternion_xyzw
+from ..model.so3 import matrix_to_quaternion_xyzw
 
 WALL_THICKNESS_M = 0.002
 

@@ -42,7 +42,7 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
-from energy_aware_controller.core.errors import ConfigError
+from energy_aware_controller.errors import ConfigError
 
 CDR_LE = b"\x00\x01\x00\x00"
 """The encapsulation header of a little-endian CDR message (options zero)."""

@@ -6,8 +6,8 @@ Tick k, at sim time ``t_k = k · dt`` (dt the plant's timestep, s):
 1. the plant's joint state is read; with an :class:`.encoder_model.EncoderModel` the
    control sees quantised positions and differenced velocities, otherwise the exact
    q and q̇;
-2. ``control(q, q̇, t_k)`` answers (e.g. :meth:`..core.control_loop.ControlLoop.step`,
-   or a bare :meth:`..core.controller.EnergyAwareController.compute`); what it returns
+2. ``control(q, q̇, t_k)`` answers (e.g. :meth:`..control.control_loop.ControlLoop.step`,
+   or a bare :meth:`..control.controller.EnergyAwareController.compute`); what it returns
    has ``torque_nm``;
 3. ``shape``, when given, turns that answer into the torque to send (a caller's own
    shaping or checks); otherwise ``torque_nm`` is sent;

@@ -6,7 +6,7 @@ applied at tick k + d. Before ``d`` commands have been pushed the first one is a
 has not yet received a command keeps its brakes or its hold, and a zero torque would
 drop the arm). ``d = 0`` applies every command at once.
 
-It models what a loop's delay does to stability (``core/loop_stability.py``): in the
+It models what a loop's delay does to stability (``control/loop_stability.py``): in the
 sim's lockstep mode the answer to the state of tick k drives the step from k to k+1
 (d = 0); a real-time loop whose answer comes after the next state (a late reply, or
 FRI's one-cycle turnaround) acts one tick later (d = 1).
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.errors import ConfigError
+from ..errors import ConfigError
 
 MAX_DELAY_TICKS = 10
 

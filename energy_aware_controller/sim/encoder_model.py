@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.errors import ConfigError
+from ..errors import ConfigError
 
 
 class EncoderModel:

@@ -5,13 +5,13 @@ torques, checked when they arrive and queued for their stamps
 A wrench names a body of the model other than the world; force and torque are in the
 world frame, the torque about the body origin. Joint torques have one value per joint.
 Values must be finite. A stamp of 0 means "from the next step". Anything else raises
-:class:`..core.errors.InputError` naming the bad value, and nothing is queued.
+:class:`..errors.InputError` naming the bad value, and nothing is queued.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..core.errors import InputError
+from ..errors import InputError
 from .plant_stepper import PlantStepper
 
 

@@ -37,7 +37,7 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
-from ..core.errors import ConfigError, InputError
+from ..errors import ConfigError, InputError
 from .mujoco_plant import PlantOptions, build_plant
 
 

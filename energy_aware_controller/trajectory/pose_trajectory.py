@@ -24,9 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from energy_aware_controller.core.yaml_file import read_yaml
+from energy_aware_controller.config.yaml_file import read_yaml
 
-from energy_aware_controller.core.errors import ConfigError
+from energy_aware_controller.errors import ConfigError
 from energy_aware_controller.description import config_path
 
 QUATERNION_NORM_TOLERANCE = 0.01

@@ -1,4 +1,4 @@
-"""The approach braking in front of the walls (core/field_damping.py,
+"""The approach braking in front of the walls (control/field_damping.py,
 ``wall_approach.*``): a point moving towards a wall faster than a deceleration a could
 still stop it before the saturation distance is braked along the wall's push, with a
 force (m/τ)·(excess speed), also outside the zone of eq. (19); nothing otherwise.
@@ -9,8 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.field_damping import allowed_approach_speed_m_per_s
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.control.field_damping import allowed_approach_speed_m_per_s
 from helpers import IIWA_CONFIG, IIWA_URDF
 from test_loop_stability import flange_at, mass_matrix
 

@@ -1,5 +1,5 @@
-"""The approach braking (core/field_damping.py, ``wall_approach.*``) over several pairs and
-within the stability budget (core/loop_stability.py, cap 1): each braking pair counts
+"""The approach braking (control/field_damping.py, ``wall_approach.*``) over several pairs and
+within the stability budget (control/loop_stability.py, cap 1): each braking pair counts
 once and adds its own force; a point at rest where the allowed speed is zero is not
 braked; a small deceleration or a long time constant brakes like any other; with the
 caps on, the braking gain (m/τ) nᵀJ_v ⊗ nᵀJ_v shares each joint's damping budget
@@ -11,8 +11,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.loop_stability import B_INIT_SHARE, velocity_feedback_bound
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.control.loop_stability import B_INIT_SHARE, velocity_feedback_bound
 from helpers import IIWA_CONFIG, IIWA_URDF
 from test_approach_braking import C3_HEIGHT_M, SATURATION_M, flange_above_c3, flange_row_and_mass
 from test_loop_stability import mass_matrix

@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control import EnergyAwareController
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.core

@@ -3,7 +3,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.chain_dynamics import ChainDynamics
+from energy_aware_controller.model.chain_dynamics import ChainDynamics
 from energy_aware_controller.description import iiwa7_urdf_path
 from helpers import mixed_chain
 

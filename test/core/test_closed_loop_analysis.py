@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from energy_aware_controller.bench.closed_loop import analyse
+from energy_aware_controller.tools.bench.closed_loop import analyse
 
 pytestmark = pytest.mark.core
 
@@ -28,7 +28,7 @@ def test_no_commands_is_zero_not_a_crash():
 
 
 def test_the_median_run_is_reported():
-    from energy_aware_controller.bench.closed_loop import _median_run
+    from energy_aware_controller.tools.bench.closed_loop import _median_run
 
     runs = [{"real_time_factor": 1.05}, {"real_time_factor": 2.58}, {"real_time_factor": 2.18}]
     assert _median_run(runs, "real_time_factor")["real_time_factor"] == 2.18

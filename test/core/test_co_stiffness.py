@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.spatial_spring import CoStiffness, SpatialStiffness
+from energy_aware_controller.control.spatial_spring import CoStiffness, SpatialStiffness
 
 pytestmark = pytest.mark.core
 

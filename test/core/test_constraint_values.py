@@ -1,10 +1,10 @@
-"""What the controller node publishes on ~/constraints (core/constraint_values.py), without ROS."""
+"""What the controller node publishes on ~/constraints (control/node_policies/constraint_values.py), without ROS."""
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.constraint_values import constraint_labels, constraint_values
+from energy_aware_controller.control.node_policies.constraint_values import constraint_labels, constraint_values
 
 pytestmark = pytest.mark.core
 

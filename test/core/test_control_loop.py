@@ -6,9 +6,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController, InputError
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control import EnergyAwareController, InputError
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
@@ -27,7 +27,7 @@ def controller():
 @pytest.fixture(scope="module")
 def bare_controller():
     """No gravity, Coriolis or ramp: at rest away from walls and limits the sum is τ_Motion.
-    The stability caps off: at a 4 ms period they scale the spring down (core/loop_stability.py),
+    The stability caps off: at a 4 ms period they scale the spring down (control/loop_stability.py),
     and these tests are about the loop's shaping of whatever the law commands."""
     return EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={
         "compensate_gravity": False, "compensate_coriolis": False, "stiffness_ramp_s": 0.0,

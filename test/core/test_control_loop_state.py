@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController, InputError
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control import EnergyAwareController, InputError
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from energy_aware_controller.core import ConfigError, EnergyAwareController, InputError
-from energy_aware_controller.core.config import parameter_specs, read_parameter_file
-from energy_aware_controller.core.controller import ENERGY_LABELS
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control import ConfigError, EnergyAwareController, InputError
+from energy_aware_controller.config.controller_config import parameter_specs, read_parameter_file
+from energy_aware_controller.control.controller import ENERGY_LABELS
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_CONFIG, IIWA_URDF, panda_urdf
 
 pytestmark = pytest.mark.core

@@ -1,14 +1,14 @@
-"""What the controller node reports on /diagnostics (core/controller_diagnostics.py), without ROS."""
+"""What the controller node reports on /diagnostics (control/node_policies/controller_diagnostics.py), without ROS."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.controller import ENERGY_LABELS
-from energy_aware_controller.core.controller_diagnostics import controller_report
-from energy_aware_controller.core.controller_health import ERROR, MIN_PERIOD_SAMPLES, OK, WARN
-from energy_aware_controller.core.controller_session import COUNTS, ControllerSession
-from energy_aware_controller.node_parameters.controller import NODE_PARAMETERS
+from energy_aware_controller.control import EnergyAwareController
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.control.controller import ENERGY_LABELS
+from energy_aware_controller.control.node_policies.controller_diagnostics import controller_report
+from energy_aware_controller.control.node_policies.controller_health import ERROR, MIN_PERIOD_SAMPLES, OK, WARN
+from energy_aware_controller.control.node_policies.controller_session import COUNTS, ControllerSession
+from energy_aware_controller.config.node_parameters.controller import NODE_PARAMETERS
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core

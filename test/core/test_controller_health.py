@@ -1,11 +1,11 @@
-"""The controller node's OK / WARN / ERROR decision (core/controller_health.py), without ROS."""
+"""The controller node's OK / WARN / ERROR decision (control/node_policies/controller_health.py), without ROS."""
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.controller_health import (ERROR, MIN_PERIOD_SAMPLES, OK, WARN, StatePeriodMonitor,
-                                                            health, late_states_warning, tick_warnings)
+from energy_aware_controller.control.node_policies.controller_health import (
+    ERROR, MIN_PERIOD_SAMPLES, OK, WARN, StatePeriodMonitor, health, late_states_warning, tick_warnings)
 
 pytestmark = pytest.mark.core
 

@@ -1,13 +1,13 @@
-"""The controller node's bookkeeping of its joint_states (core/controller_session.py), without ROS:
+"""The controller node's bookkeeping of its joint_states (control/node_policies/controller_session.py), without ROS:
 repeated states, the watchdog, keeping the goal after a stall, the log lines."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.controller_session import ControllerSession
-from energy_aware_controller.core.pose import Pose
-from energy_aware_controller.node_parameters.controller import NODE_PARAMETERS
+from energy_aware_controller.control import EnergyAwareController
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.control.node_policies.controller_session import ControllerSession
+from energy_aware_controller.model.pose import Pose
+from energy_aware_controller.config.node_parameters.controller import NODE_PARAMETERS
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core

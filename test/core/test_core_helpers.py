@@ -7,12 +7,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController, InputError
-from energy_aware_controller.core.field_damping import (add_joint_limit_damping, add_velocity_limit_damping,
-                                                        wall_damping_torque_nm)
-from energy_aware_controller.core.joint_limit_field import JointLimitField
-from energy_aware_controller.core.saturation import all_finite, saturate_torque_nm
-from energy_aware_controller.core.spatial_spring import SpatialStiffness, spring_energy_and_wrench
+from energy_aware_controller.control import EnergyAwareController, InputError
+from energy_aware_controller.control.field_damping import (add_joint_limit_damping, add_velocity_limit_damping,
+                                                           wall_damping_torque_nm)
+from energy_aware_controller.control.joint_limit_field import JointLimitField
+from energy_aware_controller.control.saturation import all_finite, saturate_torque_nm
+from energy_aware_controller.control.spatial_spring import SpatialStiffness, spring_energy_and_wrench
 from helpers import IIWA_CONFIG, IIWA_URDF, random_spd
 
 pytestmark = pytest.mark.core
@@ -97,7 +97,7 @@ def test_saturation_helper_and_finite_check():
 def test_beta_is_one_when_the_damping_power_vanishes():
     """Eq. (15) divides by q̇ᵀBq̇: below 1e-12 W it is 1 (β stays finite as q̇ → 0), even
     if the spring's power exceeds P_max there; above it, the paper's value."""
-    from energy_aware_controller.core.damping_injection import damping_scaling_factor_from_powers
+    from energy_aware_controller.control.damping_injection import damping_scaling_factor_from_powers
 
     assert damping_scaling_factor_from_powers(1.0, 1e-13, 0.5) == 1.0
     assert damping_scaling_factor_from_powers(1.0, 0.1, 0.5) == pytest.approx(5.0)

@@ -3,10 +3,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.damping_injection import damping_scaling_factor, motion_power_w
-from energy_aware_controller.core.energy_scaling import energy_scaling_factor, kinetic_energy_j
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.control.damping_injection import damping_scaling_factor, motion_power_w
+from energy_aware_controller.control.energy_scaling import energy_scaling_factor, kinetic_energy_j
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_URDF, power_capped_state, random_configuration
 
 pytestmark = pytest.mark.core
@@ -122,7 +122,7 @@ def test_beta_stays_within_each_joints_stability_budget(controller, damping):
     """With the caps, every joint's damping gain β B_eff,ii satisfies b Δt / m_i ≤ α_cap(d)
     (m_i = 1 / (M⁻¹)_ii from pinocchio's M with the rotor inertia); where eq. (15) wanted
     more, β is held and the motion torque gives way: the power is still P_max."""
-    from energy_aware_controller.core.loop_stability import velocity_feedback_bound
+    from energy_aware_controller.control.loop_stability import velocity_feedback_bound
 
     capped_controller = EnergyAwareController.from_parameters({**NO_WALLS, "damping_nms_per_rad": [damping]},
                                                               urdf_path=IIWA_URDF)

@@ -1,12 +1,12 @@
-"""Damping inside the constraint fields (core/field_damping.py): passive, scaled as stated,
+"""Damping inside the constraint fields (control/field_damping.py): passive, scaled as stated,
 off at ζ = 0, and it stops a link ringing against a wall or limit in the simulator."""
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.joint_limit_field import JointLimitField
-from energy_aware_controller.core.virtual_walls import push_stiffness_n_per_m, repulsive_potential
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.control.joint_limit_field import JointLimitField
+from energy_aware_controller.control.virtual_walls import push_stiffness_n_per_m, repulsive_potential
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core

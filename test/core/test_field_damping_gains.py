@@ -1,12 +1,12 @@
-"""The gains of the wall fields' damping and of the approach braking (core/field_damping.py)
+"""The gains of the wall fields' damping and of the approach braking (control/field_damping.py)
 at their edges: none for a point that cannot move along the push (mobility 1/m = 0, or
 below the threshold), the closed forms otherwise, and a damping coefficient of exactly
 1 N s/m applied like any other."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.field_damping import (approach_braking_gain, wall_damping_coefficient,
-                                                        wall_damping_torque_nm)
+from energy_aware_controller.control.field_damping import (approach_braking_gain, wall_damping_coefficient,
+                                                           wall_damping_torque_nm)
 
 pytestmark = pytest.mark.core
 

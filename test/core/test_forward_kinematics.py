@@ -3,8 +3,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.forward_kinematics import FramePlacements
-from energy_aware_controller.core.robot_state import RobotState
+from energy_aware_controller.model.forward_kinematics import FramePlacements
+from energy_aware_controller.model.robot_state import RobotState
 from energy_aware_controller.description import iiwa7_urdf_path
 from helpers import mixed_chain
 

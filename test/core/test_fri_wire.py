@@ -13,14 +13,14 @@ import struct
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.errors import ConfigError, InputError
-from energy_aware_controller.fri.commands import build_command
+from energy_aware_controller.errors import ConfigError, InputError
+from energy_aware_controller.fri.client.commands import build_command
 from energy_aware_controller.fri.schema import FRI_1_15, FRI_2_7, schema_for
-from energy_aware_controller.fri.torque_guard import TorqueGuard, TorqueGuardConfig
-from energy_aware_controller.fri.velocity_filter import VelocityFilter
+from energy_aware_controller.fri.client.torque_guard import TorqueGuard, TorqueGuardConfig
+from energy_aware_controller.fri.client.velocity_filter import VelocityFilter
 from energy_aware_controller.fri.wire import (COMMAND_MESSAGE_ID, MONITORING_MESSAGE_ID, FramingError,
-                                               decode_command, decode_monitoring, encode_command,
-                                               encode_monitoring, next_counter, unframe)
+                                              decode_command, decode_monitoring, encode_command,
+                                              encode_monitoring, next_counter, unframe)
 from helpers import crc32_bitwise
 
 pytestmark = pytest.mark.core
@@ -239,7 +239,7 @@ def test_1_15_datagrams_are_bare_and_a_framed_one_is_not_accepted():
 
 
 def test_the_client_counts_a_corrupted_2_7_datagram_and_does_not_answer_it():
-    from energy_aware_controller.fri.client import FriClient, FriClientConfig
+    from energy_aware_controller.fri.client.fri_client import FriClient, FriClientConfig
     client = FriClient(FriClientConfig(torque_limit_nm=(100.0,) * 7, fri_version="2.7", remove_gravity=False,
                                        bind_host="127.0.0.1", bind_port=0))
     client.open()

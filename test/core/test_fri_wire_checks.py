@@ -11,13 +11,13 @@ import struct
 import pytest
 from google.protobuf import descriptor_pool, message_factory
 
-from energy_aware_controller.core.errors import InputError
+from energy_aware_controller.errors import InputError
 from energy_aware_controller.fri import wire
 from energy_aware_controller.fri.schema import FRI_1_15, FRI_2_7, build_file_descriptor
 from energy_aware_controller.fri.wire import (COMMAND_MESSAGE_ID, MAX_DATAGRAM_BYTES, MONITORING_MESSAGE_ID,
-                                               FramingError, check_joint_values, decode_command,
-                                               decode_monitoring, encode_command, encode_monitoring,
-                                               encode_payload, frame, parse_monitoring, unframe)
+                                              FramingError, check_joint_values, decode_command,
+                                              decode_monitoring, encode_command, encode_monitoring,
+                                              encode_payload, frame, parse_monitoring, unframe)
 from helpers import crc32_bitwise  # the independent bit-by-bit CRC-32
 
 pytestmark = pytest.mark.core

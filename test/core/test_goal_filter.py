@@ -1,4 +1,4 @@
-"""The goal filter (core/goal_filter.py): the first-order response of the spring's rest
+"""The goal filter (control/goal_filter.py): the first-order response of the spring's rest
 pose to a goal step, checked against the closed form e^(−t/τ), and its place in the
 ControlLoop: the tick's spring pulls to the filtered goal, the paper's goal with τ = 0."""
 import math
@@ -7,10 +7,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.goal_filter import filter_share, filtered_goal
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control import EnergyAwareController
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.control.goal_filter import filter_share, filtered_goal
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core

@@ -1,11 +1,11 @@
-"""The controller's checks of a goal_pose (core/goal_input.py), without ROS."""
+"""The controller's checks of a goal_pose (control/node_policies/goal_input.py), without ROS."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.goal_input import MAX_PENDING_GOALS, checked_goal, submit_goal
-from energy_aware_controller.core.refused_input import RefusedInput
+from energy_aware_controller.control import EnergyAwareController
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.control.node_policies.goal_input import MAX_PENDING_GOALS, checked_goal, submit_goal
+from energy_aware_controller.control.node_policies.refused_input import RefusedInput
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core

@@ -6,8 +6,8 @@ import re
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.joint_limit_field import JointLimitField
+from energy_aware_controller.errors import ConfigError
+from energy_aware_controller.control.joint_limit_field import JointLimitField
 
 pytestmark = pytest.mark.core
 

@@ -1,4 +1,4 @@
-"""The joint-limit field beyond the stability cap's knee (core/joint_limit_field.py,
+"""The joint-limit field beyond the stability cap's knee (control/joint_limit_field.py,
 ``capped_joint_limit_torque_and_stiffness``): where eq. (23)'s slope Ω (3/δ⁴ − 2/(q_J δ³))
 exceeds the cap k_c, the torque continues linearly with slope k_c from the distance δ*
 at which the slope equals it. Oracle: δ* as the root in (δ, q_J) of the quartic
@@ -6,7 +6,7 @@ k_c q_J δ⁴ + 2 Ω δ − 3 Ω q_J = 0 (numpy's polynomial roots), not the ker
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.joint_limit_field import capped_joint_limit_torque_and_stiffness
+from energy_aware_controller.control.joint_limit_field import capped_joint_limit_torque_and_stiffness
 
 pytestmark = pytest.mark.core
 
@@ -59,7 +59,7 @@ def test_outside_every_zone_nothing_and_not_active():
 
 
 def test_integer_limits_are_stored_as_floats():
-    from energy_aware_controller.core.joint_limit_field import JointLimitField
+    from energy_aware_controller.control.joint_limit_field import JointLimitField
     field_of_ints = JointLimitField(np.array([-2, -1]), np.array([2, 1]), np.array([1, 1]) * 0.2, 0.025)
     for values in (field_of_ints.lower_rad, field_of_ints.upper_rad, field_of_ints.activation_distance_rad):
         assert values.dtype == np.float64

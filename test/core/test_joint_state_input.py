@@ -1,9 +1,9 @@
-"""The controller's joints out of a JointState (core/joint_state_input.py), without ROS."""
+"""The controller's joints out of a JointState (control/node_policies/joint_state_input.py), without ROS."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.joint_state_input import JointStateInput
-from energy_aware_controller.core.refused_input import RefusedInput
+from energy_aware_controller.control.node_policies.joint_state_input import JointStateInput
+from energy_aware_controller.control.node_policies.refused_input import RefusedInput
 
 pytestmark = pytest.mark.core
 

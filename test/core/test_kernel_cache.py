@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from energy_aware_controller.core import jit
+from energy_aware_controller.control import jit
 
 pytestmark = pytest.mark.core
 
@@ -45,7 +45,7 @@ def test_import_marks_the_current_cache_used(tmp_path):
 
     env = {**os.environ, "EAC_KERNEL_CACHE_DIR": str(tmp_path)}
     before = time.time()
-    out = subprocess.run([sys.executable, "-c", "from energy_aware_controller.core import jit; "
+    out = subprocess.run([sys.executable, "-c", "from energy_aware_controller.control import jit; "
                           "print(jit.kernel_cache_dir())"], env=env, capture_output=True, text=True, timeout=120,
                          check=True).stdout.strip()
     marker = Path(out) / jit.LAST_USED_FILE

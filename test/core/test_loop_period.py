@@ -1,12 +1,12 @@
-"""The period the stability caps assume (core/loop_period.py): the configured one, or
+"""The period the stability caps assume (control/loop_period.py): the configured one, or
 the median of the recent state steps when the states come further apart."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
-from energy_aware_controller.core.loop_period import WINDOW, AssumedLoopPeriod
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.control.loop_period import WINDOW, AssumedLoopPeriod
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
@@ -100,7 +100,7 @@ def test_the_median_is_taken_every_nth_step_and_add_says_when_it_changed():
 
 
 def test_a_step_at_the_slack_is_the_configured_period_and_zero_or_infinite_steps_are_ignored():
-    from energy_aware_controller.core.loop_period import SLACK
+    from energy_aware_controller.control.loop_period import SLACK
     period = AssumedLoopPeriod(0.001, window=2, every=1)
     assert not period.add(0.001 * (1.0 + SLACK))
     assert period.assumed_s == 0.001

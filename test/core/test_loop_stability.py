@@ -1,4 +1,4 @@
-"""The loop's stability bounds (core/loop_stability.py) and the caps of the assembled tick.
+"""The loop's stability bounds (control/loop_stability.py) and the caps of the assembled tick.
 
 Oracles: the roots of the delayed loop's characteristic polynomial (for the closed-form
 bounds), and the eigenvalues of the discrete closed loop linearised from the tick itself
@@ -10,10 +10,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.loop_stability import (spectral_radius, stiffness_bound, stiffness_bound_table,
-                                                         velocity_feedback_bound)
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.control.loop_stability import (spectral_radius, stiffness_bound, stiffness_bound_table,
+                                                            velocity_feedback_bound)
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
@@ -220,7 +220,7 @@ def flange_at(controller, x_m, z_m):
 @pytest.mark.parametrize("d", DELAYS)
 def test_a_point_close_to_a_wall_is_stable(d):
     """The flange 5-30 mm above wall C3 (z = 0.1): its push and its damping active, and the
-    walls' stiffness cap (core/loop_stability.py, cap 6) binding where the push is steep
+    walls' stiffness cap (control/loop_stability.py, cap 6) binding where the push is steep
     (without it, with 3 ticks of delay the loop is stable only down to ~1.5 cm, not at 8 mm)."""
     controller = controller_for(d)
     tested = []

@@ -1,5 +1,5 @@
 """The pacing benchmark's machine-stall measure: only where every CPU's probe was late."""
-from energy_aware_controller.bench.fri_pacing import machine_stall, share_of_running_slots
+from energy_aware_controller.tools.bench.fri_pacing import machine_stall, share_of_running_slots
 
 PERIOD_NS = 1_000_000
 

@@ -6,9 +6,9 @@ torque below 1 N m, and a step of unknown period rises over the configured perio
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_URDF
 from test_motion_torque_rise import ONLY_THE_RISE_LIMIT, Q_CLEAR, REST, far_goal
 

@@ -1,10 +1,10 @@
-"""The control loop's ``ramping_motion`` flag (core/control_loop.py): False (the bool, as
+"""The control loop's ``ramping_motion`` flag (control/control_loop.py): False (the bool, as
 documented) on a new loop and once a goal's motion torque is reached, True from a new
 goal until then."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.control_loop import ControlLoop
+from energy_aware_controller.control.control_loop import ControlLoop
 from test_motion_torque_rise import Q_CLEAR, REST, RATE_NM_PER_S, controller_with, loop_after_a_far_goal
 
 pytestmark = pytest.mark.core

@@ -6,9 +6,9 @@ answered at once); 0 is the paper's torque at once."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_CONFIG, IIWA_URDF, power_capped_state
 
 pytestmark = pytest.mark.core

@@ -1,8 +1,8 @@
-"""A parameter set on the running controller node (core/parameter_set.py), without ROS."""
+"""A parameter set on the running controller node (config/parameter_set.py), without ROS."""
 import pytest
 
-from energy_aware_controller.core.parameter_set import out_of_range, values_after
-from energy_aware_controller.node_parameters.controller import NODE_PARAMETERS
+from energy_aware_controller.config.parameter_set import out_of_range, values_after
+from energy_aware_controller.config.node_parameters.controller import NODE_PARAMETERS
 
 pytestmark = pytest.mark.core
 

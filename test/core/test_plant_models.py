@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.errors import ConfigError
+from energy_aware_controller.errors import ConfigError
 from energy_aware_controller.sim.command_delay import CommandDelay
 from energy_aware_controller.sim.encoder_model import EncoderModel
 

@@ -1,12 +1,12 @@
-"""The power cap's rate limit (core/loop_stability.py, cap 5) keeps β ≥ 1 and the motion
+"""The power cap's rate limit (control/loop_stability.py, cap 5) keeps β ≥ 1 and the motion
 torque's scale s in [0, 1] whatever the last tick's scales it starts from: s moves from
 the last s by at most power_cap_rate_per_s · Δt but never above 1 (the motion torque is
 never amplified) and β never below 1."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.core

@@ -5,8 +5,8 @@ import sys
 
 import pytest
 
-from energy_aware_controller.node_parameters.controller import controller_specs
-from energy_aware_controller.node_parameters.readme import DOCUMENTS, marked_table
+from energy_aware_controller.config.node_parameters.controller import controller_specs
+from energy_aware_controller.config.node_parameters.readme import DOCUMENTS, marked_table
 from helpers import REPO
 
 pytestmark = pytest.mark.core
@@ -23,7 +23,7 @@ def test_every_controller_parameter_is_in_the_readme():
 def test_parameter_table_is_the_generated_one(node):
     assert marked_table(node) in (REPO / DOCUMENTS[node]).read_text(), \
         f"{DOCUMENTS[node]}'s parameter table of {node} is stale: " \
-        "python -m energy_aware_controller.node_parameters.readme --write ."
+        "python -m energy_aware_controller.config.node_parameters.readme --write ."
 
 
 def test_the_tables_are_generated_without_rclpy():
@@ -35,7 +35,7 @@ def test_the_tables_are_generated_without_rclpy():
                "        if name == 'rclpy' or name.startswith('rclpy.'):\n"
                "            raise ImportError('rclpy is blocked in this test')\n"
                "sys.meta_path.insert(0, Block())\n"
-               "from energy_aware_controller.node_parameters import readme\n"
+               "from energy_aware_controller.config.node_parameters import readme\n"
                "for node in readme.DOCUMENTS:\n"
                "    assert readme.table(node)\n"
                "print('rclpy' in sys.modules)\n")

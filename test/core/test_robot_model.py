@@ -3,8 +3,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.robot_model import RobotModel
+from energy_aware_controller.errors import ConfigError
+from energy_aware_controller.model.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from helpers import panda_urdf
 

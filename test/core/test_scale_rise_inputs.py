@@ -1,13 +1,13 @@
 """The rise limit of λ (eq. 12) and of the motion scale (``scale_rise_per_s``,
-core/loop_stability.py cap 4) needs only those two of the last tick: with
+control/loop_stability.py cap 4) needs only those two of the last tick: with
 ``last_scales`` = (λ, s) they rise at most ``scale_rise_per_s`` · Δt_configured from
 them, as with the loop's (λ, s, β); without last scales they take their eq. (12)/(15)
 values at once."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.core

@@ -3,10 +3,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.spatial_spring import (
+from energy_aware_controller.errors import ConfigError
+from energy_aware_controller.control.spatial_spring import (
     CoStiffness, SpatialStiffness, co_stiffness, spring_energy_and_wrench, translational_spring_wrench)
-from energy_aware_controller.core.so3 import antisymmetric_part, skew, unskew
+from energy_aware_controller.model.so3 import antisymmetric_part, skew, unskew
 from helpers import REPO, random_spd
 
 pytestmark = pytest.mark.core

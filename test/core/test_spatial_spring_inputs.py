@@ -4,8 +4,8 @@ not finite, naming the matrix, not a crash."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.spatial_spring import SpatialStiffness
+from energy_aware_controller.errors import ConfigError
+from energy_aware_controller.control.spatial_spring import SpatialStiffness
 
 pytestmark = pytest.mark.core
 

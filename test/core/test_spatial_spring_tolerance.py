@@ -5,8 +5,8 @@ matrix whose entries are all below 1 (a light K_r or K_c)."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.spatial_spring import SpatialStiffness, validated_stiffness
+from energy_aware_controller.errors import ConfigError
+from energy_aware_controller.control.spatial_spring import SpatialStiffness, validated_stiffness
 
 pytestmark = pytest.mark.core
 

@@ -1,4 +1,4 @@
-"""The spring's stability cap (core/loop_stability.py, cap 3) against an oracle built from
+"""The spring's stability cap (control/loop_stability.py, cap 3) against an oracle built from
 pinocchio: the scale the tick reports is
 
     min(1, min_i SPRING_SHARE · κ_budget,i / κ_i),
@@ -13,10 +13,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController
-from energy_aware_controller.core.pose import Pose
-from energy_aware_controller.core.loop_stability import (B_INIT_SHARE, SPRING_SHARE, stiffness_bound,
-                                                         stiffness_bound_table, velocity_feedback_bound)
+from energy_aware_controller.control import EnergyAwareController
+from energy_aware_controller.model.pose import Pose
+from energy_aware_controller.control.loop_stability import (B_INIT_SHARE, SPRING_SHARE, stiffness_bound,
+                                                            stiffness_bound_table, velocity_feedback_bound)
 from helpers import IIWA_URDF, panda_urdf
 
 pytestmark = pytest.mark.core

@@ -1,7 +1,7 @@
-"""The controller node's watchdog rules (core/state_watchdog.py), without ROS."""
+"""The controller node's watchdog rules (control/node_policies/state_watchdog.py), without ROS."""
 import pytest
 
-from energy_aware_controller.core.state_watchdog import goal_kept_after_stall, watchdog_period_s
+from energy_aware_controller.control.node_policies.state_watchdog import goal_kept_after_stall, watchdog_period_s
 
 pytestmark = pytest.mark.core
 

@@ -1,17 +1,16 @@
-"""The tick's named inputs (core/tick_inputs.py): what a pack_* function writes, its
+"""The tick's named inputs (control/tick_inputs.py): what a pack_* function writes, its
 *_from_packed kernel reads back under the same names."""
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.chain_dynamics import ChainDynamics
-from energy_aware_controller.core.config import load_controller_config
-from energy_aware_controller.core.forward_kinematics import FramePlacements
-from energy_aware_controller.core.loop_stability import stiffness_bound_table
-from energy_aware_controller.core.tick_inputs import (JointTables, PointTables, TickSettings, chain_tables_from_packed,
-                                                      joint_tables_from_packed, pack_chain, pack_joint_rows,
-                                                      pack_point_rows, pack_settings, point_tables_from_packed,
-                                                      settings_from_packed, tick_settings)
+from energy_aware_controller.model.chain_dynamics import ChainDynamics
+from energy_aware_controller.config.controller_config import load_controller_config
+from energy_aware_controller.model.forward_kinematics import FramePlacements
+from energy_aware_controller.control.loop_stability import stiffness_bound_table
+from energy_aware_controller.control.tick_inputs import (
+    JointTables, PointTables, TickSettings, chain_tables_from_packed, joint_tables_from_packed, pack_chain,
+    pack_joint_rows, pack_point_rows, pack_settings, point_tables_from_packed, settings_from_packed, tick_settings)
 from helpers import IIWA_CONFIG, REPO
 
 pytestmark = pytest.mark.core

@@ -1,4 +1,4 @@
-"""The tick's joint-limit field with the loop's stability caps (core/loop_stability.py,
+"""The tick's joint-limit field with the loop's stability caps (control/loop_stability.py,
 cap 2) against an oracle from pinocchio's mass matrix and the rules as the docstrings
 state them, the walls off (the field damping is then the joint-limit field's alone):
 
@@ -16,8 +16,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.loop_stability import (B_INIT_SHARE, SPRING_SHARE, stiffness_bound_table,
-                                                         velocity_feedback_bound)
+from energy_aware_controller.control.loop_stability import (B_INIT_SHARE, SPRING_SHARE, stiffness_bound_table,
+                                                            velocity_feedback_bound)
 from test_loop_stability import PERIOD_S, Q_START, controller_for
 
 pytestmark = pytest.mark.core
@@ -163,11 +163,11 @@ def test_a_field_gentler_than_one_nm_per_rad_is_capped_too(period_s):
 
 @pytest.mark.parametrize("distance", [0.19, 0.17])
 def test_beta_keeps_within_what_the_field_damping_leaves_of_the_budget(distance):
-    """β's stability cap (core/loop_stability.py, cap 5) is what each joint's damping budget
+    """β's stability cap (control/loop_stability.py, cap 5) is what each joint's damping budget
     leaves after B_eff and the field's damping: β ≤ min_i (α_cap m_i/Δt − g_i) / B_eff,i. A7
     just inside its zone (its field damping below what is left) and the spring pulling hard
     with the arm moving along: eq. (15) wants more, β is held at the cap A7 sets."""
-    from energy_aware_controller.core.pose import Pose
+    from energy_aware_controller.model.pose import Pose
 
     controller = walls_off()
     config = controller.config

@@ -17,12 +17,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.pose import Pose
-from energy_aware_controller.core.so3 import skew
-from energy_aware_controller.core.spatial_spring import co_stiffness
-from energy_aware_controller.core.virtual_walls import push_stiffness_n_per_m
+from energy_aware_controller.control import EnergyAwareController
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.model.pose import Pose
+from energy_aware_controller.model.so3 import skew
+from energy_aware_controller.control.spatial_spring import co_stiffness
+from energy_aware_controller.control.virtual_walls import push_stiffness_n_per_m
 from helpers import IIWA_CONFIG, IIWA_URDF, REPO, random_spd
 
 pytestmark = pytest.mark.core
@@ -36,7 +36,7 @@ WALL_PLANES = {"C1": (0, 0.5, -1.0), "C2": (2, 0.9, -1.0), "C3": (2, 0.1, 1.0)}
 WALL_EXTENTS = {"C1": ((1, -1.0, 1.0), (2, 0.0, 0.9)), "C2": ((0, -1.0, 0.5), (1, -1.0, 1.0)),
                 "C3": ((0, -1.0, 0.5), (1, -1.0, 1.0))}
 ACTIVATION_M, WALL_STIFFNESS_N_PER_M, GAMMA, SATURATION_M = 0.05, 10.0, 2.0, 0.005
-# the paper's law: no stability caps (core/loop_stability.py, tested in test_loop_stability.py)
+# the paper's law: no stability caps (control/loop_stability.py, tested in test_loop_stability.py)
 # and no rotor inertia (pinocchio's URDF model here has none)
 PAPER = {"stability_caps": False, "rotor_inertia_kgm2": [0.0], "scale_rise_per_s": 0.0,
          "goal_filter_time_constant_s": 0.0, "power_cap_rate_per_s": 0.0, "motion_torque_rise_nm_per_s": 0.0,
@@ -337,7 +337,7 @@ def test_control_loop_command_near_each_wall_pushes_away(arm, wall_cases, wall):
 def test_wall_damping_has_the_stated_magnitude(arm, wall_cases, wall):
     """Moving in a wall's zone (joint limits off): the field damping is
     −2 ζ √(k m) (n·v) J_vᵀ n with k = |dF/dd| of the push, m = 1/(nᵀ J_v M⁻¹ J_vᵀ n) and
-    v = J_v q̇ (core/field_damping.py), with J_v and M from pinocchio."""
+    v = J_v q̇ (control/field_damping.py), with J_v and M from pinocchio."""
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG, overrides={**PAPER, "joint_limits.enabled": False},
                                                  urdf_path=IIWA_URDF)
     rng = np.random.default_rng(8)

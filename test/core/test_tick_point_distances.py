@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.controller import EnergyAwareController
+from energy_aware_controller.control.controller import EnergyAwareController
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core

@@ -1,4 +1,4 @@
-"""Two of the stability caps (core/loop_stability.py) through the public tick: B_init
+"""Two of the stability caps (control/loop_stability.py) through the public tick: B_init
 within its share of each joint's damping budget (also for a B below 1 N m s/rad), and
 the one scale for the whole spring (cap 3): a spring within its stiffness budget is left
 alone, a stiffer one is scaled by a single factor below 1."""
@@ -6,9 +6,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController
-from energy_aware_controller.core.loop_stability import B_INIT_SHARE, velocity_feedback_bound
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control import EnergyAwareController
+from energy_aware_controller.control.loop_stability import B_INIT_SHARE, velocity_feedback_bound
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core

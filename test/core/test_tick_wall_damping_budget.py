@@ -1,5 +1,5 @@
-"""The walls' damping (core/field_damping.py) shares what each joint's damping budget
-leaves (core/loop_stability.py): every active pair p with a damping ratio ζ adds
+"""The walls' damping (control/field_damping.py) shares what each joint's damping budget
+leaves (control/loop_stability.py): every active pair p with a damping ratio ζ adds
 c_p = 2 ζ √(k_p m_p) along its push (k_p the pair's stiffness after the walls' cap, m_p =
 1 / (r_p M⁻¹ r_pᵀ), r_p = nᵀ J_v of the point), and where the pairs together ask a joint for
 more than its budget leaves, Σ_p c_p r_p,i² > α_cap m_i/Δt − B_eff,i, all of it is scaled by
@@ -16,8 +16,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.loop_stability import B_INIT_SHARE, velocity_feedback_bound
-from energy_aware_controller.core.virtual_walls import PAIR_DAMPING, PAIR_STIFFNESS
+from energy_aware_controller.control.loop_stability import B_INIT_SHARE, velocity_feedback_bound
+from energy_aware_controller.control.virtual_walls import PAIR_DAMPING, PAIR_STIFFNESS
 from helpers import joint_space_inertia
 from test_loop_stability import controller_for
 from test_tick_joint_limit_cap import field_oracle
@@ -77,7 +77,7 @@ def test_beta_keeps_within_what_the_shared_damping_leaves(fraction, limit_gain):
     with G_i the soft velocity limits' gain on joint i, s their share of the budget (above)
     and left_i what B_eff and the joint-limit field leave; the spring pulling hard with the
     arm moving along (eq. (15) wants more than the cap), joints beyond their limits."""
-    from energy_aware_controller.core.pose import Pose
+    from energy_aware_controller.model.pose import Pose
     from test_loop_stability import Q_START
 
     controller = controller_for(1, **{f"walls.{w}.enabled": False for w in ("C1", "C2", "C3")},

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.pose import Pose
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.model.pose import Pose
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import yaml
 
-from energy_aware_controller.core.errors import ConfigError
+from energy_aware_controller.errors import ConfigError
 from energy_aware_controller.trajectory import (PoseTrajectory, load_trajectory,
                                                 named_trajectory_path, slerp)
 

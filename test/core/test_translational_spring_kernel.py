@@ -5,8 +5,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.so3 import antisymmetric_part, skew, unskew
-from energy_aware_controller.core.spatial_spring import co_stiffness, translational_spring_body_wrench
+from energy_aware_controller.model.so3 import antisymmetric_part, skew, unskew
+from energy_aware_controller.control.spatial_spring import co_stiffness, translational_spring_body_wrench
 from helpers import random_spd
 
 pytestmark = pytest.mark.core

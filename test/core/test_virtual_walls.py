@@ -3,9 +3,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.virtual_walls import VirtualWall, WallField, repulsive_potential
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.errors import ConfigError
+from energy_aware_controller.control.virtual_walls import VirtualWall, WallField, repulsive_potential
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core
@@ -139,8 +139,8 @@ def test_several_links_and_walls_sum_to_individual_jacobian_transposes():
 def test_point_jacobian_transpose_matches_finite_differences():
     """The kernels' J_v(p) = J_v − p̂ J_ω on an offset point: nᵀ J_v(p) and J(p)ᵀ (f, m)
     against finite differences of the point's position and pinocchio's angular Jacobian."""
-    from energy_aware_controller.core.robot_state import (RobotState, add_wrench_torque,
-                                                          directional_jacobian_row, support_mask)
+    from energy_aware_controller.model.robot_state import (RobotState, add_wrench_torque,
+                                                           directional_jacobian_row, support_mask)
 
     controller = EnergyAwareController.from_yaml(IIWA_CONFIG, urdf_path=IIWA_URDF)
     model = controller.robot.model

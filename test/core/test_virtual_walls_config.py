@@ -6,8 +6,8 @@ import re
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.virtual_walls import ConstrainedPoint, WallField, wall_table
+from energy_aware_controller.errors import ConfigError
+from energy_aware_controller.control.virtual_walls import ConstrainedPoint, WallField, wall_table
 from test_virtual_walls import C1_CORNERS, wall
 
 pytestmark = pytest.mark.core

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import pinocchio as pin
 
-from energy_aware_controller.core.virtual_walls import (VirtualWall, WallField, push_stiffness_n_per_m,
-                                                        repulsive_potential)
+from energy_aware_controller.control.virtual_walls import (VirtualWall, WallField, push_stiffness_n_per_m,
+                                                           repulsive_potential)
 from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.core
@@ -187,7 +187,7 @@ def test_a_point_exactly_at_the_activation_distance_is_in_the_field():
 def test_the_ticks_wall_contacts_carry_the_world_force_of_a_rotated_link():
     """Through the controller: a point on a link in a general orientation near C1 (L = 10 I):
     the contact's world force is σ l max(d, d_sat) along C1's normal (−x)."""
-    from energy_aware_controller.core.controller import EnergyAwareController
+    from energy_aware_controller.control.controller import EnergyAwareController
 
     controller = EnergyAwareController.from_parameters({
         "points.names": ["tip"], "points.tip.link": "link_ee", "points.tip.offset_m": [0.02, -0.03, 0.05],

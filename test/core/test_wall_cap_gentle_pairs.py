@@ -1,11 +1,11 @@
-"""The walls' stiffness cap (core/loop_stability.py, cap 6) scales every active pair on a
+"""The walls' stiffness cap (control/loop_stability.py, cap 6) scales every active pair on a
 joint whose share is below 1, however gentle: a pair 0.01 mm inside its zone (eq. (19)'s
 slope below 1 N/m) loads the same joints as a steep one and gets the same factor
 (test_wall_cap_joint_limit.py's oracle)."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.virtual_walls import PAIR_SIGNED, push_stiffness_n_per_m
+from energy_aware_controller.control.virtual_walls import PAIR_SIGNED, push_stiffness_n_per_m
 from test_wall_cap_joint_limit import Oracle, assert_pairs_match, posture, tick_at
 from test_loop_stability import controller_for
 

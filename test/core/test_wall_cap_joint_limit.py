@@ -1,4 +1,4 @@
-"""The walls' stiffness cap (core/loop_stability.py, cap 6) on a joint inside its
+"""The walls' stiffness cap (control/loop_stability.py, cap 6) on a joint inside its
 joint-limit zone, against an oracle built from pinocchio and the rules as the
 docstrings state them. Joint i's room for the walls is what is left of its stiffness
 bound after the spring and the joint-limit field (eqs. (23)-(24), after cap 2):
@@ -25,9 +25,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.loop_stability import (B_INIT_SHARE, SPRING_SHARE, WALL_MIN_SHARE,
-                                                         stiffness_bound_table, velocity_feedback_bound)
-from energy_aware_controller.core.virtual_walls import PAIR_SATURATION, PAIR_SIGNED, PAIR_STIFFNESS, \
+from energy_aware_controller.control.loop_stability import (B_INIT_SHARE, SPRING_SHARE, WALL_MIN_SHARE,
+                                                            stiffness_bound_table, velocity_feedback_bound)
+from energy_aware_controller.control.virtual_walls import PAIR_SATURATION, PAIR_SIGNED, PAIR_STIFFNESS, \
     push_stiffness_n_per_m
 from helpers import joint_space_inertia
 from test_loop_stability import PERIOD_S, controller_for

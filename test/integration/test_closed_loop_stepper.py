@@ -4,14 +4,14 @@ hand, the command delay and the encoder in their places, inputs at their stamps.
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.controller import EnergyAwareController
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.control.controller import EnergyAwareController
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.sim.closed_loop import ClosedLoop
 from energy_aware_controller.sim.command_delay import CommandDelay
 from energy_aware_controller.sim.encoder_model import EncoderModel
 from energy_aware_controller.sim.plant_stepper import PlantStepper
-from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.sim.simulation import Simulation
 from helpers import IIWA_CONFIG, IIWA_URDF
 

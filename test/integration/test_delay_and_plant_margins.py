@@ -5,13 +5,13 @@ must die out; the paper's gains (caps off) with 3 ticks of delay ring instead.""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.control_loop import ControlLoop
-from energy_aware_controller.core.controller import EnergyAwareController
+from energy_aware_controller.control.control_loop import ControlLoop
+from energy_aware_controller.control.controller import EnergyAwareController
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.sim.command_delay import CommandDelay
 from energy_aware_controller.sim.encoder_model import EncoderModel
 from energy_aware_controller.sim.mujoco_plant import PlantOptions
-from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.sim.simulation import Simulation
 from helpers import IIWA_CONFIG, IIWA_URDF
 

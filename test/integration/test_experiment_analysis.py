@@ -5,12 +5,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.controller import ENERGY_LABELS
-from energy_aware_controller.core.iiwa7 import IIWA7_JOINT_NAMES
-from energy_aware_controller.experiments import criteria, oscillation
-from energy_aware_controller.experiments.run_data import XYZ, RunData, TimeSeries
-from energy_aware_controller.experiments.scenario import (Criteria, Experiment, PushProfile, load_experiment,
-                                                         packaged_experiments)
+from energy_aware_controller.control.controller import ENERGY_LABELS
+from energy_aware_controller.model.iiwa7 import IIWA7_JOINT_NAMES
+from energy_aware_controller.tools.experiments import criteria, oscillation
+from energy_aware_controller.tools.experiments.run_data import XYZ, RunData, TimeSeries
+from energy_aware_controller.tools.experiments.scenario import (Criteria, Experiment, PushProfile, load_experiment,
+                                                                packaged_experiments)
 from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.integration
@@ -130,7 +130,7 @@ def test_push_profile_ramps_and_quick_scales_every_time():
 
 
 def test_bad_experiment_file_is_refused_with_its_name(tmp_path):
-    from energy_aware_controller.core.errors import ConfigError
+    from energy_aware_controller.errors import ConfigError
     bad = tmp_path / "bad.yaml"
     bad.write_text("number: 1\ntitle: x\nduration_s: -1\ninitial_positions_rad: [0, 0, 0, 0, 0, 0, 0]\n")
     with pytest.raises(ConfigError, match="bad.yaml.*duration_s"):
@@ -184,7 +184,7 @@ def _write_small_mcap(path: Path, stamped_commands: bool = False) -> None:
 
 
 def test_plot_command_writes_pngs_and_summary_from_a_small_mcap(tmp_path):
-    from energy_aware_controller.experiments.plot import main
+    from energy_aware_controller.tools.experiments.plot import main
     recording = tmp_path / "small.mcap"
     _write_small_mcap(recording)
     out = tmp_path / "figures"
@@ -199,7 +199,7 @@ def test_plot_command_writes_pngs_and_summary_from_a_small_mcap(tmp_path):
 
 @pytest.mark.parametrize("stamped", [False, True], ids=["by-count", "by-stamp-label"])
 def test_effort_commands_are_read_from_a_recording_with_the_joint_state_stamps(tmp_path, stamped):
-    from energy_aware_controller.experiments.mcap_input import read_run
+    from energy_aware_controller.tools.experiments.mcap_input import read_run
     recording = tmp_path / "small.mcap"
     _write_small_mcap(recording, stamped_commands=stamped)
     run = read_run(recording)
@@ -210,14 +210,14 @@ def test_effort_commands_are_read_from_a_recording_with_the_joint_state_stamps(t
 
 
 def test_plot_command_refuses_a_file_without_experiment_record(tmp_path, capsys):
-    from energy_aware_controller.experiments.plot import main
+    from energy_aware_controller.tools.experiments.plot import main
     recording = tmp_path / "small.mcap"
     _write_small_mcap(recording)
     assert main([str(recording), "--output", str(tmp_path)]) == 1
     assert "--experiment" in capsys.readouterr().err
 
 
-# -- every joint and every constrained point (experiments/oscillation.py) ---------------------------
+# -- every joint and every constrained point (tools/experiments/oscillation.py) ---------------------------
 LIMIT_RAD = 2.0944
 
 
@@ -336,7 +336,7 @@ def test_a_joint_ringing_in_its_limit_field_fails_on_its_reversals():
 
 
 def test_high_pass_of_a_sine_above_the_cutoff_keeps_it_and_removes_a_slow_one():
-    from energy_aware_controller.experiments.oscillation import high_frequency_rms
+    from energy_aware_controller.tools.experiments.oscillation import high_frequency_rms
     t = np.arange(0.0, 4.0, 1.0 / RATE_HZ)
     assert high_frequency_rms(np.sin(2 * np.pi * 20.0 * t), RATE_HZ) == pytest.approx(1 / np.sqrt(2), rel=0.03)
     assert high_frequency_rms(np.sin(2 * np.pi * 0.5 * t), RATE_HZ) < 0.01
@@ -346,11 +346,11 @@ def _kicked_rest_run(delay_ticks: int, seconds: float = 2.0, overrides=None):
     """The core ControlLoop on the MuJoCo arm at rest, a 20 ms, 0.2 N m kick on A7 at
     0.5 s, the command applied ``delay_ticks`` late; recorded like a run. Default: the
     paper's gains (no stability caps)."""
-    from energy_aware_controller.core.control_loop import ControlLoop
-    from energy_aware_controller.core.controller import EnergyAwareController
+    from energy_aware_controller.control.control_loop import ControlLoop
+    from energy_aware_controller.control.controller import EnergyAwareController
     from energy_aware_controller.description import config_path, iiwa7_urdf_path
     from energy_aware_controller.sim.command_delay import CommandDelay
-    from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+    from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
     from energy_aware_controller.sim.simulation import Simulation
     if overrides is None:
         overrides = {"stability_caps": False} if _config_knows("stability_caps") else {}
@@ -373,7 +373,7 @@ def _kicked_rest_run(delay_ticks: int, seconds: float = 2.0, overrides=None):
 
 
 def _config_knows(name):
-    from energy_aware_controller.core.config import parameter_specs
+    from energy_aware_controller.config.controller_config import parameter_specs
     return any(spec.name == name for spec in parameter_specs())
 
 
@@ -392,7 +392,7 @@ def test_real_in_process_run_a_kicked_wrist_three_ticks_late_rings_and_fails_on_
     assert "commanded torque above 5 Hz over the run (RMS) A7" in failed, failed
     # the caps for d = 3 damp the wrist less, so the kick itself throws it faster (a
     # 0.25 rad/s pulse, content above 5 Hz of its own): judged from the kick's end on
-    from energy_aware_controller.experiments.oscillation import OscillationLimits, joint_oscillations
+    from energy_aware_controller.tools.experiments.oscillation import OscillationLimits, joint_oscillations
     capped, _ = _kicked_rest_run(3, overrides={"loop_delay_ticks": 3})
     commands = capped.effort_commands
     measures = joint_oscillations(JOINTS, capped.joint_positions.time_s, capped.joint_positions.values,
@@ -408,7 +408,7 @@ def test_real_in_process_run_a_kicked_wrist_three_ticks_late_rings_and_fails_on_
 
 
 def test_criteria_thresholds_in_an_experiment_file_are_checked(tmp_path):
-    from energy_aware_controller.core.errors import ConfigError
+    from energy_aware_controller.errors import ConfigError
     head = "number: 1\ntitle: x\nduration_s: 1\ninitial_positions_rad: [0, 0, 0, 0, 0, 0, 0]\ncriteria:\n"
     for body, message in (("  max_command_high_frequency_rms_nm: -1\n", "max_command_high_frequency_rms_nm"),
                           ("  max_reversals: 2.5\n", "max_reversals"),

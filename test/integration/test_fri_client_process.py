@@ -15,13 +15,13 @@ import time
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.robot_model import RobotModel
+from energy_aware_controller.errors import ConfigError
+from energy_aware_controller.model.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
-from energy_aware_controller.fri.client import FriClientConfig, RobotSample
-from energy_aware_controller.fri.client_channel import pack_sample, unpack
-from energy_aware_controller.fri.client_process import FriClientProcess
-from energy_aware_controller.fri.command_slot import SharedCommandSlot
+from energy_aware_controller.fri.client.fri_client import FriClientConfig, RobotSample
+from energy_aware_controller.fri.client.channel import pack_sample, unpack
+from energy_aware_controller.fri.client.process import FriClientProcess
+from energy_aware_controller.fri.client.command_slot import SharedCommandSlot
 from energy_aware_controller.fri.gravity import gravity_function
 from energy_aware_controller.fri.emulator.config import EmulatorConfig
 from energy_aware_controller.fri.emulator.robot import FriRobotEmulator
@@ -43,7 +43,7 @@ def _config(**kwargs) -> FriClientConfig:
 WRITER = textwrap.dedent("""
     import sys, time
     import numpy as np
-    from energy_aware_controller.fri.command_slot import SharedCommandSlot
+    from energy_aware_controller.fri.client.command_slot import SharedCommandSlot
     slot = SharedCommandSlot.attach(int(sys.argv[1]))
     slot.set_torque_enabled(True)
     k = 0
@@ -213,10 +213,10 @@ def test_a_child_that_dies_is_reported_not_lost(bench):
 
 PARENT = textwrap.dedent("""
     import sys, time
-    from energy_aware_controller.core.robot_model import RobotModel
+    from energy_aware_controller.model.robot_model import RobotModel
     from energy_aware_controller.description import iiwa7_urdf_path
-    from energy_aware_controller.fri.client import FriClientConfig
-    from energy_aware_controller.fri.client_process import FriClientProcess
+    from energy_aware_controller.fri.client.fri_client import FriClientConfig
+    from energy_aware_controller.fri.client.process import FriClientProcess
     robot = RobotModel.from_urdf(iiwa7_urdf_path())
     process = FriClientProcess(FriClientConfig(torque_limit_nm=tuple(robot.limits.effort_nm),
                                                bind_host="127.0.0.1", bind_port=0), str(iiwa7_urdf_path()))

@@ -10,7 +10,7 @@ import socket
 import numpy as np
 import pytest
 
-from energy_aware_controller.fri.client import FriClient, FriClientConfig
+from energy_aware_controller.fri.client.fri_client import FriClient, FriClientConfig
 from energy_aware_controller.fri.gravity import gravity_function
 from energy_aware_controller.fri.wire import COMMAND_MESSAGE_ID, encode_command
 from fri_pair import ROBOT, both_active, short_switch_interval  # noqa: F401  (short_switch_interval: autouse)
@@ -160,7 +160,7 @@ def _header_only(pair):
 
 def test_torque_fast_path_matches_the_reference_builder():
     """The client's preallocated COMMANDING_ACTIVE command vs commands.build_command (slow reference)."""
-    from energy_aware_controller.fri.commands import build_command
+    from energy_aware_controller.fri.client.commands import build_command
     from energy_aware_controller.fri.schema import schema_for
     from energy_aware_controller.fri.wire import (MONITORING_MESSAGE_ID, decode_command, encode_command,
                                                   encode_monitoring)

@@ -23,7 +23,7 @@ MARK_NM = 1e-5  # torque per unit of (answered sequence counter mod 1000): far b
 
 CLIENT = textwrap.dedent("""
     import json, socket, sys, time
-    from energy_aware_controller.fri.commands import build_command
+    from energy_aware_controller.fri.client.commands import build_command
     from energy_aware_controller.fri.schema import schema_for
     from energy_aware_controller.fri.wire import COMMAND_MESSAGE_ID, encode_payload, parse_monitoring
     schema = schema_for(sys.argv[1])

@@ -18,15 +18,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.errors import ConfigError
-from energy_aware_controller.core.robot_model import RobotModel
+from energy_aware_controller.errors import ConfigError
+from energy_aware_controller.model.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
-from energy_aware_controller.fri.client import FriClient, FriClientConfig
+from energy_aware_controller.fri.client.fri_client import FriClient, FriClientConfig
 from energy_aware_controller.fri.emulator.config import EmulatorConfig
 from energy_aware_controller.fri.emulator.robot import FriRobotEmulator
 from energy_aware_controller.fri.schema import schema_for
 from energy_aware_controller.fri.wire import (COMMAND_MESSAGE_ID, MONITORING_MESSAGE_ID, decode_command,
-                                               decode_monitoring, encode_command, encode_monitoring, next_counter)
+                                              decode_monitoring, encode_command, encode_monitoring, next_counter)
 from helpers import wait_until
 
 pytestmark = pytest.mark.integration

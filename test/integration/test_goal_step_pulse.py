@@ -1,13 +1,13 @@
-"""A goal step in the closed loop (core/tick_kernel.py, ``motion_torque_rise_nm_per_s``):
+"""A goal step in the closed loop (control/tick_kernel.py, ``motion_torque_rise_nm_per_s``):
 a safety Monte Carlo case with one tick of delay whose goal, 0.32 s in, is beyond E_max's
 reach. Taken at once, the spring dumps E_max into the light wrist within ~20 ms: a torque
 pulse on every joint (above 5 Hz: > 0.5 N m RMS on A1, A3, A4 over the first 2 s). Risen
 at the limit, the pulse is gone."""
 import pytest
 
-from energy_aware_controller.safety.case_runner import CaseRunner
-from energy_aware_controller.safety.case_sampling import make_case
-from energy_aware_controller.safety.run_settings import RunSettings
+from energy_aware_controller.tools.safety.case_runner import CaseRunner
+from energy_aware_controller.tools.safety.case_sampling import make_case
+from energy_aware_controller.tools.safety.run_settings import RunSettings
 
 pytestmark = pytest.mark.integration
 

@@ -18,11 +18,11 @@ from pathlib import Path
 
 import pytest
 
-from energy_aware_controller.safety import campaign
-from energy_aware_controller.safety.campaign import (
+from energy_aware_controller.tools.safety import campaign
+from energy_aware_controller.tools.safety.campaign import (
     MAIN_VARIANT, STREAM_FILE, CampaignError, CaseFailed, CaseStream, Progress, run_campaign)
-from energy_aware_controller.safety.monte_carlo import DEFAULT_SEED
-from energy_aware_controller.safety.run_settings import RunSettings
+from energy_aware_controller.tools.safety.monte_carlo import DEFAULT_SEED
+from energy_aware_controller.tools.safety.run_settings import RunSettings
 from helpers import wait_until
 
 pytestmark = pytest.mark.integration
@@ -121,7 +121,7 @@ def remote_cluster(tmp_path):
 
 
 def run_cli(args, timeout_s: float = CONDITION_TIMEOUT_S, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "energy_aware_controller.safety.monte_carlo", *args],
+    return subprocess.run([sys.executable, "-m", "energy_aware_controller.tools.safety.monte_carlo", *args],
                           capture_output=True, text=True, timeout=timeout_s, env={**os.environ, **(env or {})})
 
 
@@ -190,7 +190,7 @@ def test_a_worker_killed_mid_run_loses_no_case_and_counts_none_twice(remote_clus
     reference = run_campaign(seeds, VARIANTS, tmp_path / "reference.jsonl", in_process=True,
                              progress_out=io.StringIO()).cases
     stream = tmp_path / STREAM_FILE
-    run = Child([sys.executable, "-m", "energy_aware_controller.safety.monte_carlo", *seed_args(seeds),
+    run = Child([sys.executable, "-m", "energy_aware_controller.tools.safety.monte_carlo", *seed_args(seeds),
                  "--scheduler", remote_cluster.address, "--output", str(tmp_path)], tmp_path / "campaign.log")
     try:
         # cases stream to the report while the campaign runs
@@ -250,7 +250,8 @@ def test_an_interrupted_campaign_keeps_its_finished_cases_and_resumes_to_the_ful
     # (~0.7 s of CPU each: several seconds left), the reference seeds among them
     seeds = [*SEEDS, *range(DEFAULT_SEED + 10, DEFAULT_SEED + 17)]
     args = [*seed_args(seeds), "--in-process", "--output", str(tmp_path)]
-    run = Child([sys.executable, "-m", "energy_aware_controller.safety.monte_carlo", *args], tmp_path / "first.log")
+    run = Child([sys.executable, "-m", "energy_aware_controller.tools.safety.monte_carlo", *args],
+                tmp_path / "first.log")
     try:
         wait_until(lambda: stream.exists() and len(stream.read_text().splitlines()) >= 2, CONDITION_TIMEOUT_S,
                    "the first streamed case", period_s=0.02)
@@ -272,9 +273,9 @@ def test_an_interrupted_campaign_keeps_its_finished_cases_and_resumes_to_the_ful
 
 
 def test_compared_variants_run_as_one_campaign_each_case_under_its_settings(tmp_path):
-    from energy_aware_controller.safety.case_runner import run_cases
-    from energy_aware_controller.safety.report import run_report
-    from energy_aware_controller.safety.shaping_variants import VARIANTS
+    from energy_aware_controller.tools.safety.case_runner import run_cases
+    from energy_aware_controller.tools.safety.report import run_report
+    from energy_aware_controller.tools.safety.shaping_variants import VARIANTS
 
     report = run_report(SEEDS[:1], SETTINGS, compare=True, stream_path=tmp_path / STREAM_FILE, in_process=True,
                         progress_out=io.StringIO())

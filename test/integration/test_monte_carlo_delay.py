@@ -6,14 +6,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from energy_aware_controller.core import InputError
-from energy_aware_controller.safety.aggregate import aggregate
-from energy_aware_controller.safety.case_runner import CaseRunner, run_cases
-from energy_aware_controller.safety.case_sampling import Case, Shove, make_case
-from energy_aware_controller.safety.monte_carlo import DEFAULT_SEED
-from energy_aware_controller.safety.resistibility import (
+from energy_aware_controller.control import InputError
+from energy_aware_controller.tools.safety.aggregate import aggregate
+from energy_aware_controller.tools.safety.case_runner import CaseRunner, run_cases
+from energy_aware_controller.tools.safety.case_sampling import Case, Shove, make_case
+from energy_aware_controller.tools.safety.monte_carlo import DEFAULT_SEED
+from energy_aware_controller.tools.safety.resistibility import (
     RESISTIBILITY_MARGIN, classify_shove, shove_holding_torque_nm)
-from energy_aware_controller.safety.run_settings import RunSettings
+from energy_aware_controller.tools.safety.run_settings import RunSettings
 
 pytestmark = pytest.mark.integration
 

@@ -3,11 +3,11 @@ controller's model the arm holds its pose in closed loop; left out of the model,
 import numpy as np
 import pytest
 
-from energy_aware_controller.core import EnergyAwareController
-from energy_aware_controller.core.control_loop import ControlLoop
+from energy_aware_controller.control import EnergyAwareController
+from energy_aware_controller.control.control_loop import ControlLoop
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.sim.mujoco_plant import PlantOptions
-from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.sim.simulation import Simulation
 from helpers import IIWA_CONFIG, IIWA_URDF
 

@@ -5,8 +5,8 @@ deadlines, what a state carries; and the external inputs it checks and queues.""
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.errors import InputError
-from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.errors import InputError
+from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.sim.external_inputs import ExternalInputs
 from energy_aware_controller.sim.plant_session import (EXTRA_ANSWER, PUBLISH, PUBLISH_AGAIN, STALE_ANSWER,

@@ -1,12 +1,12 @@
-"""The power cap as a relaxation oscillator (core/loop_stability.py, cap 5): a safety
+"""The power cap as a relaxation oscillator (control/loop_stability.py, cap 5): a safety
 Monte Carlo case with one tick of delay whose goal lies beyond A6's limit field. With β
 and the motion scale jumped at once to hold the power at P_max, A6 rings in its field
 at ~55 Hz for the rest of the run; moved at ``power_cap_rate_per_s`` it settles."""
 import pytest
 
-from energy_aware_controller.safety.case_runner import CaseRunner
-from energy_aware_controller.safety.case_sampling import make_case
-from energy_aware_controller.safety.run_settings import RunSettings
+from energy_aware_controller.tools.safety.case_runner import CaseRunner
+from energy_aware_controller.tools.safety.case_sampling import make_case
+from energy_aware_controller.tools.safety.run_settings import RunSettings
 
 pytestmark = pytest.mark.integration
 

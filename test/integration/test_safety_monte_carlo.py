@@ -6,14 +6,14 @@ import pytest
 
 from dataclasses import replace
 
-from energy_aware_controller.core import InputError
-from energy_aware_controller.core.pose import Pose
-from energy_aware_controller.safety.aggregate import aggregate
-from energy_aware_controller.safety.case_runner import CaseRunner, run_cases
-from energy_aware_controller.safety.case_sampling import (
+from energy_aware_controller.control import InputError
+from energy_aware_controller.model.pose import Pose
+from energy_aware_controller.tools.safety.aggregate import aggregate
+from energy_aware_controller.tools.safety.case_runner import CaseRunner, run_cases
+from energy_aware_controller.tools.safety.case_sampling import (
     SHOVE_DURATION_S, SHOVE_LINKS, SHOVE_MAX_FORCE_N, Case, Shove, make_case)
-from energy_aware_controller.safety.monte_carlo import DEFAULT_SEED
-from energy_aware_controller.safety.run_settings import RunSettings
+from energy_aware_controller.tools.safety.monte_carlo import DEFAULT_SEED
+from energy_aware_controller.tools.safety.run_settings import RunSettings
 from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.integration
@@ -184,11 +184,11 @@ def joint_limit_balance_distance_rad(torque_nm):
 def closest_approach_to_upper_limit_rad(joint, torque_nm, seconds=3.0):
     """Closed loop in MuJoCo at 1 kHz (the core ControlLoop, as the Monte Carlo runs it) with
     the external joint torque ramped in over 0.3 s from t = 0.5 s."""
-    from energy_aware_controller.core.control_loop import ControlLoop
-    from energy_aware_controller.core.controller import EnergyAwareController
+    from energy_aware_controller.control.control_loop import ControlLoop
+    from energy_aware_controller.control.controller import EnergyAwareController
     from energy_aware_controller.description import config_path, iiwa7_urdf_path
     from energy_aware_controller.sim.mujoco_plant import PlantOptions
-    from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+    from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
     from energy_aware_controller.sim.simulation import Simulation
 
     controller = EnergyAwareController.from_yaml(config_path("iiwa7.yaml"), overrides={

@@ -5,11 +5,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.core.errors import ConfigError, InputError
-from energy_aware_controller.core.robot_model import RobotModel
+from energy_aware_controller.errors import ConfigError, InputError
+from energy_aware_controller.model.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.sim.mujoco_plant import PlantOptions
-from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.sim.simulation import Simulation
 
 pytestmark = pytest.mark.integration

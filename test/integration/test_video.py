@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.config import load_controller_config
-from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.config.controller_config import load_controller_config
+from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.description import config_path, resolve_urdf
-from energy_aware_controller.experiments.video import ArmRenderer, Frame, write_gif
+from energy_aware_controller.tools.experiments.video import ArmRenderer, Frame, write_gif
 
 pytestmark = pytest.mark.integration
 

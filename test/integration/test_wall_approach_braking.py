@@ -1,4 +1,4 @@
-"""The approach braking in front of the walls (core/field_damping.py) in the closed loop:
+"""The approach braking in front of the walls (control/field_damping.py) in the closed loop:
 a safety Monte Carlo case with one tick of delay whose 129 N shove on link_7 (resistible:
 holding the arm still against it takes 64 % of A2's torque limit) lets the compliant arm
 fall towards C3 at ~2 m/s. Within C3's 5 cm zone the field cannot stop that within the
@@ -6,9 +6,9 @@ torque limits and the flange goes 16 mm behind the wall; braked from where the
 deceleration still suffices, it stays in front of it."""
 import pytest
 
-from energy_aware_controller.safety.case_runner import CaseRunner
-from energy_aware_controller.safety.case_sampling import make_case
-from energy_aware_controller.safety.run_settings import RunSettings
+from energy_aware_controller.tools.safety.case_runner import CaseRunner
+from energy_aware_controller.tools.safety.case_sampling import make_case
+from energy_aware_controller.tools.safety.run_settings import RunSettings
 
 pytestmark = pytest.mark.integration
 

@@ -16,8 +16,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
-from energy_aware_controller.core.controller import ENERGY_LABELS
-from energy_aware_controller.core.iiwa7 import IIWA7_JOINT_NAMES
+from energy_aware_controller.control.controller import ENERGY_LABELS
+from energy_aware_controller.model.iiwa7 import IIWA7_JOINT_NAMES
 
 JOINTS = list(IIWA7_JOINT_NAMES)
 

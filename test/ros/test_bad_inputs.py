@@ -16,7 +16,7 @@ import rclpy
 from geometry_msgs.msg import WrenchStamped
 from std_msgs.msg import Float64MultiArray
 
-from energy_aware_controller.core.controller import ENERGY_LABELS
+from energy_aware_controller.control.controller import ENERGY_LABELS
 from energy_aware_controller.processes import start_node
 from helpers import IIWA_CONFIG
 from ros_probe import JOINTS, Probe, ros_init

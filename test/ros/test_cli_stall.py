@@ -25,7 +25,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from energy_aware_controller.core.errors import ConfigError
+from energy_aware_controller.errors import ConfigError
 from energy_aware_controller.nodes.node_support import DDS_TRANSPORT_VARIABLE, choose_dds_transport
 from energy_aware_controller.processes import running_node
 from helpers import FASTDDS_UDP_PROFILE, IIWA_CONFIG

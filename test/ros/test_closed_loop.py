@@ -1,16 +1,16 @@
 """sim ⇄ controller over real DDS in lockstep: goals reached, energy capped, walls kept, and
 no joint oscillating: the run is recorded (the recorder node, as the experiments do) and
-every joint judged with the experiments' criteria (experiments/oscillation.py)."""
+every joint judged with the experiments' criteria (tools/experiments/oscillation.py)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import rclpy
 
-from energy_aware_controller.core.controller import EnergyAwareController
-from energy_aware_controller.experiments.criteria import joint_oscillation_criteria
-from energy_aware_controller.experiments.mcap_input import read_run
-from energy_aware_controller.experiments.scenario import Criteria
+from energy_aware_controller.control.controller import EnergyAwareController
+from energy_aware_controller.tools.experiments.criteria import joint_oscillation_criteria
+from energy_aware_controller.tools.experiments.mcap_input import read_run
+from energy_aware_controller.tools.experiments.scenario import Criteria
 from energy_aware_controller.processes import running_node
 from helpers import IIWA_CONFIG, IIWA_URDF
 from ros_probe import Probe, ros_init

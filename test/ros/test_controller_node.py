@@ -12,8 +12,8 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from energy_aware_controller.core.controller import ENERGY_LABELS
-from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.control.controller import ENERGY_LABELS
+from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.processes import running_node
 from helpers import IIWA_CONFIG, WATCHDOG_LINE, assert_trip_within_bounds, wait_for_watchdog_trip
 from ros_probe import JOINTS, Probe, ros_init
@@ -77,7 +77,7 @@ def test_holds_pose_at_start_and_publishes_every_topic(controller_and_probe):
     assert probe.constraint_labels[:2] == ["distance:link_2", "distance:link_3"]
     assert len(probe.constraints[-1]) == len(probe.constraint_labels)
     # at rest at the held pose: the command is the gravity torque, no jump
-    from energy_aware_controller.core.robot_model import RobotModel
+    from energy_aware_controller.model.robot_model import RobotModel
     from energy_aware_controller.description import iiwa7_urdf_path
     gravity = RobotModel.from_urdf(iiwa7_urdf_path()).gravity_torque_nm(Q0)
     np.testing.assert_allclose(probe.efforts[-1], gravity, atol=1e-6)

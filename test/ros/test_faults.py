@@ -15,7 +15,7 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from energy_aware_controller.core.robot_model import RobotModel
+from energy_aware_controller.model.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.processes import running_node, start_node
 from helpers import IIWA_CONFIG, WATCHDOG_LINE, assert_trip_within_bounds, wait_for_watchdog_trip

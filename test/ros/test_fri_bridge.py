@@ -19,7 +19,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from energy_aware_controller.core.robot_model import RobotModel
+from energy_aware_controller.model.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
 from energy_aware_controller.fri.gravity import gravity_function
 from energy_aware_controller.fri.emulator.config import EmulatorConfig

@@ -94,7 +94,7 @@ def _stack(period_ms, context, robot_args, bridge_args, controller_args):
             lambda: len(probe.poses) > 200
             and fri.get("fri_robot", {}).get("session_state") == "COMMANDING_ACTIVE"
             and fri.get("fri_bridge", {}).get("torque_enabled") == "True",
-            120.0)  # the controller may first compile its kernels (after an edit of core/)
+            120.0)  # the controller may first compile its kernels (after an edit of control/ or model/)
         logs = lambda: "\n".join(p.output()[-3000:] for p in (robot, bridge, controller))  # noqa: E731
         assert ready, f"{fri}\n{logs()}"
         try:

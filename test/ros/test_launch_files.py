@@ -36,7 +36,7 @@ def installed(name: str) -> Path:
 def declared_parameters(executable_name: str) -> dict[str, object]:
     """Every parameter a node of this package declares: name → default."""
     if executable_name == "controller":
-        from energy_aware_controller.node_parameters.controller import controller_specs
+        from energy_aware_controller.config.node_parameters.controller import controller_specs
 
         defaults = yaml.safe_load(IIWA_CONFIG.read_text())["/**/controller"][
             "ros__parameters"]
@@ -51,7 +51,7 @@ def declared_parameters(executable_name: str) -> dict[str, object]:
         walk("", defaults)
         table = {s.name: s.default for s in controller_specs(flat)}
     else:
-        from energy_aware_controller.node_parameters.readme import node_specs
+        from energy_aware_controller.config.node_parameters.readme import node_specs
 
         table = {s.name: s.default for s in node_specs(executable_name)}
     table["use_sim_time"] = False
@@ -122,7 +122,7 @@ def test_every_node_parameter_and_file_exists_and_is_valid(name):
 
 @pytest.mark.integration
 def test_unknown_arguments_and_elements_are_refused_naming_them(tmp_path):
-    from energy_aware_controller.core.errors import ConfigError
+    from energy_aware_controller.errors import ConfigError
 
     with pytest.raises(ConfigError, match="unknown launch arguments \\['rvis'\\]"):
         read_launch_file(installed("sim.launch.xml"), {"rvis": "false"})

@@ -21,9 +21,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from energy_aware_controller.core.robot_model import RobotModel
+from energy_aware_controller.model.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
-from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
 from energy_aware_controller.processes import running_node
 from ros_probe import ros_init, spin_until
 

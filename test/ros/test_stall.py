@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from energy_aware_controller.core.iiwa7 import IIWA7_START_POSE_RAD
+from energy_aware_controller.model.iiwa7 import IIWA7_START_POSE_RAD
 
 from helpers import IIWA_CONFIG
 from energy_aware_controller.processes import running_node

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from ...core.errors import InputError
+from ...errors import InputError
 from ..wire import FramingError, decode_command
 from .command_application import WRENCH_VALUES
 from .monitoring import SENT_HISTORY

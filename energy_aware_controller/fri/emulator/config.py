@@ -5,8 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...core.errors import ConfigError
-from ...core.iiwa7 import IIWA7_FRI_EMULATOR_START_POSE_RAD
+from ...errors import ConfigError
+from ...model.iiwa7 import IIWA7_FRI_EMULATOR_START_POSE_RAD
 from ..schema import schema_for
 from ..wire import NUMBER_OF_JOINTS
 

@@ -4,7 +4,7 @@ Why: a real robot keeps its send period. In the node's interpreter the emulator'
 send loop waits for the GIL whenever rclpy's executor thread holds it, and on a
 busy machine it is preempted by any ordinary process: at 1 ms it falls well short of
 1000 messages a second, with gaps of tens of milliseconds. The bridge's reply loop runs
-in a process of its own for the same reason (:mod:`..client_process`).
+in a process of its own for the same reason (:mod:`..client.process`).
 
 ::
 
@@ -32,7 +32,7 @@ in a process of its own for the same reason (:mod:`..client_process`).
 
 Errors: a child that cannot start (port taken, bad URDF, a refused
 configuration) makes :meth:`FriRobotEmulatorProcess.start` raise
-:class:`~energy_aware_controller.core.errors.ConfigError` with the child's reason;
+:class:`~energy_aware_controller.errors.ConfigError` with the child's reason;
 one that dies later is reported through ``on_exit(text)``.
 """
 from __future__ import annotations
@@ -56,7 +56,7 @@ from typing import Callable
 
 import numpy as np
 
-from ...core.errors import ConfigError, InputError
+from ...errors import ConfigError, InputError
 from ..realtime_priority import use_realtime_priority
 from ..wire import NUMBER_OF_JOINTS
 

@@ -107,8 +107,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ...core.errors import ConfigError, InputError
-from ...core.robot_model import RobotModel
+from ...errors import ConfigError, InputError
+from ...model.robot_model import RobotModel
 from ...description import iiwa7_urdf_path
 from ...sim.mujoco_plant import PlantOptions
 from ...sim.simulation import Simulation

@@ -1,7 +1,0 @@
-"""Every node's parameters as ROS-free schemas (:class:`~energy_aware_controller.core.parameter_spec.ParameterSpec`).
-
-One module per node: ``controller`` (the core's settings of ``core/config.py`` plus the
-node's own), ``sim``, ``fri_bridge``, ``fri_robot``, ``recorder``, ``trajectory``. The
-nodes declare them through ``nodes/parameters.py``; ``readme`` prints the README's
-tables from them. Nothing here imports rclpy.
-"""
