@@ -244,15 +244,22 @@ def test_command_timeout_brakes_and_commands_release(driver):
             return driver.gravity(q)
         driver.respond = gravity_answer
         assert driver.spin_until(lambda: len(answered) > 20, 10.0), sim.output()
+        # the engagement judged is the one that follows the answers stopping: an earlier one
+        # is in the output too when this process itself stalled for longer than the timeout
+        # while answering (a full garbage collection can), and the sim released its brakes
+        # again at the next answer
+        engaged = "command timeout): brakes engaged, holding position"
+        engaged_before = sim.output().count(engaged)
         driver.respond = None
         last_answer_s = answered[-1]
-        assert sim.wait_for_output("command timeout): brakes engaged, holding position", 10.0)
+        assert driver.spin_until(lambda: sim.output().count(engaged) > engaged_before, 10.0), sim.output()
         # states of the braked sim: 20 more than had arrived at its log line (the last ones
         # judged below then come after any that were on their way before it braked)
         braked = len(driver.states)
         assert driver.spin_until(lambda: len(driver.states) >= braked + 20, 5.0), sim.output()
         held = [np.asarray(s.position) for s in driver.states[-5:]]
-        assert all(np.array_equal(h, held[0]) for h in held)
+        assert all(np.array_equal(h, held[0]) for h in held), \
+            f"the arm's positions are not held: {[h.tolist() for h in held]}\n{sim.output()[-2000:]}"
         assert not np.any(driver.states[-1].velocity)
         # on the sim's clock: braked no sooner than command_timeout_s after the last answered
         # state and no later than that plus the tolerance and the answer's way to the sim (in
