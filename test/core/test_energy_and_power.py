@@ -180,3 +180,16 @@ def test_zero_power_cap_rate_is_the_papers_power_cap_at_once():
     free = controller.compute_checked(q, dq, goal, 1.0)
     after = controller.compute_checked(q, dq, goal, 1.0, last_scales=np.array([1.0, 1.0, 1.0]))
     assert (after.beta, after.motion_scale) == (free.beta, free.motion_scale)
+
+
+def test_zero_rise_rate_lets_lambda_and_the_motion_scale_rise_at_once():
+    """scale_rise_per_s = 0 (with power_cap_rate_per_s = 0) is the paper's law: after a
+    tick with half the λ and half the motion scale, both are this tick's eq. (12)/(15) values."""
+    controller = EnergyAwareController.from_parameters({**NO_WALLS, "power_cap_rate_per_s": 0.0,
+                                                        "scale_rise_per_s": 0.0}, urdf_path=IIWA_URDF)
+    q, dq, goal = power_capped_state(controller)
+    free = controller.compute_checked(q, dq, goal, 1.0)
+    assert 0.0 < free.motion_scale < 1.0
+    after = controller.compute_checked(q, dq, goal, 1.0, last_scales=np.array([0.5 * free.lam,
+                                                                               0.5 * free.motion_scale, 1.0]))
+    assert (after.lam, after.beta, after.motion_scale) == (free.lam, free.beta, free.motion_scale)

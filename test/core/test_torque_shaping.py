@@ -76,3 +76,20 @@ def test_field_damping_reaches_the_command_in_full():
     field_damping = steps[0].tick.field_damping_torque_nm
     assert np.abs(field_damping).max() > 1.0 and not steps[1].tick.field_damping_torque_nm.any()
     np.testing.assert_allclose(steps[0].torque_nm - steps[1].torque_nm, field_damping, rtol=1e-9, atol=1e-9)
+
+
+def test_a_task_change_of_exactly_the_allowed_step_is_not_rate_limited():
+    """shape_torque_into: a joint whose task torque changes by exactly the allowed step
+    passes unchanged and is not reported as rate-limited; one beyond it is held to the step."""
+    from energy_aware_controller.control.saturation import shape_torque_into
+
+    last_task_nm = np.array([0.25, -0.5])
+    unsaturated_nm = np.array([0.75, 0.25])   # changes of 0.5 (the step) and 0.75 N m
+    zeros = np.zeros(2)
+    command, task, limited, saturated = (np.full(2, np.nan) for _ in range(4))
+    shape_torque_into(unsaturated_nm, zeros, zeros, zeros, last_task_nm, 0.5, np.full(2, 10.0),
+                      command, task, limited, saturated)
+    np.testing.assert_array_equal(task, [0.75, 0.0])
+    np.testing.assert_array_equal(command, [0.75, 0.0])
+    np.testing.assert_array_equal(limited, [0.0, 1.0])
+    np.testing.assert_array_equal(saturated, [0.0, 0.0])
