@@ -25,7 +25,7 @@ from ..model.iiwa7 import IIWA7_JOINT_NAMES
 from .parameter_spec import ParameterSpec, check_value
 from .yaml_file import read_yaml_mapping
 from ..control.spatial_spring import SpatialStiffness
-from ..control.virtual_walls import ConstrainedPoint, VirtualWall
+from ..control.wall_definitions import ConstrainedPoint, VirtualWall
 
 
 

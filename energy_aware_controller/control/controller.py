@@ -44,7 +44,8 @@ from .saturation import all_finite
 from .tick_inputs import (JointTables, PointTables, kernel_array, pack_chain, pack_joint_rows, pack_point_rows,
                           pack_settings, tick_settings)
 from .tick_kernel import chain_controller_tick, pinocchio_controller_tick, record_layout
-from .virtual_walls import PAIR_COLUMNS, PAIR_FORCE_WORLD, PAIR_SIGMA, PAIR_SIGNED, WallField
+from .virtual_walls import WallField
+from .wall_pairs import PAIR_COLUMNS, PAIR_FORCE_WORLD, PAIR_SIGMA, PAIR_SIGNED
 
 ENERGY_LABELS = ("E_total", "T_kinetic", "U_spring", "E_max", "lambda", "P_motion", "P_max", "beta",
                  "min_wall_distance", "max_jla_torque")
@@ -182,7 +183,7 @@ class ControllerTick:
 
     @property
     def contact_table(self) -> np.ndarray | None:
-        """The kernel's (point, wall) pair table (virtual_walls.PAIR_*), None when no pair acts."""
+        """The kernel's (point, wall) pair table (wall_pairs.PAIR_*), None when no pair acts."""
         if not self._values[k.ACTIVE_PAIRS]:
             return None
         layout = self._layout

@@ -71,7 +71,7 @@ The caps (applied per tick by the tick kernel, :mod:`.tick_kernel`), with a gain
    less what the spring and the joint-limit field take, α_w their own damping (which grows
    with √k, so the bisection credits it), and never less than ``WALL_MIN_SHARE`` of the
    joint's stiffness budget (a wall always pushes). Beyond that slope the push continues
-   linearly from its knee (:func:`.virtual_walls.knee_push_scale`), still growing towards
+   linearly from its knee (:func:`.wall_stiffness_cap.knee_push_scale`), still growing towards
    the wall; the wall's damping follows the capped slope. With one tick of delay this binds
    only millimetres from a wall (Table I's walls: from ~5 mm); with three, from ~8 mm.
 """

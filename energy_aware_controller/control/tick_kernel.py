@@ -86,7 +86,7 @@ def controller_tick(q, dq, mass, jacobian_world, nonlinear, gravity, frames, goa
     as the loop keeps them (:mod:`.control_loop`). ``settings``, ``joints``, ``points``:
     the named tuples of :mod:`.tick_inputs`; ``bound_table``:
     :func:`.loop_stability.stiffness_bound_table`; ``wall_table``:
-    :func:`.virtual_walls.wall_table`."""
+    :func:`.wall_definitions.wall_table`."""
     n = q.shape[0]
     torques = np.zeros((TORQUE_ROWS, n))
     motion, field_damping = torques[MOTION], torques[FIELD_DAMPING]

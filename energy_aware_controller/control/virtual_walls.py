@@ -25,231 +25,19 @@ edge point (the rectangle is a thin plate there).
 from __future__ import annotations
 
 from collections import namedtuple
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError
 from .jit import inlined_kernel, kernel
-from .loop_stability import WALL_MIN_SHARE, interpolated_bound
-from .field_damping import wall_damping_coefficient
-from ..model.robot_state import add_wrench_torque, directional_jacobian_row
-from ..model.small_linalg import inverse_quadratic_form, mat3_mul
-from .spatial_spring import co_stiffness, translational_spring_body_wrench, validated_stiffness
-from .wall_pairs import (PAIR_ACTIVE, PAIR_COLUMNS, PAIR_DAMPING, PAIR_FORCE_WORLD, PAIR_NORMAL,  # noqa: F401
-                         PAIR_PUSH_SCALE, PAIR_SATURATION, PAIR_SIGMA, PAIR_SIGNED, PAIR_STIFFNESS, PAIR_WRENCH)
-
-
-@kernel
-def repulsive_potential(distance_m, activation_distance_m, gamma):
-    """σ(d) of eq. (19); d must be > 0 (callers saturate it)."""
-    if distance_m > activation_distance_m:
-        return 0.0
-    return (1.0 / gamma) * (1.0 / distance_m - 1.0 / activation_distance_m) ** gamma
-
-
-@kernel
-def push_stiffness_n_per_m(distance_m, activation_distance_m, gamma, stiffness_n_per_m):
-    """|dF/dd| of the push F(d) = l σ(d) d along the normal: l |(1/γ) u^γ − u^(γ−1)/d|,
-    u = 1/d − 1/x (for the field damping, :mod:`.field_damping`)."""
-    if distance_m > activation_distance_m:
-        return 0.0
-    u = 1.0 / distance_m - 1.0 / activation_distance_m
-    return stiffness_n_per_m * abs(u ** gamma / gamma - u ** (gamma - 1.0) / distance_m)
-
-
-@dataclass(frozen=True)
-class ConstrainedPoint:
-    """A point on a link: ``offset_in_link_m`` in the link frame, sphere ``radius_m``."""
-
-    name: str
-    link: str
-    offset_in_link_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    radius_m: float = 0.0
-
-    def __post_init__(self) -> None:
-        offset = np.asarray(self.offset_in_link_m, dtype=float)
-        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
-            raise ConfigError(f"point {self.name!r}: offset must be 3 finite numbers (m), "
-                              f"got {self.offset_in_link_m!r}")
-        if not (np.isfinite(self.radius_m) and self.radius_m >= 0.0):
-            raise ConfigError(f"point {self.name!r}: radius must be finite and >= 0 m, got {self.radius_m!r}")
-        object.__setattr__(self, "offset_in_link_m", offset)
-
-
-@dataclass(frozen=True)
-class VirtualWall:
-    """A rectangular wall (eq. 19's C_j) with its field parameters (Table I)."""
-
-    name: str
-    corners_m: np.ndarray
-    allowed_direction: np.ndarray
-    point_names: tuple[str, ...]
-    activation_distance_m: float = 0.05
-    gamma: float = 2.0
-    repulsive_stiffness_n_per_m: np.ndarray = field(default_factory=lambda: 10.0 * np.eye(3))
-    saturation_distance_m: float = 0.005
-    enabled: bool = True
-    damping_ratio: float = 0.0  # ζ of the field damping along the normal (field_damping.py); 0 = the paper
-    # derived (set in __post_init__)
-    center_m: np.ndarray = field(init=False, repr=False)
-    axes: np.ndarray = field(init=False, repr=False)          # rows: u, v, n (n to the allowed side)
-    half_extents_m: np.ndarray = field(init=False, repr=False)
-    co_stiffness_q: np.ndarray = field(init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        corners = np.asarray(self.corners_m, dtype=float)
-        if corners.shape == (12,):
-            corners = corners.reshape(4, 3)
-        if corners.shape != (4, 3) or not np.all(np.isfinite(corners)):
-            raise ConfigError(f"wall {self.name!r}: corners must be 4 finite 3-D points (12 numbers), "
-                              f"got {np.asarray(self.corners_m).tolist()}")
-        center = corners.mean(axis=0)
-        rel = corners - center
-        scale = float(np.abs(rel).max())
-        if scale < 1e-6:
-            raise ConfigError(f"wall {self.name!r} is degenerate: all corners coincide at {center.tolist()}")
-        thickness = float(np.linalg.svd(rel, compute_uv=False)[2])
-        if thickness > 1e-6 * max(1.0, scale):
-            raise ConfigError(f"wall {self.name!r}: corners {corners.tolist()} are not planar "
-                              f"(out-of-plane spread {thickness:.3g} m)")
-        # a rectangle: the corners pair up as opposite ends of two equal diagonals
-        partner = [int(np.argmin(np.linalg.norm(rel + rel[i], axis=1))) for i in range(4)]
-        if partner[0] == 0 or any(partner[partner[i]] != i for i in range(4)) \
-                or np.max(np.linalg.norm(rel + rel[partner], axis=1)) > 1e-6 * max(1.0, scale):
-            raise ConfigError(f"wall {self.name!r}: corners {corners.tolist()} do not form a parallelogram "
-                              "(check for repeated or mistyped corners)")
-        radii = np.linalg.norm(rel, axis=1)
-        if np.ptp(radii) > 1e-6 * max(1.0, scale):
-            raise ConfigError(f"wall {self.name!r}: corners {corners.tolist()} are not a rectangle "
-                              "(diagonals of unequal length)")
-        neighbours = [i for i in range(1, 4) if i != partner[0]]
-        edge_u = corners[neighbours[0]] - corners[0]
-        edge_v = corners[neighbours[1]] - corners[0]
-        len_u, len_v = float(np.linalg.norm(edge_u)), float(np.linalg.norm(edge_v))
-        if min(len_u, len_v) < 1e-6:
-            raise ConfigError(f"wall {self.name!r} is degenerate: a side is {min(len_u, len_v):.3g} m long")
-        u, v = edge_u / len_u, edge_v / len_v
-        if abs(float(u @ v)) > 1e-6:
-            raise ConfigError(f"wall {self.name!r}: corners {corners.tolist()} are not planar rectangle "
-                              f"corners (sides at cos = {float(u @ v):.3g})")
-        n = np.cross(u, v)
-        allowed = np.asarray(self.allowed_direction, dtype=float)
-        if allowed.shape != (3,) or not np.all(np.isfinite(allowed)):
-            raise ConfigError(f"wall {self.name!r}: allowed_direction must be 3 finite numbers, "
-                              f"got {self.allowed_direction!r}")
-        side = float(allowed @ n)
-        if abs(side) < 1e-9 * max(1.0, float(np.linalg.norm(allowed))):
-            raise ConfigError(f"wall {self.name!r}: allowed_direction {allowed.tolist()} lies in the wall's "
-                              f"plane (normal {n.tolist()}); it must point to the allowed side")
-        if side < 0.0:
-            n, v = -n, -v
-        if not (np.isfinite(self.activation_distance_m) and self.activation_distance_m > 0.0):
-            raise ConfigError(f"wall {self.name!r}: activation distance must be > 0 m, "
-                              f"got {self.activation_distance_m!r}")
-        if not (np.isfinite(self.gamma) and self.gamma > 0.0):
-            raise ConfigError(f"wall {self.name!r}: gamma must be > 0, got {self.gamma!r}")
-        if not (np.isfinite(self.saturation_distance_m)
-                and 0.0 < self.saturation_distance_m < self.activation_distance_m):
-            raise ConfigError(f"wall {self.name!r}: saturation distance must be in (0, activation distance "
-                              f"{self.activation_distance_m}) m, got {self.saturation_distance_m!r}")
-        if not (np.isfinite(self.damping_ratio) and 0.0 <= self.damping_ratio <= 10.0):
-            raise ConfigError(f"wall {self.name!r}: damping_ratio must be in [0, 10], got {self.damping_ratio!r}")
-        stiffness = validated_stiffness(self.repulsive_stiffness_n_per_m,
-                                        f"wall {self.name!r} repulsive stiffness L", positive_definite=True)
-        if not self.point_names and self.enabled:
-            raise ConfigError(f"wall {self.name!r} acts on no points: list at least one constrained point")
-        object.__setattr__(self, "corners_m", corners)
-        object.__setattr__(self, "allowed_direction", allowed)
-        object.__setattr__(self, "point_names", tuple(self.point_names))
-        object.__setattr__(self, "repulsive_stiffness_n_per_m", stiffness)
-        object.__setattr__(self, "center_m", corners[0] + 0.5 * (edge_u + edge_v))
-        object.__setattr__(self, "axes", np.vstack((u, v, n)))
-        object.__setattr__(self, "half_extents_m", np.array([0.5 * len_u, 0.5 * len_v]))
-        object.__setattr__(self, "co_stiffness_q", co_stiffness(stiffness))
-
-    def signed_distance_m(self, point_world_m, radius_m: float = 0.0) -> float:
-        """Distance from a point's sphere to the rectangle; negative on the forbidden side."""
-        distance, _, _, _ = table_rectangle_distance(wall_table([self]), 0, np.asarray(point_world_m, dtype=float))
-        return float(distance) - radius_m
-
-
-# The walls' parameters as one array for the kernels: wall w is table[w], 12 rows of 3:
-_AXES = 0          # rows 0-2: u, v, n (n towards the allowed side)
-_CENTER = 3
-_EXTENT = 4        # half extent along u, along v, activation distance x
-_FIELD = 5         # γ, saturation distance, damping ratio ζ
-_L = 6             # rows 6-8: L
-_Q = 9             # rows 9-11: Q = ½ tr(L) I − L
-WALL_TABLE_ROWS = 12
-
-
-def wall_table(walls) -> np.ndarray:
-    """The kernels' table of ``walls`` (see the row layout above)."""
-    table = np.zeros((len(walls), WALL_TABLE_ROWS, 3))
-    for w, wall in enumerate(walls):
-        table[w, _AXES:_AXES + 3] = wall.axes
-        table[w, _CENTER] = wall.center_m
-        table[w, _EXTENT] = (*wall.half_extents_m, wall.activation_distance_m)
-        table[w, _FIELD] = (wall.gamma, wall.saturation_distance_m, wall.damping_ratio)
-        table[w, _L:_L + 3] = wall.repulsive_stiffness_n_per_m
-        table[w, _Q:_Q + 3] = wall.co_stiffness_q
-    return table
-
-
-WallTables = namedtuple("WallTables", (
-    "axes",                          # W × 3 × 3: rows u, v, n (n towards the allowed side)
-    "center_m",                      # W × 3
-    "half_extents_m",                # W × 2: along u, along v
-    "activation_distance_m",         # x of eq. (19)
-    "gamma",                         # γ of eq. (19)
-    "saturation_distance_m",
-    "damping_ratio",                 # ζ of the field damping along the push
-    "repulsive_stiffness_n_per_m",   # W × 3 × 3: L of eq. (17)
-    "co_stiffness_q",                # W × 3 × 3: Q = ½ tr(L) I − L
-))
-WallTables.__doc__ = "The walls' parameters by name inside the kernels: views of a :func:`wall_table`."
-
-
-@inlined_kernel
-def walls_from_table(table):
-    """The :class:`WallTables` of a :func:`wall_table` (views, no copies)."""
-    return WallTables(table[:, _AXES:_AXES + 3], table[:, _CENTER], table[:, _EXTENT, :2], table[:, _EXTENT, 2],
-                      table[:, _FIELD, 0], table[:, _FIELD, 1], table[:, _FIELD, 2], table[:, _L:_L + 3],
-                      table[:, _Q:_Q + 3])
-
-
-@inlined_kernel
-def rectangle_distance(axes, center_m, half_extents_m, point_world_m):
-    """Signed distance from a point to the rectangle of one wall (its :class:`WallTables`
-    entries: axes, center, half extents), and the unit direction from the nearest
-    rectangle point to it, in the wall frame.
-
-    Inside the rectangle's lateral extent it is the normal coordinate (negative on the
-    forbidden side; direction = the normal, so the field never flips); beyond an edge,
-    the Euclidean distance to the nearest edge point. Returns (distance, dx, dy, dz).
-    """
-    rel0 = point_world_m[0] - center_m[0]
-    rel1 = point_world_m[1] - center_m[1]
-    rel2 = point_world_m[2] - center_m[2]
-    lu = axes[0, 0] * rel0 + axes[0, 1] * rel1 + axes[0, 2] * rel2
-    lv = axes[1, 0] * rel0 + axes[1, 1] * rel1 + axes[1, 2] * rel2
-    ln = axes[2, 0] * rel0 + axes[2, 1] * rel1 + axes[2, 2] * rel2
-    excess_u = max(abs(lu) - half_extents_m[0], 0.0)
-    excess_v = max(abs(lv) - half_extents_m[1], 0.0)
-    excess_sq = excess_u * excess_u + excess_v * excess_v
-    if excess_sq == 0.0:
-        return ln, 0.0, 0.0, 1.0
-    distance = np.sqrt(excess_sq + ln * ln)
-    return distance, np.sign(lu) * excess_u / distance, np.sign(lv) * excess_v / distance, ln / distance
-
-
-@kernel
-def table_rectangle_distance(table, w, point_world_m):
-    """:func:`rectangle_distance` of wall ``w`` of a :func:`wall_table` (one compiled call
-    on arrays, for callers outside the kernels)."""
-    walls = walls_from_table(table)
-    return rectangle_distance(walls.axes[w], walls.center_m[w], walls.half_extents_m[w], point_world_m)
+from ..model.robot_state import add_wrench_torque
+from ..model.small_linalg import mat3_mul
+from .spatial_spring import translational_spring_body_wrench
+from .wall_definitions import rectangle_distance, wall_table, walls_from_table
+from .wall_potential import push_stiffness_n_per_m, repulsive_potential
+from .wall_stiffness_cap import cap_wall_stiffness
+from .wall_pairs import (PAIR_ACTIVE, PAIR_COLUMNS, PAIR_DAMPING, PAIR_FORCE_WORLD, PAIR_NORMAL, PAIR_PUSH_SCALE,
+                         PAIR_SATURATION, PAIR_SIGMA, PAIR_SIGNED, PAIR_STIFFNESS, PAIR_WRENCH)
 
 
 @kernel
@@ -258,7 +46,7 @@ def evaluate_wall_field(positions_m, rotations, radii_m, acts, table):
 
     ``positions_m`` (U × 3) and ``rotations`` (U × 3 × 3) are the world poses of the
     points' frames, ``radii_m`` (U), ``acts`` (U × W, nonzero where wall w acts on point
-    u), ``table`` from :func:`wall_table`. Returns (signed distances U × W, +inf where
+    u), ``table`` from :func:`.wall_definitions.wall_table`. Returns (signed distances U × W, +inf where
     the wall does not act; pair records U × W × PAIR_COLUMNS).
 
     For an active pair, the wall frame sits at the projection with z along the push
@@ -314,151 +102,6 @@ def evaluate_wall_field(positions_m, rotations, radii_m, acts, table):
     return distances, pairs
 
 
-@kernel
-def knee_push_scale(distance_m, activation_distance_m, gamma, stiffness_factor):
-    """The factor on the push F(d) = l σ(d) d (eq. 19 along the normal) that caps its slope
-    |dF/dd| at ``stiffness_factor`` (≤ 1) times the slope at d (cap 6 of
-    :mod:`.loop_stability`).
-
-    The capped field keeps eq. (19)'s shape from the zone's edge down to the knee d_k where
-    its slope equals the capped one, and continues linearly from there:
-    F_c(d) = F(d_k) + k_c (d_k − d), so it still grows towards the wall. For γ ≥ 1 the
-    slope grows monotonically towards the wall and d_k is unique (found by bisection on
-    [d, x]; for γ = 1 the slope is the constant l / x and d_k = x). l cancels out.
-    Returns F_c(d) / F(d) ∈ (0, 1].
-    """
-    if not stiffness_factor < 1.0:
-        return 1.0
-    force = repulsive_potential(distance_m, activation_distance_m, gamma) * distance_m
-    slope = push_stiffness_n_per_m(distance_m, activation_distance_m, gamma, 1.0)
-    if not (force > 0.0 and slope > 0.0):
-        return 1.0
-    capped_slope = max(stiffness_factor, 0.0) * slope
-    low, high = distance_m, activation_distance_m
-    for _ in range(50):
-        middle = 0.5 * (low + high)
-        if push_stiffness_n_per_m(middle, activation_distance_m, gamma, 1.0) > capped_slope:
-            low = middle
-        else:
-            high = middle
-    knee = high
-    capped = repulsive_potential(knee, activation_distance_m, gamma) * knee + capped_slope * (knee - distance_m)
-    return min(capped / force, 1.0)
-
-
-@kernel
-def cap_pair_stiffness(record, activation_distance_m, gamma, stiffness_factor):
-    """Cap 6 of :mod:`.loop_stability` on one active pair's record (from
-    :func:`evaluate_wall_field`, its wall's x and γ of eq. 19): the push stiffness times
-    ``stiffness_factor`` (≤ 1), the wrench and the force scaled by
-    :func:`knee_push_scale` (the field continued linearly beyond its knee)."""
-    if not stiffness_factor < 1.0:
-        return
-    field_distance = max(record[PAIR_SIGNED], record[PAIR_SATURATION])
-    scale = knee_push_scale(field_distance, activation_distance_m, gamma, stiffness_factor)
-    for i in range(6):
-        record[PAIR_WRENCH + i] *= scale
-    for i in range(3):
-        record[PAIR_FORCE_WORLD + i] *= scale
-    record[PAIR_STIFFNESS] *= max(stiffness_factor, 0.0)
-    record[PAIR_PUSH_SCALE] = scale
-
-
-@kernel
-def _joint_wall_share(demand, damping, alpha_low, alpha_cap, taken, floor, bound_table, alpha_bound, gain_margin):
-    """The largest factor s ∈ (0, 1] on the walls' stiffness of one joint (normalised
-    ``demand`` κ_w at s = 1, their damping ``damping`` α_w at s = 1, which goes with √s)
-    for which κ_w s ≤ min(stiffness_bound(α_lo + α_w √s), stiffness_bound(α_cap)) / g −
-    ``taken``; never below ``floor`` (bisection: the bound grows with the walls' damping)."""
-    at_budget = interpolated_bound(alpha_cap, bound_table, alpha_bound)
-    room = max(alpha_cap - alpha_low, 0.0)
-
-    def fits(s):
-        alpha = alpha_low + min(damping * np.sqrt(s), room)
-        return demand * s <= min(interpolated_bound(alpha, bound_table, alpha_bound), at_budget) / gain_margin - taken
-
-    if fits(1.0):
-        return 1.0
-    low, high = 0.0, 1.0
-    for _ in range(40):
-        middle = 0.5 * (low + high)
-        if fits(middle):
-            low = middle
-        else:
-            high = middle
-    return min(max(low, floor), 1.0)
-
-
-@inlined_kernel
-def cap_wall_stiffness(pairs, table, jacobian_world, point_supports, positions_m, budget, settings):
-    """Cap 6 of :mod:`.loop_stability`: the walls' push stiffness within each joint's
-    stiffness budget, in place on the active pairs of ``pairs`` (from
-    :func:`evaluate_wall_field`, ``table`` its wall table; ``point_supports`` the joints
-    moving each used point). Returns the number of pairs capped.
-
-    Pair p pushing its point along n loads joint i with the stiffness k_p r_i², r =
-    nᵀ J_v(p) (k_p = |dF/dd|, eq. 19's slope), normalised κ = k Δt² / m_i
-    (``budget.inertia`` m_i, ``budget.period_s`` Δt), and with its damping 2 ζ √(k_p m_p)
-    r_i² (:mod:`.field_damping`, m_p = 1 / (r M⁻¹ rᵀ) from ``budget.mass_factor``, the
-    Cholesky factor of M). Joint i allows the walls, together,
-    ``min(stiffness_bound(α_lo + α_w), stiffness_bound(α_cap)) / g`` less what the spring
-    (``budget.spring_kappa``) and the joint-limit field (``budget.joint_limit_kappa``)
-    take: α_lo the joint's damping before the walls' (``damping_budget`` − ``remaining``),
-    α_w the walls' own damping (which grows as √k), and never less than ``WALL_MIN_SHARE``
-    of ``budget.stiffness_budget`` (the budget at the damping before the fields): a wall
-    always pushes. Where the pairs on a joint ask for more, each is scaled by the joint's
-    share (the smallest share over the joints it loads) through :func:`cap_pair_stiffness`.
-    ``budget`` is a :class:`.loop_stability.JointBudget`, ``settings`` a
-    :class:`.tick_inputs.TickSettings`.
-    """
-    inertia, period_s, mass_factor = budget.inertia, budget.period_s, budget.mass_factor
-    walls = walls_from_table(table)
-    n = inertia.shape[0]
-    n_used, n_walls = pairs.shape[0], pairs.shape[1]
-    rows = np.zeros((n_used, n_walls, n))
-    demand = np.zeros(n)
-    damping = np.zeros(n)
-    loaded = np.empty((n_used * n_walls, 2), dtype=np.int64)  # (u, w) of the pairs with a stiffness
-    active = 0
-    for u in range(n_used):
-        for w in range(n_walls):
-            record = pairs[u, w]
-            if record[PAIR_ACTIVE] == 0.0 or not record[PAIR_STIFFNESS] > 0.0:
-                continue
-            loaded[active, 0], loaded[active, 1] = u, w
-            active += 1
-            row = rows[u, w]
-            directional_jacobian_row(jacobian_world, point_supports[u], positions_m[u],
-                                     record[PAIR_NORMAL:PAIR_NORMAL + 3], row)
-            coefficient = wall_damping_coefficient(inverse_quadratic_form(mass_factor, row), record[PAIR_STIFFNESS],
-                                                   record[PAIR_DAMPING])
-            for i in range(n):
-                demand[i] += record[PAIR_STIFFNESS] * row[i] * row[i] * period_s * period_s / inertia[i]
-                damping[i] += coefficient * row[i] * row[i] * period_s / inertia[i]
-    if active == 0:
-        return 0
-    share = np.ones(n)
-    for i in range(n):
-        if demand[i] > 0.0:
-            share[i] = _joint_wall_share(demand[i], damping[i],
-                                         (budget.damping_budget[i] - budget.remaining[i]) * period_s / inertia[i],
-                                         budget.alpha_cap, budget.spring_kappa[i] + budget.joint_limit_kappa[i],
-                                         WALL_MIN_SHARE * budget.stiffness_budget[i] / demand[i],
-                                         budget.bound_table, settings.velocity_feedback_bound,
-                                         settings.stability_gain_margin)
-    capped = 0
-    for k in range(active):
-        u, w = loaded[k, 0], loaded[k, 1]
-        factor = 1.0
-        for i in range(n):
-            if rows[u, w, i] != 0.0:
-                factor = min(factor, share[i])
-        if factor < 1.0:
-            cap_pair_stiffness(pairs[u, w], walls.activation_distance_m[w], walls.gamma[w], factor)
-            capped += 1
-    return capped
-
-
 WallFieldTick = namedtuple("WallFieldTick", (
     "positions_m",        # U × 3: the used points' world positions
     "distances_m",        # U × W: signed distances, +inf where the wall does not act
@@ -479,7 +122,7 @@ def add_wall_field(point_frames_world, points, table, jacobian_world, point_supp
     spring wrench (eqs. 17–18) mapped through the point's Jacobian transpose.
 
     ``point_frames_world`` (U × 4 × 4) are the world poses of the used points' link frames,
-    ``points`` a :class:`.tick_inputs.PointTables`, ``table`` from :func:`wall_table`,
+    ``points`` a :class:`.tick_inputs.PointTables`, ``table`` from :func:`.wall_definitions.wall_table`,
     ``point_supports`` the joints moving each point, ``settings`` a
     :class:`.tick_inputs.TickSettings`, ``budget`` a :class:`.loop_stability.JointBudget`.
     Returns a :class:`WallFieldTick`."""

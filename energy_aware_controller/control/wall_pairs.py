@@ -1,7 +1,7 @@
 """The record of one (constrained point, wall) pair of a tick: its columns.
 
 :func:`.virtual_walls.evaluate_wall_field` fills one record per pair (eqs. 16–20);
-the stiffness cap (:func:`.virtual_walls.cap_wall_stiffness`), the field damping
+the stiffness cap (:func:`.wall_stiffness_cap.cap_wall_stiffness`), the field damping
 and the approach braking (:mod:`.field_damping`) and the controller's contact report
 (:class:`.controller.ControllerTick`) read them.
 """

@@ -6,7 +6,7 @@ import pytest
 
 from energy_aware_controller.control.controller import EnergyAwareController
 from energy_aware_controller.control.joint_limit_field import JointLimitField
-from energy_aware_controller.control.virtual_walls import push_stiffness_n_per_m, repulsive_potential
+from energy_aware_controller.control.wall_potential import push_stiffness_n_per_m, repulsive_potential
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core

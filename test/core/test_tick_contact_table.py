@@ -4,7 +4,7 @@ entries are the wall contacts."""
 import numpy as np
 import pytest
 
-from energy_aware_controller.control.virtual_walls import PAIR_ACTIVE
+from energy_aware_controller.control.wall_pairs import PAIR_ACTIVE
 from test_loop_stability import controller_for
 from test_wall_cap_joint_limit import posture, tick_at
 

@@ -22,7 +22,7 @@ from energy_aware_controller.control.control_loop import ControlLoop
 from energy_aware_controller.model.pose import Pose
 from energy_aware_controller.model.so3 import skew
 from energy_aware_controller.control.spatial_spring import co_stiffness
-from energy_aware_controller.control.virtual_walls import push_stiffness_n_per_m
+from energy_aware_controller.control.wall_potential import push_stiffness_n_per_m
 from helpers import IIWA_CONFIG, IIWA_URDF, REPO, random_spd
 
 pytestmark = pytest.mark.core

@@ -17,7 +17,7 @@ import pinocchio as pin
 import pytest
 
 from energy_aware_controller.control.loop_stability import B_INIT_SHARE, velocity_feedback_bound
-from energy_aware_controller.control.virtual_walls import PAIR_DAMPING, PAIR_STIFFNESS
+from energy_aware_controller.control.wall_pairs import PAIR_DAMPING, PAIR_STIFFNESS
 from helpers import joint_space_inertia
 from test_loop_stability import controller_for
 from test_tick_joint_limit_cap import field_oracle

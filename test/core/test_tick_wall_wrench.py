@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from energy_aware_controller.control.virtual_walls import PAIR_WRENCH
+from energy_aware_controller.control.wall_pairs import PAIR_WRENCH
 from test_loop_stability import controller_for
 from test_wall_cap_joint_limit import posture, tick_at
 

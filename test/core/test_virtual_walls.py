@@ -5,7 +5,9 @@ import pytest
 
 from energy_aware_controller.control.controller import EnergyAwareController
 from energy_aware_controller.errors import ConfigError
-from energy_aware_controller.control.virtual_walls import VirtualWall, WallField, repulsive_potential
+from energy_aware_controller.control.virtual_walls import WallField
+from energy_aware_controller.control.wall_definitions import VirtualWall
+from energy_aware_controller.control.wall_potential import repulsive_potential
 from helpers import IIWA_CONFIG, IIWA_URDF
 
 pytestmark = pytest.mark.core

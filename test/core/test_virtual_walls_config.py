@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from energy_aware_controller.errors import ConfigError
-from energy_aware_controller.control.virtual_walls import ConstrainedPoint, WallField, wall_table
+from energy_aware_controller.control.virtual_walls import WallField
+from energy_aware_controller.control.wall_definitions import ConstrainedPoint, wall_table
 from test_virtual_walls import C1_CORNERS, wall
 
 pytestmark = pytest.mark.core

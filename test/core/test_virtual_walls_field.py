@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 import pinocchio as pin
 
-from energy_aware_controller.control.virtual_walls import (VirtualWall, WallField, push_stiffness_n_per_m,
-                                                           repulsive_potential)
+from energy_aware_controller.control.virtual_walls import WallField
+from energy_aware_controller.control.wall_definitions import VirtualWall
+from energy_aware_controller.control.wall_potential import push_stiffness_n_per_m, repulsive_potential
 from helpers import IIWA_URDF
 
 pytestmark = pytest.mark.core

@@ -5,7 +5,8 @@ slope below 1 N/m) loads the same joints as a steep one and gets the same factor
 import numpy as np
 import pytest
 
-from energy_aware_controller.control.virtual_walls import PAIR_SIGNED, push_stiffness_n_per_m
+from energy_aware_controller.control.wall_pairs import PAIR_SIGNED
+from energy_aware_controller.control.wall_potential import push_stiffness_n_per_m
 from test_wall_cap_joint_limit import Oracle, assert_pairs_match, posture, tick_at
 from test_loop_stability import controller_for
 

@@ -27,8 +27,8 @@ import pytest
 
 from energy_aware_controller.control.loop_stability import (B_INIT_SHARE, SPRING_SHARE, WALL_MIN_SHARE,
                                                             stiffness_bound_table, velocity_feedback_bound)
-from energy_aware_controller.control.virtual_walls import PAIR_SATURATION, PAIR_SIGNED, PAIR_STIFFNESS, \
-    push_stiffness_n_per_m
+from energy_aware_controller.control.wall_pairs import PAIR_SATURATION, PAIR_SIGNED, PAIR_STIFFNESS
+from energy_aware_controller.control.wall_potential import push_stiffness_n_per_m
 from helpers import joint_space_inertia
 from test_loop_stability import PERIOD_S, controller_for
 from test_tick_joint_limit_cap import field_oracle

@@ -17,9 +17,10 @@ import pytest
 
 from energy_aware_controller.control.loop_stability import (B_INIT_SHARE, WALL_MIN_SHARE, stiffness_bound_table,
                                                             velocity_feedback_bound)
-from energy_aware_controller.control.virtual_walls import (PAIR_FORCE_WORLD, PAIR_PUSH_SCALE, PAIR_SATURATION,
-                                                           PAIR_SIGNED, PAIR_STIFFNESS, PAIR_WRENCH, knee_push_scale,
-                                                           push_stiffness_n_per_m)
+from energy_aware_controller.control.wall_pairs import (PAIR_FORCE_WORLD, PAIR_PUSH_SCALE, PAIR_SATURATION,
+                                                        PAIR_SIGNED, PAIR_STIFFNESS, PAIR_WRENCH)
+from energy_aware_controller.control.wall_potential import push_stiffness_n_per_m
+from energy_aware_controller.control.wall_stiffness_cap import knee_push_scale
 from helpers import joint_space_inertia
 from test_loop_stability import PERIOD_S, controller_for, flange_at
 
@@ -175,7 +176,7 @@ def test_one_joints_share_against_a_brute_force_search():
     """_joint_wall_share's bisection against a scan of s (one tick of delay: κ̂(α) =
     α (1 − α), sampled as the tick reads it). The walls' own damping 0.1 √s is credited
     below the room α_cap − α_lo, so the share depends on how it grows with s."""
-    from energy_aware_controller.control.virtual_walls import _joint_wall_share
+    from energy_aware_controller.control.wall_stiffness_cap import _joint_wall_share
     table = stiffness_bound_table(1)
     bound = velocity_feedback_bound(1)
     samples = np.linspace(0.0, bound, table.size)

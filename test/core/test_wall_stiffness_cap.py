@@ -9,7 +9,8 @@ millimetres from a wall) is checked in test_loop_stability.py.
 import numpy as np
 import pytest
 
-from energy_aware_controller.control.virtual_walls import knee_push_scale, repulsive_potential
+from energy_aware_controller.control.wall_potential import repulsive_potential
+from energy_aware_controller.control.wall_stiffness_cap import knee_push_scale
 from test_loop_stability import PERIOD_S, controller_for, flange_at
 
 pytestmark = pytest.mark.core
@@ -124,8 +125,8 @@ def test_with_one_tick_of_delay_the_walls_own_damping_lets_eq_19_push_through_at
 def test_a_capped_pair_reports_its_capped_slope_and_push_scale():
     """The pair table of a capped pair: the push stiffness the wall's damping uses is the
     capped slope, and the force is eq. (19)'s times the knee's scale for that slope."""
-    from energy_aware_controller.control.virtual_walls import (PAIR_PUSH_SCALE, PAIR_SIGNED, PAIR_STIFFNESS,
-                                                               push_stiffness_n_per_m)
+    from energy_aware_controller.control.wall_pairs import PAIR_PUSH_SCALE, PAIR_SIGNED, PAIR_STIFFNESS
+    from energy_aware_controller.control.wall_potential import push_stiffness_n_per_m
     force, tick = c3_push(controller_for(3), 0.008)
     table = tick.contact_table
     walls, points = tick.contact_names
