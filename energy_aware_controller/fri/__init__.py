@@ -6,6 +6,8 @@
 * :mod:`.client.torque_guard` — validate, clip and rate-limit every torque before it is sent;
 * :mod:`.client.velocity_filter` — the joint velocity estimate (FRI sends none);
 * :mod:`.gravity` — g(q) for the loops and the gravity-configuration rule;
-* :mod:`.client.fri_client` — the UDP client core the ``fri_bridge`` node wraps;
+* :mod:`.client.fri_client` — the UDP client core the ``fri_bridge`` node wraps (its socket loop
+  :mod:`.client.client_socket_loop`, its configuration :mod:`.client.client_config`, its
+  status :mod:`.client.client_status`, the sample it hands out :mod:`.client.robot_sample`);
 * :mod:`.emulator` — a MuJoCo-backed KUKA controller for tests (``fri_robot``).
 """

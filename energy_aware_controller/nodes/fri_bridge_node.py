@@ -29,7 +29,8 @@ from ..config.node_parameters.fri_bridge import FRI_BRIDGE_PARAMETERS
 from ..errors import ConfigError, InputError
 from ..model.robot_model import RobotModel
 from ..description import resolve_urdf
-from ..fri.client.fri_client import FriClientConfig, RobotSample
+from ..fri.client.client_config import FriClientConfig
+from ..fri.client.robot_sample import RobotSample
 from ..fri.client.process import FriClientProcess
 from ..fri.gravity import gravity_configuration_error
 from ..fri.schema import normalize_version

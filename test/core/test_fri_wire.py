@@ -239,7 +239,8 @@ def test_1_15_datagrams_are_bare_and_a_framed_one_is_not_accepted():
 
 
 def test_the_client_counts_a_corrupted_2_7_datagram_and_does_not_answer_it():
-    from energy_aware_controller.fri.client.fri_client import FriClient, FriClientConfig
+    from energy_aware_controller.fri.client.client_config import FriClientConfig
+    from energy_aware_controller.fri.client.fri_client import FriClient
     client = FriClient(FriClientConfig(torque_limit_nm=(100.0,) * 7, fri_version="2.7", remove_gravity=False,
                                        bind_host="127.0.0.1", bind_port=0))
     client.open()

@@ -18,7 +18,8 @@ import pytest
 from energy_aware_controller.errors import ConfigError
 from energy_aware_controller.model.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
-from energy_aware_controller.fri.client.fri_client import FriClientConfig, RobotSample
+from energy_aware_controller.fri.client.client_config import FriClientConfig
+from energy_aware_controller.fri.client.robot_sample import RobotSample
 from energy_aware_controller.fri.client.channel import pack_sample, unpack
 from energy_aware_controller.fri.client.process import FriClientProcess
 from energy_aware_controller.fri.client.command_slot import SharedCommandSlot
@@ -215,7 +216,7 @@ PARENT = textwrap.dedent("""
     import sys, time
     from energy_aware_controller.model.robot_model import RobotModel
     from energy_aware_controller.description import iiwa7_urdf_path
-    from energy_aware_controller.fri.client.fri_client import FriClientConfig
+    from energy_aware_controller.fri.client.client_config import FriClientConfig
     from energy_aware_controller.fri.client.process import FriClientProcess
     robot = RobotModel.from_urdf(iiwa7_urdf_path())
     process = FriClientProcess(FriClientConfig(torque_limit_nm=tuple(robot.limits.effort_nm),

@@ -10,7 +10,8 @@ import socket
 import numpy as np
 import pytest
 
-from energy_aware_controller.fri.client.fri_client import FriClient, FriClientConfig
+from energy_aware_controller.fri.client.client_config import FriClientConfig
+from energy_aware_controller.fri.client.fri_client import FriClient
 from energy_aware_controller.fri.gravity import gravity_function
 from energy_aware_controller.fri.wire import COMMAND_MESSAGE_ID, encode_command
 from fri_pair import ROBOT, both_active, short_switch_interval  # noqa: F401  (short_switch_interval: autouse)

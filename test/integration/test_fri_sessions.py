@@ -21,7 +21,8 @@ import pytest
 from energy_aware_controller.errors import ConfigError
 from energy_aware_controller.model.robot_model import RobotModel
 from energy_aware_controller.description import iiwa7_urdf_path
-from energy_aware_controller.fri.client.fri_client import FriClient, FriClientConfig
+from energy_aware_controller.fri.client.client_config import FriClientConfig
+from energy_aware_controller.fri.client.fri_client import FriClient
 from energy_aware_controller.fri.emulator.config import EmulatorConfig
 from energy_aware_controller.fri.emulator.robot import FriRobotEmulator
 from energy_aware_controller.fri.schema import schema_for

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fri_client import RobotSample
+from .robot_sample import RobotSample
 from ..wire import NUMBER_OF_JOINTS
 
 SAMPLE, EVENT, REPORT, ADDRESS, FATAL = b"S", b"E", b"R", b"A", b"F"

@@ -41,144 +41,37 @@ only reads it.
 Turnaround = time from ``recvfrom`` returning to ``sendto`` returning, kept in a
 1 µs histogram (whole run) for p50/p99.
 
-``busy_poll``: the socket thread polls a non-blocking socket instead of sleeping in
-``recvfrom``. It burns one CPU core but keeps the interpreter and caches hot, which
-roughly halves the turnaround on a machine that idles between messages; meant for
-a dedicated FRI PC, not for a shared one.
+The socket side (binding, the loop, ``busy_poll``) is :mod:`.client_socket_loop`.
 """
 from __future__ import annotations
 
-import select
 import socket
 import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Callable
 
 import numpy as np
 
 from ...errors import ConfigError, InputError
+from .client_config import FriClientConfig
+from .client_socket_loop import ClientSocketLoop
+from .client_status import FriClientReport, FriClientStatus
 from .command_slot import CommandSlot, SharedCommandSlot
-from .commands import POSITION_SOURCES, build_command, client_command_mode
-from ..histogram import MicrosecondHistogram, MicrosecondSummary
-from ..receive_timestamps import ANCILLARY_BYTES, arrival_ns, enable_receive_timestamps
+from .commands import build_command, client_command_mode
+from ..histogram import MicrosecondHistogram
+from .robot_sample import RobotSample
 from ..schema import FriSchema, schema_for
-from .torque_guard import TorqueGuard, TorqueGuardConfig, TorqueGuardCounters
+from .torque_guard import TorqueGuard, TorqueGuardConfig
 from .velocity_filter import VelocityFilter
 from ..wire import (COMMAND_MESSAGE_ID, NUMBER_OF_JOINTS, FramingError, check_joint_values, encode_command,
                     encode_payload, next_counter, parse_monitoring)
 
 TURNAROUND_HISTOGRAM_US = 5_000  # the client's turnarounds above 5 ms land in the last bin (max stays exact)
-
-
-@dataclass(frozen=True)
-class FriClientConfig:
-    """Everything the client needs; validated once (units in the names)."""
-
-    torque_limit_nm: tuple[float, ...]
-    fri_version: str = "1.15"
-    bind_host: str = "0.0.0.0"
-    bind_port: int = 30200
-    remote_host: str = ""
-    remote_port: int = 0
-    remove_gravity: bool = True
-    position_source: str = "measured"
-    command_timeout_s: float = 0.05
-    max_torque_rate_nm_per_s: float = 5000.0
-    velocity_cutoff_hz: float = 200.0
-    connection_timeout_s: float = 0.5
-    busy_poll: bool = False
-
-    def __post_init__(self) -> None:
-        schema_for(self.fri_version)
-        if not 0 <= int(self.bind_port) <= 65535:
-            raise ConfigError(f"bind_port must be in 0..65535, got {self.bind_port!r}")
-        if not 0 <= int(self.remote_port) <= 65535:
-            raise ConfigError(f"remote_port must be in 0..65535, got {self.remote_port!r}")
-        if self.position_source not in POSITION_SOURCES:
-            raise ConfigError(f"position_source must be one of {POSITION_SOURCES}, got {self.position_source!r}")
-        for name in ("command_timeout_s", "connection_timeout_s"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ConfigError(f"{name} must be finite and > 0, got {value!r}")
-        if len(self.torque_limit_nm) != NUMBER_OF_JOINTS:
-            raise ConfigError(f"torque_limit_nm needs {NUMBER_OF_JOINTS} values, got {self.torque_limit_nm!r}")
-        TorqueGuardConfig(tuple(self.torque_limit_nm), self.max_torque_rate_nm_per_s)
-
-
-@dataclass(frozen=True)
-class RobotSample:
-    """One monitoring message as plain values (what the node publishes)."""
-
-    robot_time_s: float
-    sequence_counter: int
-    position_rad: np.ndarray
-    velocity_rad_per_s: np.ndarray
-    measured_torque_nm: np.ndarray | None
-    external_torque_nm: np.ndarray | None
-    session_state: str
-    quality: str
-    overlay_torque_nm: np.ndarray | None
-    replied: bool
-
-
 REORDER_WINDOW = 100  # a sequence counter at most this far behind the last one counts as reordered
 
 
-@dataclass
-class FriClientCounters:
-    received: int = 0
-    replies_sent: int = 0
-    bad_datagrams: int = 0
-    framing_errors: int = 0  # FRI 2.7: wrong length field or CRC (also counted in bad_datagrams)
-    counter_gaps: int = 0  # the robot's sequence counter skipped ahead (messages lost on the way)
-    foreign_datagrams: int = 0
-    duplicates: int = 0
-    stale_skipped: int = 0
-    reordered: int = 0
-    send_errors: int = 0
-    replies_over_period: int = 0  # sent more than one send period after the datagram arrived (kernel stamp)
-    delivered_late: int = 0  # ... of which the datagram waited over half a period before this loop got it
-    internal_errors: int = 0
-    command_timeouts: int = 0
-    commands_received: int = 0
-    commands_rejected: int = 0
-    session_drops: int = 0
-    quality_drops: int = 0
-
-
-@dataclass
-class FriClientStatus:
-    session_state: str = "NO_CONNECTION"
-    quality: str = "NONE"
-    safety_state: str = ""
-    client_command_mode: str = ""
-    send_period_ms: int = 0
-    receive_multiplier: int = 1
-    connected: bool = False
-    command_fresh: bool = False
-    # the command timeout's last trip, on the loop's clock (time.monotonic): the newest
-    # command's age at the check that tripped it and at the check before (still fresh)
-    timeout_trip_age_s: float = float("nan")
-    timeout_last_fresh_age_s: float = float("nan")
-    torque_enabled: bool = False
-    torque_disabled_reason: str = "not yet checked"
-    last_error: str = ""
-    counters: FriClientCounters = field(default_factory=FriClientCounters)
-
-
-@dataclass(frozen=True)
-class FriClientReport:
-    """A snapshot of everything the diagnostics show (picklable: it crosses processes)."""
-
-    status: FriClientStatus
-    turnaround: MicrosecondSummary
-    turnaround_cpu: MicrosecondSummary  # CPU time of the loop within the turnaround
-    delivery: MicrosecondSummary  # kernel receive time stamp -> the loop got the datagram
-    guard: TorqueGuardCounters
-
-
-class FriClient:
+class FriClient(ClientSocketLoop):
     """See module docstring. ``gravity_nm(q)`` is required when ``remove_gravity``.
 
     Callbacks run in the loop's thread, after the reply is out: ``on_sample`` per
@@ -274,173 +167,6 @@ class FriClient:
             status, guard = replace(status, counters=replace(status.counters)), replace(guard)
         return FriClientReport(status=status, turnaround=self._summaries[1], turnaround_cpu=self._summaries[2],
                                delivery=self._summaries[3], guard=guard)
-
-    # --- socket thread ---
-
-    def open(self) -> tuple[str, int]:
-        """Bind the socket; returns the bound address (port 0 picks a free one)."""
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        enable_receive_timestamps(sock)  # for the delivery latency (diagnostics only)
-        try:
-            sock.bind((self.config.bind_host, int(self.config.bind_port)))
-        except OSError as exc:
-            sock.close()
-            raise ConfigError(f"cannot bind UDP {self.config.bind_host}:{self.config.bind_port}: {exc}") from None
-        sock.settimeout(0.1)
-        if self.config.remote_host:
-            try:
-                self._remote = (socket.gethostbyname(self.config.remote_host), int(self.config.remote_port))
-            except OSError as exc:
-                sock.close()
-                raise ConfigError(f"cannot resolve remote_host {self.config.remote_host!r}: {exc}") from None
-        self._sock = sock
-        return sock.getsockname()
-
-    def start(self) -> tuple[str, int]:
-        """Run the loop in a new thread until :meth:`stop`; returns the bound address."""
-        address = self.open() if self._sock is None else self._sock.getsockname()
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._loop, name="fri_client", daemon=True)
-        self._thread.start()
-        return address
-
-    def run(self) -> None:
-        """Run the loop in the calling thread until :meth:`request_stop` (then close)."""
-        if self._sock is None:
-            self.open()
-        try:
-            self._loop()
-        finally:
-            self._sock.close()
-            self._sock = None
-
-    def request_stop(self) -> None:
-        """End the loop within one ``recvfrom`` time-out (0.1 s); safe from a signal handler."""
-        self._stop.set()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
-
-    def _loop(self) -> None:
-        sock = self._sock
-        self._poller = select.poll()
-        self._poller.register(sock, select.POLLIN)
-        busy = self.config.busy_poll
-        if busy:
-            sock.setblocking(False)
-        idle_since = time.monotonic()
-        while not self._stop.is_set():
-            try:
-                data, ancillary, _, address = sock.recvmsg(65535, ANCILLARY_BYTES)
-            except (socket.timeout, BlockingIOError):
-                if not busy:
-                    self._check_connection()
-                    self._poll()
-                elif time.monotonic() - idle_since > 0.1:
-                    self._check_connection()
-                    self._poll()
-                    idle_since = time.monotonic()
-                continue
-            except OSError:
-                if self._stop.is_set():
-                    break
-                self.status.counters.internal_errors += 1
-                time.sleep(0.01)
-                continue
-            received = (data, address, ancillary, time.perf_counter_ns(), time.thread_time_ns(), time.time_ns())
-            data, address, ancillary, t_rx_ns, cpu_rx_ns, wall_rx_ns = self._newest(sock, received)
-            try:
-                if self.handle_datagram(data, address, t_rx_ns, cpu_rx_ns) is not None:
-                    self._account_delivery(ancillary, wall_rx_ns, t_rx_ns)
-            except Exception as exc:  # the loop must survive anything a datagram can do
-                self._internal_error(f"internal error on datagram from {address}: {exc!r}")
-            self._poll()
-            idle_since = time.monotonic()
-
-    def _poll(self) -> None:
-        try:
-            self._on_poll()
-        except Exception as exc:  # noqa: BLE001 - a failing report must not end the replies
-            self._internal_error(f"internal error in the poll callback: {exc!r}")
-
-    def _internal_error(self, text: str) -> None:
-        self.status.counters.internal_errors += 1
-        self.status.last_error = text
-        try:
-            self._on_event("error", text)
-        except Exception:  # noqa: BLE001
-            pass
-
-    def _newest(self, sock, received: tuple) -> tuple:
-        """After a stall several datagrams may wait: answer only the newest monitoring
-        message (the others are stale; their replies would carry stale positions).
-        The older ones are still accounted: bad ones as bad, repeats as duplicates,
-        the rest as ``stale_skipped``. ``received`` and the result: (data, address,
-        ancillary data, perf_counter_ns, thread_time_ns, time_ns) of the datagram."""
-        poller = self._poller
-        while poller.poll(0):
-            try:
-                newer, ancillary, _, newer_address = sock.recvmsg(65535, ANCILLARY_BYTES)
-            except (BlockingIOError, InterruptedError, socket.timeout):
-                break
-            except OSError:
-                break
-            self._account_skipped(received[0], received[1], newer)
-            received = (newer, newer_address, ancillary, time.perf_counter_ns(), time.thread_time_ns(),
-                        time.time_ns())
-        return received
-
-    def _account_delivery(self, ancillary, wall_rx_ns: int, t_rx_ns: int) -> None:
-        """After a reply: how long the datagram waited in the kernel before this loop got
-        it (``delivery``: this host's scheduling, not this code), and whether the reply
-        left more than one send period after the datagram arrived (``replies_over_period``: the
-        ones the robot is likely to miss)."""
-        arrived_ns = arrival_ns(ancillary)
-        if arrived_ns is None:
-            return
-        waited_ns = wall_rx_ns - arrived_ns
-        self.delivery.add(waited_ns)
-        period_ns = max(self.status.send_period_ms, 1) * self.status.receive_multiplier * 1_000_000
-        if waited_ns + (self._sent_ns - t_rx_ns) > period_ns:
-            self.status.counters.replies_over_period += 1
-            if waited_ns > period_ns // 2:
-                self.status.counters.delivered_late += 1
-
-    def _account_skipped(self, data: bytes, address, newer: bytes) -> None:
-        counters = self.status.counters
-        if data == newer:
-            counters.duplicates += 1
-            return
-        try:
-            message = parse_monitoring(self.schema, data, self._scratch)
-        except InputError as exc:
-            self._bad_datagram(f"bad datagram from {address[0]}:{address[1]}: {exc}", exc)
-            return
-        counters.received += 1
-        if message.header.sequenceCounter == self._last_robot_counter:
-            counters.duplicates += 1
-        else:
-            counters.stale_skipped += 1
-            counter = message.header.sequenceCounter
-            if self._last_robot_counter is None or 0 < (counter - self._last_robot_counter) % 2**32 < 2**31:
-                self._last_robot_counter = counter  # seen, so no gap when the newer one is answered
-
-    def _check_connection(self) -> None:
-        if self.status.connected and time.monotonic() - self._last_rx_s > self.config.connection_timeout_s:
-            self.status.connected = False
-            self.status.session_state = "NO_CONNECTION"
-            self._last_state = None
-            self._last_robot_counter = None
-            self.guard.reset()
-            self.velocity_filter.reset()
-            self._on_event("warn", f"no monitoring message for {self.config.connection_timeout_s} s: connection lost")
 
     # --- one datagram (public for tests and for custom loops) ---
 

@@ -56,7 +56,9 @@ from typing import Callable
 
 from ...errors import ConfigError
 from . import channel as channel_messages
-from .fri_client import FriClientConfig, FriClientReport, FriClientStatus, RobotSample
+from .client_config import FriClientConfig
+from .client_status import FriClientReport, FriClientStatus
+from .robot_sample import RobotSample
 from ..histogram import MicrosecondSummary
 from .channel import ProcessCounters
 from .command_slot import SharedCommandSlot

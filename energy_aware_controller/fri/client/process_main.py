@@ -43,7 +43,8 @@ import traceback
 
 from . import channel as channel_messages
 from ..realtime_priority import use_realtime_priority
-from .fri_client import FriClient, FriClientConfig
+from .client_config import FriClientConfig
+from .fri_client import FriClient
 from .channel import ProcessCounters
 from .command_slot import SharedCommandSlot
 
