@@ -18,9 +18,12 @@ from pathlib import Path
 
 import pytest
 
-from energy_aware_controller.tools.safety import campaign
-from energy_aware_controller.tools.safety.campaign import (
-    MAIN_VARIANT, STREAM_FILE, CampaignError, CaseFailed, CaseStream, Progress, run_campaign)
+from energy_aware_controller.tools.safety import campaign, case_task
+from energy_aware_controller.tools.safety.campaign import run_campaign
+from energy_aware_controller.tools.safety.campaign_errors import CampaignError, CaseFailed
+from energy_aware_controller.tools.safety.campaign_progress import Progress
+from energy_aware_controller.tools.safety.case_job import MAIN_VARIANT
+from energy_aware_controller.tools.safety.case_stream import STREAM_FILE, CaseStream
 from energy_aware_controller.tools.safety.monte_carlo import DEFAULT_SEED
 from energy_aware_controller.tools.safety.run_settings import RunSettings
 from helpers import wait_until
@@ -148,7 +151,7 @@ def test_a_local_cluster_of_two_worker_processes_gives_the_in_process_metrics_bi
     with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
                       dashboard_address="127.0.0.1:0") as cluster, Client(cluster, set_as_default=False) as client:
         result = run_campaign(SEEDS, VARIANTS, tmp_path / STREAM_FILE, client=client, progress_out=io.StringIO())
-        built = client.run(lambda: campaign._POOL.built)
+        built = client.run(lambda: case_task._POOL.built)
         # a case that raises on its worker stops the campaign, naming the case and the error
         bad = tmp_path / "bad.yaml"
         bad.write_text("/**/controller:\n  ros__parameters:\n    energy_limit_j: -1.0\n")

@@ -43,7 +43,10 @@ from pathlib import Path
 import numpy as np
 
 from ..bench.stats import cpu_time_ticks, machine_info, steal_pct, write_json
-from .campaign import MAIN_VARIANT, STREAM_FILE, make_job, run_campaign, warm_up_worker
+from .campaign import run_campaign
+from .case_job import MAIN_VARIANT, make_job
+from .case_stream import STREAM_FILE
+from .case_task import warm_up_worker
 from .case_runner import CaseRunner, run_seed
 from .monte_carlo import DEFAULT_SEED
 from .run_settings import RunSettings

@@ -194,7 +194,9 @@ def main(argv=None) -> int:
         seeds = list(args.seeds)
     else:
         seeds = list(range(args.seed, args.seed + args.cases))
-    from .campaign import STREAM_FILE, CampaignError, CaseFailed, Cluster
+    from .campaign_errors import CampaignError, CaseFailed
+    from .case_stream import STREAM_FILE
+    from .dask_cluster import Cluster
 
     output = Path(args.output)
     # Ctrl-C and SIGTERM stop the campaign and keep the finished cases, also where the

@@ -24,15 +24,17 @@ def run_report(seeds, settings: RunSettings, compare: bool = False, stream_path:
     ``stream_path`` (default: a temporary file), and aggregate.
 
     Raises:
-        campaign.CampaignError, campaign.CaseFailed: see :func:`.campaign.run_campaign`.
+        campaign_errors.CampaignError, campaign_errors.CaseFailed: see :func:`.campaign.run_campaign`.
     """
     from . import campaign as campaigns
+    from .case_stream import STREAM_FILE
+    from .package_fingerprint import package_fingerprint
 
     started = time.perf_counter()
     seeds = [int(s) for s in seeds]
     variants = campaign_variants(settings, compare)
     with tempfile.TemporaryDirectory(prefix="eac-campaign-") as scratch:
-        path = Path(stream_path) if stream_path is not None else Path(scratch) / campaigns.STREAM_FILE
+        path = Path(stream_path) if stream_path is not None else Path(scratch) / STREAM_FILE
         done = campaigns.run_campaign(seeds, variants, path, **campaign)
     results = done.cases["as_configured"]
     e_max = load_controller_config(settings.resolved_config()).energy_limit_j
@@ -47,7 +49,7 @@ def run_report(seeds, settings: RunSettings, compare: bool = False, stream_path:
                               for name, changes in VARIANTS.items()}
     report["campaign"] = {"where": done.where, "cases_run": done.ran, "cases_resumed": done.resumed,
                           "stream": str(path) if stream_path is not None else None,
-                          "package_fingerprint": campaigns.package_fingerprint()}
+                          "package_fingerprint": package_fingerprint()}
     report["wall_time_s"] = time.perf_counter() - started
     return report
 
