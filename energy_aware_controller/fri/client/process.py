@@ -54,6 +54,8 @@ import time
 from pathlib import Path
 from typing import Callable
 
+import energy_aware_controller
+
 from ...errors import ConfigError
 from . import channel as channel_messages
 from .client_config import FriClientConfig
@@ -64,7 +66,8 @@ from .channel import ProcessCounters
 from .command_slot import SharedCommandSlot
 from .torque_guard import TorqueGuard, TorqueGuardConfig, TorqueGuardCounters
 
-_PACKAGE_PARENT = str(Path(__file__).absolute().parents[2])  # where this package was imported from
+# where the package was imported from: the first entry of the child's PYTHONPATH
+_PACKAGE_PARENT = str(Path(energy_aware_controller.__file__).absolute().parents[1])
 _RECEIVE_BYTES = 65536
 STOP_TIMEOUT_S = 2.0
 

@@ -56,11 +56,14 @@ from typing import Callable
 
 import numpy as np
 
+import energy_aware_controller
+
 from ...errors import ConfigError, InputError
 from ..realtime_priority import use_realtime_priority
 from ..wire import NUMBER_OF_JOINTS
 
-_PACKAGE_PARENT = str(Path(__file__).absolute().parents[2])
+# where the package was imported from: the first entry of the child's PYTHONPATH
+_PACKAGE_PARENT = str(Path(energy_aware_controller.__file__).absolute().parents[1])
 _RECEIVE_BYTES = 1 << 20
 STOP_TIMEOUT_S = 2.0
 SLOW_PERIOD_S = 1.0  # garbage collection in the child

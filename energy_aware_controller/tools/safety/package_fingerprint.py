@@ -6,7 +6,9 @@ import platform
 from functools import lru_cache
 from pathlib import Path
 
-_PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+import energy_aware_controller
+
+_PACKAGE_ROOT = Path(energy_aware_controller.__file__).resolve().parent  # every subpackage's sources
 # libraries whose arithmetic is in a case's numbers
 _NUMERIC_LIBRARIES = ("numpy", "numba", "llvmlite", "mujoco", "pin")
 
@@ -24,10 +26,15 @@ def package_fingerprint() -> str:
             digest.update(f"{name} {version(name)}\n".encode())
         except PackageNotFoundError:
             digest.update(f"{name} absent\n".encode())
-    from ...description import config_path, iiwa7_urdf_path
-
-    files = sorted(_PACKAGE_ROOT.rglob("*.py")) + [Path(iiwa7_urdf_path()), Path(config_path("iiwa7.yaml"))]
-    for path in files:
+    for path in fingerprint_files():
         relative = path.relative_to(_PACKAGE_ROOT).as_posix() if path.is_relative_to(_PACKAGE_ROOT) else path.name
         digest.update(relative.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()[:16]
+
+
+def fingerprint_files() -> list[Path]:
+    """The files the fingerprint hashes: every Python source of the package, the URDF and
+    the controller's configuration."""
+    from ...description import config_path, iiwa7_urdf_path
+
+    return sorted(_PACKAGE_ROOT.rglob("*.py")) + [Path(iiwa7_urdf_path()), Path(config_path("iiwa7.yaml"))]
