@@ -118,7 +118,10 @@ def test_in_process_the_timeout_counts_published_states_only(monkeypatch):
         node._pacer.steps_at_wall_start = start
 
         def tick_at(elapsed_steps: float) -> None:
-            node._pacer.wall_start = fake_now["s"] - elapsed_steps * 0.001
+            # half a step past the boundary: the clock minus the grid's start is then a whole
+            # number of steps plus a half whatever the clock reads (at the boundary itself the
+            # float difference rounds to either side, depending on the clock's magnitude)
+            node._pacer.wall_start = fake_now["s"] - (elapsed_steps + 0.5) * 0.001
             node._realtime_tick()
         node._on_command(raw)                 # the first command: brakes released, one step ahead
         tick_at(1.0)
