@@ -260,6 +260,19 @@ def normalize_version(version) -> str:
     return text
 
 
+def fri_version_of(value) -> str:
+    """The version string of the ``fri_version`` parameter's value: a string, or a number
+    as the command line types it (``1.15``, ``3.0``; :func:`normalize_version`).
+
+    Raises:
+        ConfigError: an unsupported version or a value of another type, naming the parameter.
+    """
+    try:
+        return normalize_version(value)
+    except ConfigError as exc:
+        raise ConfigError(f"parameter fri_version: {exc}") from None
+
+
 def schema_for(version: str) -> FriSchema:
     """The schema of FRI ``version`` ("1.14", "1.15", "1.16", "2.7" or "3.0").
 

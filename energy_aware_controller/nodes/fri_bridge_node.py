@@ -16,7 +16,7 @@ from __future__ import annotations
 import sys
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
@@ -29,26 +29,14 @@ from ..config.node_parameters.fri_bridge import FRI_BRIDGE_PARAMETERS
 from ..errors import ConfigError, InputError
 from ..model.robot_model import RobotModel
 from ..description import resolve_urdf
+from ..fri.client.bridge_diagnostics import bridge_diagnostics
 from ..fri.client.client_config import FriClientConfig
 from ..fri.client.robot_sample import RobotSample
 from ..fri.client.process import FriClientProcess
 from ..fri.gravity import gravity_configuration_error
-from ..fri.schema import normalize_version
 from ..fri.wire import NUMBER_OF_JOINTS
 from .qos_profiles import BRIDGE_STATE_QOS, EFFORT_COMMAND_READER_QOS
-
-
-def fri_version_of(value) -> str:
-    """The version string of the ``fri_version`` parameter's value: a string, or a number
-    as the command line types it (``1.15``, ``3.0``; :func:`~energy_aware_controller.fri.schema.normalize_version`).
-
-    Raises:
-        ConfigError: an unsupported version or a value of another type, naming it.
-    """
-    try:
-        return normalize_version(value)
-    except ConfigError as exc:
-        raise ConfigError(f"parameter fri_version: {exc}") from None
+from ..ros_wire.per_tick_messages import serialize_diagnostic_array
 
 
 class FriBridgeNode(Node):
@@ -59,7 +47,6 @@ class FriBridgeNode(Node):
     def __init__(self):
         super().__init__("fri_bridge")
         values = declare_specs(self, FRI_BRIDGE_PARAMETERS)
-        fri_version = fri_version_of(values["fri_version"])
         self._log = self.get_logger()
         self._throttle = Throttle()
         self._values = values
@@ -70,25 +57,8 @@ class FriBridgeNode(Node):
         robot = RobotModel.from_urdf(urdf)
         if robot.nq != NUMBER_OF_JOINTS:
             raise ConfigError(f"{urdf} has {robot.nq} joints; FRI arms have {NUMBER_OF_JOINTS}")
-        self.config = FriClientConfig(
-            torque_limit_nm=tuple(float(v) for v in robot.limits.effort_nm),
-            fri_version=fri_version,
-            bind_host=str(values["bind_host"]),
-            bind_port=int(values["port"]),
-            remote_host=str(values["remote_host"]),
-            remote_port=int(values["remote_port"]),
-            remove_gravity=bool(values["remove_gravity"]),
-            position_source=str(values["position_source"]),
-            command_timeout_s=float(values["command_timeout_s"]),
-            max_torque_rate_nm_per_s=float(values["max_torque_rate_nm_per_s"]),
-            velocity_cutoff_hz=float(values["velocity_filter_cutoff_hz"]),
-            connection_timeout_s=float(values["connection_timeout_s"]),
-            busy_poll=bool(values["busy_poll"]),
-        )
+        self.config = FriClientConfig.from_parameters(values, robot.limits.effort_nm)
         realtime_priority = int(values["realtime_priority"])
-        if self.config.busy_poll and realtime_priority > 0:
-            raise ConfigError("busy_poll:=true would keep one CPU core busy at real-time priority "
-                              f"{realtime_priority}: set realtime_priority:=0 with it")
         self._external_every_n = int(values["external_torque_every_n"])
         self._samples = 0
         self._state_msg = JointState(name=list(self.joint_names))
@@ -249,60 +219,12 @@ class FriBridgeNode(Node):
     def _publish_diagnostics(self) -> None:
         if not self.context.ok():  # shutting down (SIGINT / SIGTERM): nothing to publish to
             return
-        report = self.client.report()
-        status = report.status
-        counters = status.counters
-        turnaround = report.turnaround
-        level, message = DiagnosticStatus.OK, "commanding"
-        if not status.connected:
-            level, message = DiagnosticStatus.ERROR, "no monitoring messages from the robot"
-        elif status.safety_state not in ("", "NORMAL_OPERATION"):
-            level, message = DiagnosticStatus.ERROR, f"robot safety state {status.safety_state}"
-        elif not status.torque_enabled:
-            level, message = DiagnosticStatus.ERROR, f"zero torque: {status.torque_disabled_reason}"
-        elif status.session_state != "COMMANDING_ACTIVE":
-            level, message = DiagnosticStatus.WARN, f"session {status.session_state}"
-        elif not status.command_fresh:
-            level, message = DiagnosticStatus.WARN, "no fresh effort command: zero overlay torque"
-        elif status.quality not in ("GOOD", "EXCELLENT"):
-            level, message = DiagnosticStatus.WARN, f"connection quality {status.quality}"
-        values = {
-            "fri_version": self.config.fri_version,
-            "session_state": status.session_state,
-            "quality": status.quality,
-            "safety_state": status.safety_state,
-            "client_command_mode": status.client_command_mode,
-            "send_period_ms": status.send_period_ms,
-            "receive_multiplier": status.receive_multiplier,
-            "connected": status.connected,
-            "remove_gravity": self.config.remove_gravity,
-            "gravity_check": self._gravity_status,
-            "torque_enabled": status.torque_enabled,
-            "command_fresh": status.command_fresh,
-            "timeout_trip_age_s": status.timeout_trip_age_s,
-            "timeout_last_fresh_age_s": status.timeout_last_fresh_age_s,
-            "turnaround_p50_us": turnaround.p50_us,
-            "turnaround_p99_us": turnaround.p99_us,
-            "turnaround_max_us": turnaround.max_us,
-            "turnaround_count": turnaround.count,
-            "turnaround_cpu_p50_us": report.turnaround_cpu.p50_us,
-            "turnaround_cpu_p99_us": report.turnaround_cpu.p99_us,
-            "delivery_p50_us": report.delivery.p50_us,
-            "delivery_p99_us": report.delivery.p99_us,
-            "delivery_max_us": report.delivery.max_us,
-            "guard_clipped": report.guard.clipped,
-            "guard_rate_limited": report.guard.rate_limited,
-            "last_error": status.last_error,
-            "client_process_pid": self.client.pid,
-        }
-        values.update({name: getattr(counters, name) for name in counters.__dataclass_fields__})
-        process_counters = self.client.process_counters()
-        values.update({name: getattr(process_counters, name) for name in process_counters.__dataclass_fields__})
-        diag = DiagnosticStatus(level=level, name=f"{self.get_name()}: FRI connection",
-                                message=message, hardware_id="kuka_lbr_iiwa_fri")
-        diag.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
-        array = DiagnosticArray(status=[diag])
-        array.header.stamp = self.get_clock().now().to_msg()
+        diagnostics = bridge_diagnostics(self.config, self.client.report(), self._gravity_status,
+                                         self.client.process_counters(), self.client.pid)
+        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        array = serialize_diagnostic_array(sec, nanosec, [
+            (diagnostics.level, f"{self.get_name()}: FRI connection", diagnostics.message, "kuka_lbr_iiwa_fri",
+             diagnostics.values)])
         try:
             self._diag_pub.publish(array)
         except Exception:  # the context may go away between the check and the publish

@@ -24,7 +24,7 @@ from ..errors import ConfigError, InputError
 from ..fri.emulator.config import EmulatorConfig
 from ..fri.emulator.process import FriRobotEmulatorProcess
 from ..config.node_parameters.fri_robot import FRI_ROBOT_PARAMETERS
-from .fri_bridge_node import fri_version_of
+from ..fri.schema import fri_version_of
 
 
 class FriRobotNode(Node):
