@@ -6,8 +6,7 @@ from pathlib import Path
 import pytest
 
 import energy_aware_controller
-from energy_aware_controller.fri.client import process as client_process
-from energy_aware_controller.fri.emulator import process as emulator_process
+from energy_aware_controller.fri import child_process
 from energy_aware_controller.tools.safety.package_fingerprint import fingerprint_files
 
 pytestmark = pytest.mark.integration
@@ -15,10 +14,10 @@ pytestmark = pytest.mark.integration
 PACKAGE = Path(energy_aware_controller.__file__).resolve().parent
 
 
-@pytest.mark.parametrize("module", [client_process, emulator_process], ids=["fri client", "fri emulator"])
-def test_a_child_process_imports_the_package_from_where_this_one_did(module):
-    # the first PYTHONPATH entry of the child: the directory that holds the package
-    parent = Path(module._PACKAGE_PARENT)
+def test_a_child_process_imports_the_package_from_where_this_one_did():
+    # the first PYTHONPATH entry of the FRI client's and the emulator's processes: the
+    # directory that holds the package
+    parent = Path(child_process.PACKAGE_PARENT)
     assert (parent / "energy_aware_controller" / "__init__.py").resolve() == PACKAGE / "__init__.py", parent
 
 

@@ -45,18 +45,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import signal
 import socket
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 from typing import Callable
 
-import energy_aware_controller
-
-from ...errors import ConfigError
+from ..child_process import STOP_TIMEOUT_S, await_address, end_child, start_child, unexpected_exit
 from . import channel as channel_messages
 from .client_config import FriClientConfig
 from .client_status import FriClientReport, FriClientStatus
@@ -66,21 +62,8 @@ from .channel import ProcessCounters
 from .command_slot import SharedCommandSlot
 from .torque_guard import TorqueGuard, TorqueGuardConfig, TorqueGuardCounters
 
-# where the package was imported from: the first entry of the child's PYTHONPATH
-_PACKAGE_PARENT = str(Path(energy_aware_controller.__file__).absolute().parents[1])
 _RECEIVE_BYTES = 65536
-STOP_TIMEOUT_S = 2.0
-
-
-def _describe_exit(code: int | None) -> str:
-    if code is None:
-        return "still running"
-    if code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return f"exit code {code}"
+WHAT = "FRI client process"
 
 
 class FriClientProcess:
@@ -138,20 +121,18 @@ class FriClientProcess:
         self._commands.set_torque_enabled(self._torque_enabled)
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self._channel = ours
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (_PACKAGE_PARENT, env.get("PYTHONPATH", "")) if p)
-        config_json = json.dumps(dataclasses.asdict(self.config))
-        command = [sys.executable, "-m", "energy_aware_controller.fri.client.process_main",
-                   "--config-json", config_json, "--urdf", self.urdf_path,
-                   "--channel-fd", str(theirs.fileno()), "--command-fd", str(self._commands.fileno()),
-                   "--parent-pid", str(os.getpid()), "--report-period-s", str(self.report_period_s),
-                   "--realtime-priority", str(self.realtime_priority)]
+        arguments = ["--config-json", json.dumps(dataclasses.asdict(self.config)), "--urdf", self.urdf_path,
+                     "--channel-fd", str(theirs.fileno()), "--command-fd", str(self._commands.fileno()),
+                     "--parent-pid", str(os.getpid()), "--report-period-s", str(self.report_period_s),
+                     "--realtime-priority", str(self.realtime_priority)]
         try:
-            self._process = subprocess.Popen(command, pass_fds=(theirs.fileno(), self._commands.fileno()), env=env)
+            self._process = start_child("energy_aware_controller.fri.client.process_main", arguments,
+                                        (theirs.fileno(), self._commands.fileno()))
         finally:
             theirs.close()  # the child has its copy; ours must go, or its exit would never read as EOF
         try:
-            address = self._await_start()
+            address = await_address(self._channel, self._process, self.start_timeout_s, WHAT,
+                                    channel_messages.unpack, channel_messages.ADDRESS, channel_messages.FATAL)
         except BaseException:
             self.stop()
             raise
@@ -159,35 +140,10 @@ class FriClientProcess:
         self._reader.start()
         return address
 
-    def _await_start(self) -> tuple[str, int]:
-        self._channel.settimeout(self.start_timeout_s)
-        try:
-            message = self._channel.recv(_RECEIVE_BYTES)
-        except socket.timeout:
-            raise ConfigError(f"the FRI client process did not start within {self.start_timeout_s} s") from None
-        finally:
-            self._channel.settimeout(None)
-        if not message:
-            code = self._process.wait(timeout=STOP_TIMEOUT_S)
-            raise ConfigError(f"the FRI client process ended during start-up ({_describe_exit(code)})")
-        kind, value = channel_messages.unpack(message)
-        if kind == channel_messages.FATAL:
-            raise ConfigError(str(value))
-        if kind != channel_messages.ADDRESS:
-            raise ConfigError(f"the FRI client process sent {kind!r} instead of its address")
-        return tuple(value)
-
     def stop(self) -> None:
         """End the child (SIGTERM, SIGKILL after ``STOP_TIMEOUT_S``) and release everything."""
         self._stopping = True
-        process = self._process
-        if process is not None and process.poll() is None:
-            process.send_signal(signal.SIGTERM)
-            try:
-                process.wait(timeout=STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait(timeout=STOP_TIMEOUT_S)
+        end_child(self._process)
         if self._reader is not None and self._reader is not threading.current_thread():
             self._reader.join(timeout=STOP_TIMEOUT_S)
         self._reader = None
@@ -288,13 +244,5 @@ class FriClientProcess:
                 pass
 
     def _child_ended(self) -> None:
-        if self._stopping:
-            return
-        try:
-            code = self._process.wait(timeout=STOP_TIMEOUT_S)
-        except subprocess.TimeoutExpired:  # closed its channel but lives on: end it
-            self._process.kill()
-            code = self._process.wait(timeout=STOP_TIMEOUT_S)
-        reason = self._fatal.strip() or "it reported no error (see its output above)"
-        self._call(self._on_exit, f"the FRI client process (pid {self._process.pid}) ended unexpectedly "
-                                  f"({_describe_exit(code)}): {reason}")
+        if not self._stopping:
+            self._call(self._on_exit, unexpected_exit(self._process, WHAT, self._fatal))

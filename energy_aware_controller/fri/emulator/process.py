@@ -51,21 +51,17 @@ import sys
 import threading
 import time
 import traceback
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-import energy_aware_controller
-
-from ...errors import ConfigError, InputError
+from ...errors import InputError
+from ..child_process import STOP_TIMEOUT_S, await_address, end_child, start_child, unexpected_exit
 from ..realtime_priority import use_realtime_priority
 from ..wire import NUMBER_OF_JOINTS
 
-# where the package was imported from: the first entry of the child's PYTHONPATH
-_PACKAGE_PARENT = str(Path(energy_aware_controller.__file__).absolute().parents[1])
 _RECEIVE_BYTES = 1 << 20
-STOP_TIMEOUT_S = 2.0
+WHAT = "FRI robot emulator process"
 SLOW_PERIOD_S = 1.0  # garbage collection in the child
 HISTORY_SENT = 50  # the newest state changes carried in each report
 
@@ -87,17 +83,6 @@ class EmulatorReport:
 
 def _pack(kind: str, value=None) -> bytes:
     return pickle.dumps((kind, value), protocol=pickle.HIGHEST_PROTOCOL)
-
-
-def _describe_exit(code: int | None) -> str:
-    if code is None:
-        return "still running"
-    if code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return f"exit code {code}"
 
 
 class FriRobotEmulatorProcess:
@@ -138,19 +123,18 @@ class FriRobotEmulatorProcess:
         """
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self._channel = ours
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (_PACKAGE_PARENT, env.get("PYTHONPATH", "")) if p)
-        command = [sys.executable, "-m", "energy_aware_controller.fri.emulator.process",
-                   "--config-json", json.dumps(dataclasses.asdict(self.config)),
-                   "--channel-fd", str(theirs.fileno()), "--parent-pid", str(os.getpid()),
-                   "--report-period-s", str(self.report_period_s),
-                   "--realtime-priority", str(self.realtime_priority)]
+        arguments = ["--config-json", json.dumps(dataclasses.asdict(self.config)),
+                     "--channel-fd", str(theirs.fileno()), "--parent-pid", str(os.getpid()),
+                     "--report-period-s", str(self.report_period_s),
+                     "--realtime-priority", str(self.realtime_priority)]
         try:
-            self._process = subprocess.Popen(command, pass_fds=(theirs.fileno(),), env=env)
+            self._process = start_child("energy_aware_controller.fri.emulator.process", arguments,
+                                        (theirs.fileno(),))
         finally:
-            theirs.close()
+            theirs.close()  # the child has its copy; ours must go, or its exit would never read as EOF
         try:
-            address = self._await_start()
+            address = await_address(self._channel, self._process, self.start_timeout_s, WHAT, pickle.loads,
+                                    ADDRESS, FATAL)
         except BaseException:
             self.stop()
             raise
@@ -158,40 +142,10 @@ class FriRobotEmulatorProcess:
         self._reader.start()
         return address
 
-    def _await_start(self) -> tuple[str, int]:
-        self._channel.settimeout(self.start_timeout_s)
-        try:
-            message = self._channel.recv(_RECEIVE_BYTES)
-        except socket.timeout:
-            raise ConfigError(f"the FRI robot emulator process did not start within {self.start_timeout_s} s") \
-                from None
-        finally:
-            self._channel.settimeout(None)
-        if not message:
-            code = self._process.wait(timeout=STOP_TIMEOUT_S)
-            raise ConfigError(f"the FRI robot emulator process ended during start-up ({_describe_exit(code)})")
-        kind, value = pickle.loads(message)
-        if kind == FATAL:
-            raise ConfigError(str(value))
-        if kind != ADDRESS:
-            raise ConfigError(f"the FRI robot emulator process sent {kind!r} instead of its address")
-        return tuple(value)
-
     def stop(self) -> None:
         """End the child (a stop message, then SIGTERM, SIGKILL after ``STOP_TIMEOUT_S``)."""
         self._stopping = True
-        process = self._process
-        if process is not None and process.poll() is None:
-            self._send(STOP)
-            try:
-                process.wait(timeout=STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                process.send_signal(signal.SIGTERM)
-                try:
-                    process.wait(timeout=STOP_TIMEOUT_S)
-                except subprocess.TimeoutExpired:
-                    process.kill()
-                    process.wait(timeout=STOP_TIMEOUT_S)
+        end_child(self._process, ask_to_stop=lambda: self._send(STOP))
         if self._reader is not None and self._reader is not threading.current_thread():
             self._reader.join(timeout=STOP_TIMEOUT_S)
         self._reader = None
@@ -259,16 +213,8 @@ class FriRobotEmulatorProcess:
             pass
 
     def _child_ended(self) -> None:
-        if self._stopping:
-            return
-        try:
-            code = self._process.wait(timeout=STOP_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            self._process.kill()
-            code = self._process.wait(timeout=STOP_TIMEOUT_S)
-        reason = self._fatal.strip() or "it reported no error (see its output above)"
-        self._call(self._on_exit, f"the FRI robot emulator process (pid {self._process.pid}) ended "
-                                  f"unexpectedly ({_describe_exit(code)}): {reason}")
+        if not self._stopping:
+            self._call(self._on_exit, unexpected_exit(self._process, WHAT, self._fatal))
 
 
 # --- the child ---
