@@ -36,6 +36,21 @@ def ros():
     rclpy.try_shutdown()
 
 
+@pytest.fixture
+def probes(ros):
+    """Makes probes, each closed after the test whatever its outcome: a probe left open
+    by a failed test would keep its writers (joint_states among them) in the graph for
+    the tests after it."""
+    made = []
+
+    def make(name: str) -> Probe:
+        made.append(Probe(name))
+        return made[-1]
+    yield make
+    for probe in made:
+        probe.close()
+
+
 def gravity(q):
     return RobotModel.from_urdf(iiwa7_urdf_path()).gravity_torque_nm(np.asarray(q))
 
@@ -45,9 +60,9 @@ def wait_for_poses(probe, count, timeout_s=30.0):
     assert probe.spin_until(lambda: len(probe.poses) >= target, timeout_s)
 
 
-def test_sim_restarted_while_the_controller_runs(ros):
+def test_sim_restarted_while_the_controller_runs(probes):
     with running_node("controller", CONTROLLER_ARGS) as controller:
-        probe = Probe("restart_probe")
+        probe = probes("restart_probe")
         sim = start_node("sim", SIM_ARGS)
         try:
             wait_for_poses(probe, 300)
@@ -63,19 +78,18 @@ def test_sim_restarted_while_the_controller_runs(ros):
         efforts_before = len(probe.efforts)
         with running_node("sim", SIM_ARGS):  # back at its initial pose, time from 0
             wait_for_poses(probe, 500)
-            assert controller.wait_for_output("resuming: holding the current pose", 5.0)
+            assert controller.wait_for_output("resuming: holding the current pose", 5.0), controller.output()[-3000:]
             first = probe.efforts[efforts_before]
             # no jump: the first command after the restart is the holding torque
             np.testing.assert_allclose(first, gravity(START), atol=0.5)
             poses = [p[1] for p in probe.poses[-500:]]
             # and the arm stays where the new sim put it (the old goal was dropped)
             assert np.linalg.norm(poses[-1] - start) < 0.003
-        probe.close()
 
 
-def test_controller_restarted_while_the_sim_runs(ros):
+def test_controller_restarted_while_the_sim_runs(probes):
     with running_node("sim", SIM_ARGS):
-        probe = Probe("restart_probe_2")
+        probe = probes("restart_probe_2")
         controller = start_node("controller", CONTROLLER_ARGS)
         try:
             wait_for_poses(probe, 300)
@@ -95,12 +109,11 @@ def test_controller_restarted_while_the_sim_runs(ros):
             poses = np.array([p[1] for p in probe.poses[-500:]])
             assert np.linalg.norm(poses[-1] - held) < 0.01
             assert np.abs(np.diff(poses, axis=0)).max() < 1e-3  # no jump between ticks
-        probe.close()
 
 
-def test_frozen_simulator_trips_the_watchdog_and_resumes(ros):
+def test_frozen_simulator_trips_the_watchdog_and_resumes(probes):
     with running_node("sim", SIM_ARGS) as sim, running_node("controller", CONTROLLER_ARGS) as controller:
-        probe = Probe("freeze_probe")
+        probe = probes("freeze_probe")
         wait_for_poses(probe, 300)
         trips = len(WATCHDOG_LINE.findall(controller.output()))
         os.killpg(sim.pid, signal.SIGSTOP)  # the sim process stops dead (as if starved)
@@ -114,16 +127,15 @@ def test_frozen_simulator_trips_the_watchdog_and_resumes(ros):
         wait_for_poses(probe, 300)
         assert controller.wait_for_output("resuming", 5.0)
         assert all(np.isfinite(e).all() for e in probe.efforts)
-        probe.close()
 
 
-def test_cpu_starvation_degrades_and_says_so(ros):
+def test_cpu_starvation_degrades_and_says_so(probes):
     """Two busy processes on both cores: the real-time loop degrades, says so, keeps safe."""
     with running_node("sim", ["--ros-args", "-p", "clock_mode:=realtime",
                               "-p", f"initial_positions_rad:={START}"]) as sim, \
             running_node("controller", ["--ros-args", "--params-file", CONFIG,
                                         "-p", "watchdog_timeout_s:=0.02"]) as controller:
-        probe = Probe("starvation_probe")
+        probe = probes("starvation_probe")
         wait_for_poses(probe, 500)
         burners = [subprocess.Popen([sys.executable, "-c", "import time\nend = time.time() + 8\n"
                                      "while time.time() < end: pass"], start_new_session=True)
@@ -142,4 +154,3 @@ def test_cpu_starvation_degrades_and_says_so(ros):
         assert max(levels) >= DiagnosticStatus.WARN
         assert all(np.isfinite(e).all() for e in probe.efforts)
         assert sim.alive() and controller.alive()
-        probe.close()
