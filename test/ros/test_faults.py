@@ -71,9 +71,12 @@ def test_sim_restarted_while_the_controller_runs(probes):
             assert probe.spin_until(lambda: probe.poses[-1][0] > t0 + 1.5, 60.0)
             moved = probe.poses[-1][1]
             assert np.linalg.norm(moved - start) > 0.05  # it went towards the goal
+            # a stall of the lockstep loop on a loaded machine may have tripped the watchdog
+            # already: the trip this test waits for is the one after the sim stops
+            trips = len(WATCHDOG_LINE.findall(controller.output()))
         finally:
             sim.stop()
-        assert controller.wait_for_output("stopped commanding", 5.0)
+        wait_for_watchdog_trip(controller, probe, trips, 5.0)
         probe.spin_for(0.5)  # drain what was in flight
         efforts_before = len(probe.efforts)
         with running_node("sim", SIM_ARGS):  # back at its initial pose, time from 0
