@@ -1,6 +1,7 @@
 """The node side of a child process (fri/child_process.py), shared by the FRI client's
 and the FRI robot emulator's processes: start-up answers, the stop ladder, and how an
 unexpected exit is told. The children here are small Python programs of the test."""
+import os
 import pickle
 import signal
 import socket
@@ -109,3 +110,44 @@ def test_an_unexpected_exit_says_how_it_ended_and_why():
     process = started("import sys; sys.exit(2)")
     assert child_process.unexpected_exit(process, "test child", "  ").endswith(
         "(exit code 2): it reported no error (see its output above)")
+
+
+# --- the child's side (fri/child_side.py) ---
+
+def test_a_report_is_due_once_a_period_and_collections_once_theirs(monkeypatch):
+    from energy_aware_controller.fri import child_side
+
+    collections = []
+    monkeypatch.setattr(child_side.gc, "collect", lambda: collections.append(1))
+    work = child_side.PeriodicWork(parent_pid=os.getppid(), report_period_s=0.05, collection_period_s=1.0)
+    due = [t for t in (0.0, 0.01, 0.049, 0.05, 0.06, 0.1001) if work.report_due(100.0 + t)]
+    assert due == [0.0, 0.05, 0.1001]
+    for t in (0.0, 0.5, 0.99, 1.0, 1.5, 2.01):
+        work.collect_if_due(100.0 + t)
+    assert len(collections) == 3  # at 0, 1.0 and 2.01
+
+
+def test_the_parent_check_tells_a_parent_from_another_process():
+    from energy_aware_controller.fri.child_side import PeriodicWork
+
+    assert PeriodicWork(os.getppid(), 0.05).parent_alive()
+    gone = []
+    orphan = PeriodicWork(os.getppid() + 100_000, 0.05, on_parent_gone=lambda: gone.append(1))
+    assert not orphan.parent_alive()
+    assert not orphan.report_due(1.0) and gone == [1]  # no report to a parent gone: it is told instead
+
+
+def test_a_child_whose_parent_is_already_gone_ends_at_once():
+    # the parent pid named is not this child's parent: as if the node died before prctl
+    program = ("import sys, time; from energy_aware_controller.fri.child_side import die_with_parent; "
+               "die_with_parent(1 if __import__('os').getppid() != 1 else 2); "
+               "sys.stdout.write('survived'); time.sleep(30)")
+    completed = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=20)
+    assert completed.returncode == 0 and "survived" not in completed.stdout, completed
+
+
+def test_a_child_of_a_live_parent_carries_on():
+    program = ("import os, sys; from energy_aware_controller.fri.child_side import die_with_parent; "
+               "die_with_parent(os.getppid()); sys.stdout.write('carried on')")
+    completed = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=20)
+    assert completed.returncode == 0 and completed.stdout == "carried on", completed

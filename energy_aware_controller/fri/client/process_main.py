@@ -31,10 +31,8 @@ of the parent changed, or the channel is closed) also ends it.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import gc
 import json
-import os
 import signal
 import socket
 import sys
@@ -42,13 +40,13 @@ import time
 import traceback
 
 from . import channel as channel_messages
+from ..child_side import PeriodicWork, die_with_parent
 from ..realtime_priority import use_realtime_priority
 from .client_config import FriClientConfig
 from .fri_client import FriClient
 from .channel import ProcessCounters
 from .command_slot import SharedCommandSlot
 
-_PR_SET_PDEATHSIG = 1
 SLOW_PERIOD_S = 1.0  # garbage collection and turnaround percentiles
 
 
@@ -58,13 +56,10 @@ class ChannelWriter:
     def __init__(self, sock: socket.socket, parent_pid: int, report_period_s: float):
         self.sock = sock
         self.sock.setblocking(False)
-        self.parent_pid = parent_pid
-        self.report_period_s = report_period_s
+        self.periodic = PeriodicWork(parent_pid, report_period_s, SLOW_PERIOD_S, self._parent_gone)
         self.counters = ProcessCounters()
         self.client: FriClient | None = None
         self.commands: SharedCommandSlot | None = None
-        self._next_report_s = 0.0
-        self._next_collection_s = 0.0
 
     def send(self, message: bytes) -> bool:
         try:
@@ -89,33 +84,16 @@ class ChannelWriter:
         once a second the garbage collection and fresh turnaround percentiles (each a
         few hundred µs on a cold CPU: not every report)."""
         now_s = time.monotonic()
-        if now_s < self._next_report_s:
-            return
-        self._next_report_s = now_s + self.report_period_s
-        if os.getppid() != self.parent_pid:
-            self._parent_gone()
+        if not self.periodic.report_due(now_s):
             return
         self.counters.stale_command_reads = self.commands.stale_reads
         report = self.client.report(turnaround_age_s=SLOW_PERIOD_S)
         self.send(channel_messages.pack(channel_messages.REPORT, (report, self.counters)))
-        if now_s >= self._next_collection_s:
-            self._next_collection_s = now_s + SLOW_PERIOD_S
-            gc.collect()  # automatic collection is off (see module docstring)
+        self.periodic.collect_if_due(now_s)  # automatic collection is off (see module docstring)
 
     def _parent_gone(self) -> None:
         if self.client is not None:
             self.client.request_stop()
-
-
-def die_with_parent(parent_pid: int) -> None:
-    """SIGKILL from the kernel when the parent's thread that started us ends (Linux)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    except (OSError, AttributeError):  # not Linux: the getppid() check in poll() remains
-        pass
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
-        os._exit(0)
 
 
 def parse_arguments(argv=None) -> argparse.Namespace:

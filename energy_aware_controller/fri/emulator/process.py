@@ -38,7 +38,6 @@ one that dies later is reported through ``on_exit(text)``.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import dataclasses
 import gc
 import json
@@ -57,6 +56,7 @@ import numpy as np
 
 from ...errors import InputError
 from ..child_process import STOP_TIMEOUT_S, await_address, end_child, start_child, unexpected_exit
+from ..child_side import PR_SET_TIMERSLACK, PeriodicWork, die_with_parent, prctl
 from ..realtime_priority import use_realtime_priority
 from ..wire import NUMBER_OF_JOINTS
 
@@ -219,28 +219,14 @@ class FriRobotEmulatorProcess:
 
 # --- the child ---
 
-_PR_SET_PDEATHSIG = 1
-_PR_SET_TIMERSLACK = 29
-
-
-def _prctl(option: int, value: int) -> None:
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(option, value, 0, 0, 0)
-    except (OSError, AttributeError):  # not Linux: the parent check in the reports remains
-        pass
-
-
 class _Child:
     def __init__(self, channel: socket.socket, parent_pid: int, report_period_s: float):
         self.channel = channel
-        self.parent_pid = parent_pid
-        self.report_period_s = report_period_s
+        self.periodic = PeriodicWork(parent_pid, report_period_s, SLOW_PERIOD_S, self._parent_gone)
         self.emulator = None
         # run as ``python -m``, this module is __main__: reports must name the importable class
         from energy_aware_controller.fri.emulator.process import EmulatorReport as report_class
         self.report_class = report_class
-        self._next_report_s = 0.0
-        self._next_collection_s = 0.0
 
     def send(self, kind: str, value=None) -> None:
         try:
@@ -278,11 +264,7 @@ class _Child:
 
     def after_cycle(self) -> None:
         now_s = time.monotonic()
-        if now_s < self._next_report_s:
-            return
-        self._next_report_s = now_s + self.report_period_s
-        if os.getppid() != self.parent_pid:
-            self._parent_gone()
+        if not self.periodic.report_due(now_s):
             return
         emulator = self.emulator
         status = dataclasses.replace(emulator.status, counters=dataclasses.replace(emulator.status.counters),
@@ -291,9 +273,7 @@ class _Child:
         self.send(REPORT, self.report_class(status=status, round_trip_p50_us=p50, round_trip_p99_us=p99,
                                          pacing=emulator.pacing.summary(), sim_time_s=emulator.sim_time_s,
                                          joint_position_rad=tuple(emulator.sim.q_rad.tolist())))
-        if now_s >= self._next_collection_s:
-            self._next_collection_s = now_s + SLOW_PERIOD_S
-            gc.collect()  # automatic collection is off: here, right after a send
+        self.periodic.collect_if_due(now_s)  # automatic collection is off: here, right after a send
 
     def _parent_gone(self) -> None:
         if self.emulator is not None:
@@ -308,10 +288,8 @@ def main(argv=None) -> int:
     parser.add_argument("--report-period-s", type=float, default=0.2)
     parser.add_argument("--realtime-priority", type=int, default=0)
     args = parser.parse_args(argv)
-    _prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-    if os.getppid() != args.parent_pid:
-        return 0
-    _prctl(_PR_SET_TIMERSLACK, 1)
+    die_with_parent(args.parent_pid)
+    prctl(PR_SET_TIMERSLACK, 1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the node ends us after its own clean-up
     channel = socket.socket(fileno=args.channel_fd)
     child = _Child(channel, args.parent_pid, args.report_period_s)
