@@ -66,17 +66,24 @@ class ShortLivedParticipant:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.born = time.monotonic()
+        self.client = None
         self.future = None
 
     def reach_in(self) -> None:
         """A reader of the sim's states and a parameter request to the controller."""
         self.node.create_subscription(JointState, "joint_states", lambda m: None,
                                       QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        client = self.node.create_client(GetParameters, "/controller/get_parameters")
-        self.future = client.call_async(GetParameters.Request(names=["energy_limit_j"]))
+        self.client = self.node.create_client(GetParameters, "/controller/get_parameters")
 
     def spin_once(self) -> None:
+        # the request goes out once the service is discovered, as the CLI's does (it waits
+        # for the service first): one sent before would reach no server and stay unanswered
+        if self.client is not None and self.future is None and self.client.service_is_ready():
+            self.future = self.client.call_async(GetParameters.Request(names=["energy_limit_j"]))
         self.executor.spin_once(timeout_sec=0.0)
+
+    def answered(self) -> bool:
+        return self.future is not None and self.future.done() and self.future.result() is not None
 
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)
@@ -119,8 +126,11 @@ def run_loop_beside_participants(node_env: dict) -> tuple[float, ControllerDiagn
                         age_s = AGE_S[0] + (AGE_S[1] - AGE_S[0]) * i / (PARTICIPANTS_PER_ROUND - 1)
                         spin_all(participants, probe, max(0.0, participant.born + age_s - time.monotonic()))
                         participant.reach_in()
-                    spin_all(participants, probe, 1.0)
-                    answered += sum(1 for p in participants if p.future.done() and p.future.result() is not None)
+                    # each waits for the service and its answer as a CLI call does, at most 3 s
+                    deadline = time.monotonic() + 3.0
+                    while time.monotonic() < deadline and not all(p.answered() for p in participants):
+                        spin_all(participants, probe, 0.05)
+                    answered += sum(1 for p in participants if p.answered())
                 finally:
                     for participant in participants:
                         participant.close()
@@ -128,7 +138,7 @@ def run_loop_beside_participants(node_env: dict) -> tuple[float, ControllerDiagn
             probe.wait_for_more("controller")  # the last window's diagnostics
             assert sim.alive() and controller.alive()
             # the participants did reach the nodes: the controller answered them
-            assert answered >= ROUNDS * PARTICIPANTS_PER_ROUND // 2, (answered, controller.output()[-2000:])
+            assert answered >= ROUNDS * PARTICIPANTS_PER_ROUND * 3 // 4, (answered, controller.output()[-2000:])
             return probe.max_gap_ms(since), probe, sim.output()
     finally:
         probe.close()
