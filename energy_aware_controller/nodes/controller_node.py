@@ -4,15 +4,16 @@ One control tick per ``joint_states`` message: the message is read as CDR bytes 
 plain arrays (:mod:`..ros_wire.per_tick_messages`), stepped through
 :class:`~energy_aware_controller.control.control_loop.ControlLoop`, and the torque goes
 out on ``effort_commands`` first, before anything else in the tick. The policies live
-in ROS-free modules of :mod:`..core`: which joints a state carries
-(``joint_state_input``), a goal's checks (``goal_input``), the per-state bookkeeping and
-the watchdog (``controller_session``, ``state_watchdog``), what ``/diagnostics`` and
-``~/constraints`` report (``controller_diagnostics``, ``controller_health``,
-``constraint_values``). The parameters' schema is :mod:`..config.node_parameters.controller`
-(declared by :mod:`.controller_parameters`); a parameter set is validated in the on-set
-callback (by building the new controller) and applied in the post-set callback. This
-node reads and writes the messages, publishes, runs the timers and logs what the
-policies return (throttled).
+in ROS-free modules of :mod:`..control.node_policies`: which joints a state carries
+(``joint_state_input``), the tick time its stamp gives (``state_time``), a goal's
+checks (``goal_input``), the per-state bookkeeping and the watchdog
+(``controller_session``, ``state_watchdog``), what ``/diagnostics`` and ``~/constraints``
+report (``controller_diagnostics``, ``controller_health``, ``constraint_values``). The
+parameters' schema is :mod:`..config.node_parameters.controller` (declared by
+:mod:`.controller_parameters`); a parameter set is validated in the on-set callback (by
+building the new controller) and applied in the post-set callback. This node reads and
+writes the messages, publishes, runs the timers and logs what the policies return
+(throttled).
 
 Topics, parameters and behaviour (inputs refused, the watchdog, ``~/energy``'s
 layout): README.md, section "`controller`".
@@ -46,6 +47,7 @@ from ..control.node_policies.joint_state_input import JointStateInput
 from ..config.parameter_set import out_of_range, values_after
 from ..control.node_policies.refused_input import RefusedInput
 from ..model.so3 import matrix_to_quaternion_xyzw
+from ..control.node_policies.state_time import StateTime
 from ..control.node_policies.state_watchdog import watchdog_period_s
 from ..description import resolve_urdf
 from ..config.node_parameters.controller import NODE_PARAMETERS
@@ -69,6 +71,7 @@ class ControllerNode(Node):
         self._loop = ControlLoop(controller)
         self._session = ControllerSession(self._loop, self._local)  # control/node_policies/controller_session.py
         self._input = JointStateInput(controller.joint_names)  # control/node_policies/joint_state_input.py
+        self._state_time = StateTime()  # control/node_policies/state_time.py
         self._base_frame = controller.config.base_frame
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
@@ -160,12 +163,7 @@ class ControllerNode(Node):
             self._refused("refused_states", exc.key, str(exc))
             return
         answered = (sec, nanosec)  # the answer names the state's own stamp, even a zero one
-        if sec or nanosec:
-            stamp_s = sec + nanosec * 1e-9
-        else:  # no stamp: the node clock's time
-            now_ns = self.get_clock().now().nanoseconds
-            sec, nanosec = divmod(now_ns, 1_000_000_000)
-            stamp_s = now_ns * 1e-9
+        stamp_s, sec, nanosec = self._state_time.of(sec, nanosec, lambda: self.get_clock().now().nanoseconds)
         try:
             step = self._loop.step(q, dq, stamp_s)
         except InputError as exc:
