@@ -1,6 +1,6 @@
 """The decorator of the core's compiled kernels (numba, nopython, GIL released).
 
-The control law runs every millisecond; as plain Python it is bound by the ~1 µs
+The control law runs every millisecond; as plain Python it is bound by the fixed
 overhead of each numpy call (a tick makes about a hundred). The equations are
 therefore written as numba kernels: Python syntax, compiled once to machine code
 and cached on disk.

@@ -8,9 +8,9 @@ compute (``data.oMi``, ``data.oMf``), for a chain of one-degree-of-freedom joint
 
 with X_j a rotation by q_j about the joint's axis (revolute) or a translation by q_j
 along it (prismatic), the axis read from pinocchio's motion subspace S_j. Reading the
-poses out of pinocchio through Python costs ~2 µs per frame (a new SE3 object and
-array each), more than pinocchio takes for the whole dynamics; here all of them
-cost about one.
+poses out of pinocchio through Python builds a new SE3 object and array per frame,
+which together cost more than pinocchio takes for the whole dynamics; here all of
+them cost about as much as one.
 
 Models with any other joint (continuous joints, which pinocchio represents by
 cos/sin, floating or spherical joints) are not compiled: ``FramePlacements.compiled``

@@ -248,8 +248,9 @@ class ControllerNode(Node):
             self._log.warning(report.period_warning)
         elif report.period_info:
             self._log.info(report.period_info)
-        # serialized directly: building ~20 KeyValues and having rclpy convert them took
-        # ~0.5 ms, long enough to make the state that arrived meanwhile miss its period
+        # serialized directly: building ~20 KeyValues and having rclpy convert them takes
+        # a sizeable part of a period, long enough to make the state that arrived
+        # meanwhile miss its period
         sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
         self._diagnostics_pub.publish(serialize_diagnostic_array(sec, nanosec, [
             (report.level, "controller: energy-aware impedance", report.message, self._hardware_id, report.values)]))

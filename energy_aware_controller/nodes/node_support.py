@@ -235,8 +235,8 @@ def run_node(node_class, name: str, args=None) -> int:
         node = node_class()
         node.get_logger().info(_TRANSPORT_LINES[transport])
         # what start-up built lives as long as the node: out of the collector's sight, so
-        # a full collection later scans only what came since (~60 ms for the start-up heap
-        # of pinocchio, numba and rclpy, 60 missed cycles at 1 kHz)
+        # a full collection later scans only what came since (a scan of the start-up heap
+        # of pinocchio, numba and rclpy lasts many 1 kHz cycles)
         gc.collect()
         gc.freeze()
         spin(node, stop)

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 def watchdog_period_s(timeout_s: float) -> float:
     """How often the watchdog looks: a quarter of its timeout, within 1-100 ms (the check
-    costs an executor wake-up, ~90 us: at 200 Hz that is 2 % of a core)."""
+    costs an executor wake-up; a quarter of the timeout finds a stop within 1.25 timeouts,
+    and looking more often would spend CPU for nothing)."""
     return min(max(timeout_s / 4.0, 0.001), 0.1)
 
 
