@@ -118,8 +118,9 @@ def test_a_sim_restarted_at_time_zero_is_a_restart_not_a_stall():
                 probe.send_goal(*GOAL)
                 assert controller.wait_for_output("goal received", 10.0), controller.output()
                 run(Q0, t, 0.3)
-                probe.spin_for(0.5)  # the old run stopped
-                assert "stopped commanding" in controller.output(), controller.output()
+                # the old run stopped: the watchdog trips
+                assert controller.wait_for_output("stopped commanding", 5.0), controller.output()
+                probe.spin_for(0.2)  # drain what was in flight
                 before_log, before_efforts = len(controller.output()), len(probe.efforts)
                 moved = np.array([0.0, -0.2, 0.0, -1.8, 0.0, 1.5, 0.0])  # clear of walls and limits
                 run(moved, 0.0, 0.3)  # the new run, from t = 0
