@@ -58,6 +58,7 @@ from ..ros_wire.per_tick_messages import (JointStateReader, LabelledStampedFloat
                                           StampedFloat64ArrayWriter, serialize_diagnostic_array)
 from .wall_markers import wall_markers
 
+
 class ControllerNode(Node):
     """See the module docstring."""
 
@@ -229,8 +230,8 @@ class ControllerNode(Node):
     @contained
     def _on_diagnostics_timer(self) -> None:
         """While states flow, /diagnostics goes out right after the next tick (building it
-        takes a few hundred us on a cold cache: from the timer it would often hold up the
-        state that arrives meanwhile); otherwise, or if no tick came since, from here."""
+        is slow on a cold cache: from the timer it would often hold up the state that
+        arrives meanwhile); otherwise, or if no tick came since, from here."""
         flowing = self._session.states_flowing(time.monotonic(), self._local["diagnostics_period_s"])
         if flowing and not self._diagnostics_due:
             self._diagnostics_due = True
