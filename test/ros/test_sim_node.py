@@ -281,9 +281,18 @@ def test_command_timeout_brakes_and_commands_release(driver):
         driver.respond = nudging_answer
         assert driver.spin_until(lambda: sim.output().count("brakes released") > released_before, 10.0)
         assert driver.spin_until(lambda: len(answered) > resumed + 5, 10.0)
-        # released on the step the first new command acts on: the next state moves again
+        # released on the step the first new command acts on: the next state moves again. The
+        # log line can reach this process before the states published after it, so the first
+        # moving state is waited for; how late it is, is judged on the sim's clock below
         first_command_s = answered[resumed]
-        moving_s = next(stamp_s(s) for s in driver.states if stamp_s(s) > first_command_s and np.any(s.velocity))
+
+        def first_moving_s():
+            return next((stamp_s(s) for s in driver.states if stamp_s(s) > first_command_s and np.any(s.velocity)),
+                        None)
+        assert driver.spin_until(lambda: first_moving_s() is not None, 5.0), \
+            f"no state moved after the first command (answered the state at {first_command_s:.3f} s)\n" \
+            f"{sim.output()[-2000:]}"
+        moving_s = first_moving_s()
         assert moving_s - first_command_s <= COMMAND_TIMEOUT_TOLERANCE_S + REALTIME_TRANSIT_S, \
             f"brakes released {moving_s - first_command_s:.4f} s of sim time after the first command"
         assert sim.alive()
