@@ -5,7 +5,8 @@
      memory, whose port check can hold a node's publishing for a third of a second when a
      new participant appears (README, "Using it with the ROS 2 tools"). The package's nodes
      load it themselves in that case (nodes/node_support.py); it only takes effect with
-     ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT, since LOCALHOST replaces the transports. -->
+     ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT, since LOCALHOST replaces the transports.
+     Its writer profile is the same as fastdds_writer_heartbeat.xml's. -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
     <transport_descriptors>
@@ -33,5 +34,17 @@
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>
     </participant>
+    <!-- reliable writers: a heartbeat every 0.1 s rather than Fast DDS's 3 s, so that a reader
+         that missed a message has it resent within 0.1 s, and a node that stops (it waits
+         for its subscribers' acknowledgements, nodes/publisher_flush.py) hears them
+         within 0.1 s: a reader acknowledges in answer to a heartbeat -->
+    <data_writer profile_name="eac_reliable_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>100000000</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>

@@ -14,6 +14,7 @@ REPO = Path(__file__).resolve().parents[1]
 IIWA_CONFIG = REPO / "config" / "iiwa7.yaml"
 IIWA_URDF = REPO / "urdf" / "iiwa7.urdf"  # the controller's model of config/iiwa7.yaml (robot_description_file "")
 FASTDDS_UDP_PROFILE = REPO / "config" / "fastdds_udp_localhost.xml"
+FASTDDS_WRITER_PROFILE = REPO / "config" / "fastdds_writer_heartbeat.xml"
 
 
 def panda_urdf() -> Path:

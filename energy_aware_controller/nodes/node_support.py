@@ -89,6 +89,7 @@ _USER_TRANSPORT_VARIABLES = ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PRO
 _FASTDDS_RMWS = ("", "rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
 DDS_TRANSPORT_VARIABLE = "EAC_DDS_TRANSPORT"  # "udp" (default) or "default" (Fast DDS's own: SHM + UDP)
 LOCALHOST_UDP_PROFILE = "fastdds_udp_localhost.xml"  # in the package's config/
+WRITER_HEARTBEAT_PROFILE = "fastdds_writer_heartbeat.xml"  # in the package's config/
 
 _TRANSPORT_LINES = {
     "udp": f"DDS transport: UDPv4 only, no shared memory (a new participant cannot stall this node's "
@@ -106,7 +107,7 @@ _TRANSPORT_LINES = {
 }
 
 
-def choose_dds_transport(environ=None, localhost_profile=None) -> str:
+def choose_dds_transport(environ=None, localhost_profile=None, writer_profile=None) -> str:
     """Keep Fast DDS's shared-memory transport out of this process; returns what was chosen.
 
     Fast DDS opens a peer's shared-memory port on the first message it sends there and
@@ -118,7 +119,8 @@ def choose_dds_transport(environ=None, localhost_profile=None) -> str:
     such new ports, used first for discovery and then for each reader or service client
     of ours it has, often over a second later. Over UDPv4 a first send is a ``sendto``.
 
-    * default range (SUBNET) or SYSTEM_DEFAULT: ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` ("udp");
+    * default range (SUBNET) or SYSTEM_DEFAULT: ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, and the
+      packaged profile ``config/fastdds_writer_heartbeat.xml`` ("udp");
     * ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (or ``ROS_LOCALHOST_ONLY=1``): rmw_fastrtps
       then installs shared memory itself, whatever the variable says, so the packaged
       profile ``config/fastdds_udp_localhost.xml`` (the same localhost-only discovery over
@@ -126,6 +128,10 @@ def choose_dds_transport(environ=None, localhost_profile=None) -> str:
     * left alone when the user set ``FASTDDS_BUILTIN_TRANSPORTS`` or a profiles file, or
       ``ROS_STATIC_PEERS`` with LOCALHOST ("user"), for another RMW ("other-rmw"), or with
       ``EAC_DDS_TRANSPORT=default`` ("default").
+
+    Both packaged profiles give the reliable writers a 0.1 s heartbeat (Fast DDS: 3 s), so that
+    a missed message is resent, and a stopping node's last messages acknowledged
+    (:mod:`.publisher_flush`), within 0.1 s.
 
     Must run before ``rclpy.init`` (rcl and the participant read the variables then).
 
@@ -148,19 +154,31 @@ def choose_dds_transport(environ=None, localhost_profile=None) -> str:
     if discovery_range == "LOCALHOST" or (not discovery_range and env.get("ROS_LOCALHOST_ONLY", "") == "1"):
         if env.get("ROS_STATIC_PEERS"):  # rmw_fastrtps adds them in its LOCALHOST set-up, the profile cannot
             return "user"
-        if localhost_profile is None:
-            from ..description import config_path
-
-            localhost_profile = config_path(LOCALHOST_UDP_PROFILE)
-        if not os.path.isfile(localhost_profile):
-            raise ConfigError(f"the Fast DDS profile {localhost_profile} is missing (run scripts/setup); "
-                              f"{DDS_TRANSPORT_VARIABLE}=default runs with Fast DDS's shared memory instead")
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(localhost_profile)
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = _packaged_profile(localhost_profile, LOCALHOST_UDP_PROFILE)
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
         env.pop("ROS_LOCALHOST_ONLY", None)
         return "udp-localhost"
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = _packaged_profile(writer_profile, WRITER_HEARTBEAT_PROFILE)
     env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
     return "udp"
+
+
+def _packaged_profile(path, name: str) -> str:
+    """``path``, or the package's ``config/<name>``; it must exist.
+
+    Raises:
+        ConfigError: the file is missing.
+    """
+    from ..errors import ConfigError
+
+    if path is None:
+        from ..description import config_path
+
+        path = config_path(name)
+    if not os.path.isfile(path):
+        raise ConfigError(f"the Fast DDS profile {path} is missing (run scripts/setup); "
+                          f"{DDS_TRANSPORT_VARIABLE}=default runs with Fast DDS's own settings instead")
+    return str(path)
 
 
 _PR_SET_TIMERSLACK = 29  # linux/prctl.h
@@ -201,7 +219,8 @@ def run_node(node_class, name: str, args=None) -> int:
     SIGINT and SIGTERM only ask the spin to stop: the handler runs between two Python
     lines, often in the middle of a callback, and shutting rclpy down there made that
     callback's next publish fail ("publisher's context is invalid", logged as an ERROR).
-    The node is destroyed and rclpy shut down once the executor has stopped.
+    The node is destroyed and rclpy shut down once the executor has stopped, and once
+    its reliable publishers' last messages are acknowledged (:func:`_flush`).
     """
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
@@ -247,6 +266,25 @@ def run_node(node_class, name: str, args=None) -> int:
         return 1
     finally:
         if node is not None:
+            if rclpy.ok():
+                _flush(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _flush(node: Node) -> None:
+    """The node's last reliable messages reach its subscribers before it goes
+    (:mod:`.publisher_flush`); the topics it gave up on are logged."""
+    from .publisher_flush import FLUSH_TIMEOUT_S, flush_publishers
+
+    started = time.monotonic()
+    unacknowledged = flush_publishers(node)
+    waited_s = time.monotonic() - started
+    if waited_s > 0.2 and not unacknowledged:
+        node.get_logger().info(f"stopping: waited {waited_s:.1f} s for the subscribers to acknowledge the last "
+                               "messages")
+    if unacknowledged:
+        node.get_logger().warning(
+            f"stopping: the last messages on {', '.join(unacknowledged)} were not acknowledged by every "
+            f"subscriber within {FLUSH_TIMEOUT_S:g} s; a slow or vanished subscriber may miss them")

@@ -28,7 +28,7 @@ from sensor_msgs.msg import JointState
 from energy_aware_controller.errors import ConfigError
 from energy_aware_controller.nodes.node_support import DDS_TRANSPORT_VARIABLE, choose_dds_transport
 from energy_aware_controller.processes import running_node
-from helpers import FASTDDS_UDP_PROFILE, IIWA_CONFIG
+from helpers import FASTDDS_UDP_PROFILE, FASTDDS_WRITER_PROFILE, IIWA_CONFIG
 from ros_probe import DiagnosticsProbe, ros_init, spin_until
 
 pytestmark = pytest.mark.ros
@@ -170,11 +170,13 @@ def test_the_running_nodes_use_no_shared_memory():
 
 
 PROFILE = str(FASTDDS_UDP_PROFILE)
+WRITER_PROFILE = str(FASTDDS_WRITER_PROFILE)
 
 
 @pytest.mark.parametrize("env, expected, changes", [
-    ({}, "udp", {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}),
-    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, "udp", {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}),
+    ({}, "udp", {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4", "FASTRTPS_DEFAULT_PROFILES_FILE": WRITER_PROFILE}),
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, "udp",
+     {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4", "FASTRTPS_DEFAULT_PROFILES_FILE": WRITER_PROFILE}),
     ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}, "udp-localhost",
      {"FASTRTPS_DEFAULT_PROFILES_FILE": PROFILE, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"}),
     ({"ROS_LOCALHOST_ONLY": "1"}, "udp-localhost",
@@ -188,7 +190,7 @@ PROFILE = str(FASTDDS_UDP_PROFILE)
 ])
 def test_the_transport_choice(env, expected, changes):
     before = dict(env)
-    assert choose_dds_transport(env, localhost_profile=PROFILE) == expected
+    assert choose_dds_transport(env, localhost_profile=PROFILE, writer_profile=WRITER_PROFILE) == expected
     after = dict(before)
     for key, value in changes.items():
         if value is None:
