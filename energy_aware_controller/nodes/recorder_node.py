@@ -13,8 +13,9 @@ QoS event) are counted per topic and reported in a throttled warning, in the rec
 ``/diagnostics`` status, in its closing line and in the file's metadata record
 (``recording/mcap_file.py``).
 
-SIGINT and SIGTERM close the file properly; after SIGKILL it holds every chunk closed
-before (see ``recording/mcap_file.py``). An unwritable path or a full disk is logged once
+SIGINT and SIGTERM close the file properly, after taking every message that had reached
+the middleware before the signal (``nodes/subscription_drain.py``); after SIGKILL it holds
+every chunk closed before (see ``recording/mcap_file.py``). An unwritable path or a full disk is logged once
 with the path, and the node exits with code 1.
 """
 from __future__ import annotations
@@ -22,6 +23,7 @@ from __future__ import annotations
 import importlib
 import signal
 import sys
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -32,7 +34,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from energy_aware_controller.errors import ConfigError
@@ -41,6 +43,10 @@ from energy_aware_controller.nodes.parameters import declare_specs
 from energy_aware_controller.recording import McapRecording, RecordingError, resolve_output_path
 from energy_aware_controller.ros_wire.cdr import CdrLayout, message_definition
 from energy_aware_controller.nodes.node_support import Throttle
+from energy_aware_controller.nodes.recorder_qos import matching_qos, offered_qos_profiles
+from energy_aware_controller.nodes.subscription_drain import subscription_taker, take_arrived_before
+
+DRAIN_TIMEOUT_S = 5.0  # at most this long taking, after a stop request, what had arrived before it
 
 def message_class(type_name: str):
     """``sensor_msgs/msg/JointState`` → the Python message class.
@@ -53,39 +59,6 @@ def message_class(type_name: str):
         return getattr(importlib.import_module(f"{package}.msg"), name)
     except (ImportError, AttributeError):
         raise ConfigError(f"message type {type_name!r} is not installed for Python") from None
-
-
-def _duration_yaml(duration) -> str:
-    sec, nsec = divmod(int(duration.nanoseconds), 1_000_000_000)
-    return f"{{sec: {sec}, nsec: {nsec}}}"
-
-
-def offered_qos_profiles(publishers) -> str:
-    """The publishers' QoS as rosbag2 stores it in a channel's ``offered_qos_profiles``:
-    a YAML list with one mapping per publisher, policies as their rmw enum values (the
-    graph does not tell history and depth: 3 = unknown, 0)."""
-    lines = []
-    for info in publishers:
-        q = info.qos_profile
-        lines += [f"- history: {int(q.history)}", f"  depth: {int(q.depth)}",
-                  f"  reliability: {int(q.reliability)}", f"  durability: {int(q.durability)}",
-                  f"  deadline: {_duration_yaml(q.deadline)}", f"  lifespan: {_duration_yaml(q.lifespan)}",
-                  f"  liveliness: {int(q.liveliness)}",
-                  f"  liveliness_lease_duration: {_duration_yaml(q.liveliness_lease_duration)}",
-                  f"  avoid_ros_namespace_conventions: {'true' if q.avoid_ros_namespace_conventions else 'false'}"]
-    return "\n".join(lines) + ("\n" if lines else "")
-
-
-def matching_qos(publishers, depth: int) -> QoSProfile:
-    """A subscription QoS every one of ``publishers`` (TopicEndpointInfo) can serve;
-    ``depth`` 0 = keep all."""
-    profiles = [p.qos_profile for p in publishers]
-    reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
-    latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_ALL if depth == 0 else HistoryPolicy.KEEP_LAST, depth=max(depth, 1),
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
 class RecorderNode(Node):
@@ -102,10 +75,12 @@ class RecorderNode(Node):
         self._throttle = Throttle()
         self._lost_events: dict[str, object] = {}
         self._subscriptions_by_topic: dict[str, object] = {}
+        self._handlers_by_topic: dict[str, object] = {}
         self._depth = int(p["queue_depth"])
         self._pending_topics = list(dict.fromkeys(self.resolve_topic_name(t) for t in p["topics"]))
         self.failed = False
         self.stop_requested = False
+        self.stop_requested_ns: int | None = None  # system clock, as the middleware stamps receptions
 
         path = resolve_output_path(p["output_path"], overwrite=p["overwrite"])
         self.recording = McapRecording(path, chunk_size_bytes=int(p["chunk_size_kib"]) * 1024,
@@ -148,6 +123,7 @@ class RecorderNode(Node):
 
         subscription = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
         self._subscriptions_by_topic[topic] = subscription
+        self._handlers_by_topic[topic] = on_message
         self._watch_lost(topic, subscription)
         self.get_logger().info(f"recording {topic} ({type_name}, "
                                f"{qos.reliability.name.lower()}, {qos.durability.name.lower()}, "
@@ -226,6 +202,22 @@ class RecorderNode(Node):
         self.failed = True
         self.stop_requested = True
 
+    def drain(self) -> None:
+        """Take, topic by topic, what had arrived before the stop request and is still
+        waiting in the middleware (:mod:`.subscription_drain`)."""
+        if self.failed or self.stop_requested_ns is None:
+            return
+        deadline_s = time.monotonic() + DRAIN_TIMEOUT_S
+        taken = sum(take_arrived_before(subscription_taker(subscription), self._handlers_by_topic[topic],
+                                        self.stop_requested_ns, deadline_s)
+                    for topic, subscription in self._subscriptions_by_topic.items())
+        if time.monotonic() >= deadline_s:
+            self.get_logger().warning(f"stopping: gave up after {DRAIN_TIMEOUT_S:g} s taking the messages that "
+                                      f"had arrived before the stop request ({taken} taken); the rest are not "
+                                      "in the file")
+        elif taken:
+            self.get_logger().info(f"stopping: recorded {taken} messages that were waiting in the middleware")
+
     def close(self) -> None:
         """Finish the file and log what was received, written and lost."""
         self._poll_lost()
@@ -250,6 +242,8 @@ def main(args=None) -> int:
         node = RecorderNode()
 
         def request_stop(signum, _frame):
+            if not node.stop_requested:
+                node.stop_requested_ns = time.time_ns()
             node.stop_requested = True
 
         signal.signal(signal.SIGINT, request_stop)
@@ -267,6 +261,8 @@ def main(args=None) -> int:
         pass
     finally:
         if node is not None:
+            if rclpy.ok():
+                node.drain()
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()

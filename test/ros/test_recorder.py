@@ -17,7 +17,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import serialize_message
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
@@ -307,6 +309,35 @@ def test_sigterm_closes_the_file(ros_node, tmp_path):
     check_contents(read_rosbags(path), published, complete=True)
     messages, (_, summary) = read_mcap(path)
     assert summary is not None and summary.statistics.message_count == sum(published.values())
+
+
+def test_a_stop_request_still_records_what_had_reached_the_middleware(ros_node, tmp_path):
+    """A burst the recorder's middleware has taken in (every message acknowledged to our
+    reliable publisher) but the recorder has not yet written when SIGINT comes: every
+    message of it is in the file, as a recorder that lags is asked to stop."""
+    path = tmp_path / "burst.mcap"
+    topics = ("/joint_states",)
+    with running_node("recorder", recorder_args(path, topics, ros_node)) as recorder:
+        publishers = start_publishing(ros_node, recorder, topics)
+        publisher = ros_node.create_publisher(JointState, "/joint_states",
+                                              QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                                         reliability=ReliabilityPolicy.RELIABLE))
+        assert ros_node.recorder_status.wait_for(lambda: publisher.get_subscription_count() >= 1)
+        burst = 4000  # under the middleware's 5000 samples a keep-all reader holds untaken
+        # serialized ahead: sent faster than the recorder writes them, so many still wait when it stops
+        serialized = [serialize_message(joint_state(i)) for i in range(burst)]
+        for data in serialized:
+            publisher.publish(data)
+        assert publisher.wait_for_all_acked(Duration(seconds=20)), "the recorder's middleware did not take the burst"
+        recorder.signal_group(signal.SIGINT)
+        assert recorder.popen.wait(timeout=15) == 0, recorder.output()
+        log = recorder.output()
+    ros_node.destroy_publisher(publisher)
+    destroy(ros_node, publishers)
+    recorded = [index_of("/joint_states", m) for m in read_rosbags(path).get("/joint_states", [])]
+    assert recorded == list(range(burst)), (
+        f"{len(recorded)} of the {burst} messages acknowledged before the stop are in the file\n{log[-1500:]}")
+    assert "Traceback" not in log and "gave up" not in log, log
 
 
 def test_sigkill_leaves_every_closed_chunk_readable(ros_node, tmp_path):
