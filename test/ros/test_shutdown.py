@@ -72,9 +72,10 @@ def test_ctrl_c_of_a_realtime_pair_at_once_prints_no_error(tmp_path):
 
 def test_a_stopped_sim_first_delivers_its_last_states_to_a_lagging_reader(tmp_path):
     """A reader that takes nothing for a while (a busy recorder or plotter) holds at most
-    the middleware's 5000 untaken samples; the sim's later states wait in its writer. Ctrl-C
-    then must not drop them: the sim waits for the reader to acknowledge them (the reader
-    takes again after the signal) and every state it published reaches the reader."""
+    the middleware's 5000 untaken samples (Fast DDS's default resource limit for a keep-all
+    reader); the sim's later states wait in its writer, unacknowledged. Ctrl-C then must not
+    drop them: the sim waits for the reader to acknowledge them (the reader takes again after
+    the signal), and the reader ends with the same last state as a reader that kept up."""
     import time
 
     import numpy as np
@@ -82,58 +83,52 @@ def test_a_stopped_sim_first_delivers_its_last_states_to_a_lagging_reader(tmp_pa
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
 
-    from energy_aware_controller.description import iiwa7_urdf_path
-    from energy_aware_controller.model.robot_model import RobotModel
     from ros_probe import ros_init, spin_until
 
-    states = 6000  # 1000 beyond what the lagging reader's middleware holds untaken
-    robot = RobotModel.from_urdf(iiwa7_urdf_path())
+    def stamp_ns(msg: JointState) -> int:
+        return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
     ros_init()
-    driver, lagging = rclpy.create_node("flush_test_driver"), rclpy.create_node("flush_test_lagging_reader")
-    answered: list[int] = []  # stamps (ns) of the states the driver answered
-    command_pub = driver.create_publisher(Float64MultiArray, "effort_commands", 10)
-
-    def answer(msg: JointState) -> None:
-        if len(answered) < states:
-            answered.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-            torque = robot.gravity_torque_nm(np.asarray(msg.position))
-            command_pub.publish(Float64MultiArray(data=[float(v) for v in torque]))
-
-    driver.create_subscription(JointState, "joint_states", answer,
-                               QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    keeping_up, lagging = rclpy.create_node("flush_test_reader"), rclpy.create_node("flush_test_lagging_reader")
+    kept: list[int] = []
     lagged: list[int] = []
-    lagging.create_subscription(
-        JointState, "joint_states",
-        lambda msg: lagged.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec),
-        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
-    driving, taking = SingleThreadedExecutor(), SingleThreadedExecutor()
-    driving.add_node(driver)
+    keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    keeping_up.create_subscription(JointState, "joint_states", lambda msg: kept.append(stamp_ns(msg)), keep_all)
+    lagging.create_subscription(JointState, "joint_states", lambda msg: lagged.append(stamp_ns(msg)), keep_all)
+    reading, taking = SingleThreadedExecutor(), SingleThreadedExecutor()
+    reading.add_node(keeping_up)
     taking.add_node(lagging)
-    sim = start_node("sim", ["--ros-args", "-p", "clock_mode:=lockstep"], log_dir=tmp_path)
+    sim = start_node("sim", [], log_dir=tmp_path)  # real time: a state every 1 ms, commanded or not
     try:
-        assert spin_until(driving, lambda: len(answered) >= states, 120.0), (len(answered), sim.output())
-        # the sim now waits for an answer that does not come: nothing newer than the last answered state
-        last_published_ns = answered[-1] + 1_000_000
+        # 500 states beyond what the lagging reader's middleware holds untaken
+        assert spin_until(reading, lambda: len(kept) >= 5500, 60.0), (len(kept), sim.output())
         sim.signal_group(signal.SIGINT)
         deadline = time.monotonic() + 30.0
-        while sim.alive() and time.monotonic() < deadline:
+        while sim.alive() and time.monotonic() < deadline:  # the keeping-up reader's middleware acknowledges meanwhile
             taking.spin_once(timeout_sec=0.01)
         assert sim.popen.wait(timeout=5) == 0, sim.output()
-        # what the reader's middleware holds is taken one by one; the sim has gone, so what
-        # it did not deliver can no longer come
-        spin_until(taking, lambda: bool(lagged) and lagged[-1] >= last_published_ns, 30.0)
+        spin_until(reading, lambda: False, 0.5)  # what the keeping-up reader's middleware holds
+        last_ns = kept[-1]
+        # the lagging reader's middleware holds the rest; the sim is gone, nothing more can come
+        spin_until(taking, lambda: bool(lagged) and lagged[-1] >= last_ns, 30.0)
     finally:
         sim.stop()
-        driving.shutdown()
+        reading.shutdown()
         taking.shutdown()
-        driver.destroy_node()
+        keeping_up.destroy_node()
         lagging.destroy_node()
         rclpy.try_shutdown()
     received = np.unique(np.array(lagged))
-    assert received.size and received[-1] == last_published_ns, (
-        f"the lagging reader's last state is at {received[-1] / 1e9 if received.size else None} s, the sim's "
-        f"last at {last_published_ns / 1e9} s ({received.size} states received)\n{sim.output()[-1500:]}")
-    assert (np.diff(received) == 1_000_000).all(), "the lagging reader's states have gaps"
+    assert received.size and received[-1] == last_ns, (
+        f"the lagging reader's last state is at {received[-1] / 1e9 if received.size else None} s, the "
+        f"keeping-up reader's at {last_ns / 1e9} s ({received.size} states received)\n{sim.output()[-1500:]}")
+    # the same states as the reader that kept up, from the lagging one's first on (a real-time
+    # sim that falls behind drops states itself: gaps both readers see)
+    expected = np.unique(np.array(kept))
+    expected = expected[expected >= received[0]]
+    missing = np.setdiff1d(expected, received)
+    assert missing.size == 0 and received.size == expected.size, (
+        f"the lagging reader misses {missing.size} states the keeping-up reader has, first at "
+        f"{missing[:3] / 1e9} s")
     assert not bad_lines(sim.output()), sim.output()
